@@ -1,0 +1,1 @@
+"""musclesim: predictive simulation and optimal control of musculoskeletal systems."""
