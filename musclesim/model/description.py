@@ -1,0 +1,363 @@
+"""Read and validate model files: the model TOML, the URDF and the muscle tables.
+
+Everything a user edits in a text editor comes through here, and every problem is reported as a
+:class:`~musclesim.errors.ModelFileError` naming the file, the row (file line) and the field, with
+what would be valid. The result is a frozen :class:`ModelDescription` of plain numbers; physics
+objects are built from it by :mod:`musclesim.model.model`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from ..errors import ModelFileError, closest
+
+# --- muscle table -----------------------------------------------------------------------------
+#: column -> (attribute, unit conversion, rule). Rules: "pos" > 0, "nonneg" >= 0, "angle" in [0, 90).
+MUSCLE_COLUMNS: dict[str, tuple[str, float, str]] = {
+    "max_isometric_force_N": ("F0", 1.0, "pos"),
+    "optimal_fiber_length_m": ("lM0", 1.0, "pos"),
+    "tendon_slack_length_m": ("lTs", 1.0, "pos"),
+    "pennation_at_optimal_deg": ("alpha0", math.pi / 180.0, "angle"),
+    "max_contraction_velocity_lM0_per_s": ("vmax", 1.0, "pos"),
+    "tendon_strain_at_max_isometric_force": ("tendon_strain", 1.0, "pos"),
+}
+MUSCLE_OPTIONAL = {"kind", "source", "max_isometric_force_nominal_N"}
+MUSCLE_KINDS = ("uniaxial", "biarticular")
+PATH_COLUMNS = ("muscle", "order", "link", "x_m", "y_m", "z_m")
+
+
+@dataclass(frozen=True)
+class MuscleRow:
+    """One row of the muscle table, in SI units (pennation in radians)."""
+
+    name: str
+    F0: float
+    lM0: float
+    lTs: float
+    alpha0: float
+    vmax: float
+    tendon_strain: float
+    kind: str | None = None
+    F0_nominal: float | None = None
+    source: str = ""
+    row: int = 0
+
+
+@dataclass(frozen=True)
+class PathPoint:
+    """A path point fixed in a link frame (m)."""
+
+    muscle: str
+    order: int
+    link: str
+    xyz: tuple[float, float, float]
+    row: int = 0
+
+
+@dataclass(frozen=True)
+class ActivationSpec:
+    equation: str
+    tau_rise: float
+    tau_fall: float
+    a_min: float
+
+
+@dataclass(frozen=True)
+class HeelSpec:
+    stiffness: float
+    damping: float
+    link: str
+    point: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class StandingSpec:
+    ankle_dorsiflexion: float  # rad
+    knee_flexion: float  # rad
+    hip_flexion: float  # rad
+    uniaxial_activation: float
+
+
+@dataclass(frozen=True)
+class ModelDescription:
+    """Validated contents of a model file and the files it names."""
+
+    file: Path
+    name: str
+    urdf: Path
+    muscles_file: Path
+    path_points_file: Path
+    muscles: tuple[MuscleRow, ...]
+    paths: tuple[tuple[PathPoint, ...], ...]  # one tuple per muscle, in muscle-table order
+    legs: int
+    gravity: float
+    joints: dict[str, str]  # role -> URDF joint name (contact, ankle, knee, hip)
+    activation: ActivationSpec
+    heel: HeelSpec
+    standing: StandingSpec
+    link_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    @property
+    def muscle_names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.muscles)
+
+
+def default_model_file() -> Path:
+    """The shipped jumper: ``assets/jumper.toml`` in a checkout, ``musclesim/assets`` when installed."""
+    here = Path(__file__).resolve().parents[2] / "assets" / "jumper.toml"
+    if here.exists():
+        return here
+    return Path(str(resources.files("musclesim") / "assets" / "jumper.toml"))
+
+
+# --- helpers ----------------------------------------------------------------------------------
+def _number(file: Path, row: int | None, field: str, raw: Any, rule: str = "any") -> float:
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        raise ModelFileError(str(file), f"'{raw}' is not a number", row=row, field=field,
+                             valid="a finite number") from None
+    if not math.isfinite(value):
+        raise ModelFileError(str(file), f"{raw} is not finite", row=row, field=field,
+                             valid="a finite number")
+    if rule == "pos" and value <= 0:
+        raise ModelFileError(str(file), f"{value:g} must be positive", row=row, field=field,
+                             valid="a number > 0")
+    if rule == "nonneg" and value < 0:
+        raise ModelFileError(str(file), f"{value:g} must not be negative", row=row, field=field,
+                             valid="a number >= 0")
+    if rule == "angle" and not 0.0 <= value < 90.0:
+        raise ModelFileError(str(file), f"{value:g} deg is outside [0, 90)", row=row, field=field,
+                             valid="a pennation angle in degrees, 0 <= alpha < 90")
+    return value
+
+
+def _read_csv(file: Path, required: tuple[str, ...] | list[str], optional: set[str]):
+    if not file.is_file():
+        raise ModelFileError(str(file), "file not found")
+    with file.open(newline="", encoding="utf-8") as fh:
+        lines = [ln for ln in fh]
+    reader = csv.reader(lines)
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise ModelFileError(str(file), "the table is empty", row=1) from None
+    known = set(required) | optional
+    for h in header:
+        if h not in known:
+            hint = closest(h, known)
+            raise ModelFileError(str(file), f"unknown column '{h}' {hint}".strip(), row=1,
+                                 field=h, valid=", ".join(sorted(known)))
+    for r in required:
+        if r not in header:
+            raise ModelFileError(str(file), f"missing column '{r}'", row=1, field=r,
+                                 valid="columns " + ", ".join(required))
+    rows = []
+    for lineno, values in enumerate(reader, start=2):
+        if not values or all(not v.strip() for v in values) or values[0].lstrip().startswith("#"):
+            continue
+        if len(values) != len(header):
+            raise ModelFileError(str(file), f"{len(values)} values for {len(header)} columns",
+                                 row=lineno)
+        rows.append((lineno, {h: v.strip() for h, v in zip(header, values, strict=True)}))
+    if not rows:
+        raise ModelFileError(str(file), "the table has no data rows")
+    return rows
+
+
+def read_muscle_table(file: Path) -> tuple[MuscleRow, ...]:
+    """Read the muscle table: one row per musculotendon actuator, units in the headers."""
+    rows = _read_csv(file, ["name", *MUSCLE_COLUMNS], MUSCLE_OPTIONAL)
+    out: list[MuscleRow] = []
+    seen: set[str] = set()
+    for lineno, rec in rows:
+        name = rec["name"]
+        if not name:
+            raise ModelFileError(str(file), "empty muscle name", row=lineno, field="name")
+        if name in seen:
+            raise ModelFileError(str(file), f"muscle '{name}' appears twice", row=lineno,
+                                 field="name", valid="unique names")
+        seen.add(name)
+        vals = {attr: _number(file, lineno, col, rec[col], rule) * scale
+                for col, (attr, scale, rule) in MUSCLE_COLUMNS.items()}
+        kind = rec.get("kind") or None
+        if kind is not None and kind not in MUSCLE_KINDS:
+            raise ModelFileError(str(file), f"unknown kind '{kind}'", row=lineno, field="kind",
+                                 valid=", ".join(MUSCLE_KINDS))
+        nominal = rec.get("max_isometric_force_nominal_N") or None
+        if nominal is not None:
+            nominal = _number(file, lineno, "max_isometric_force_nominal_N", nominal, "pos")
+        out.append(MuscleRow(name=name, kind=kind, F0_nominal=nominal,
+                             source=rec.get("source", ""), row=lineno, **vals))
+    return tuple(out)
+
+
+def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...],
+                     muscle_file: Path | None = None) -> tuple[tuple[PathPoint, ...], ...]:
+    """Read the path-point table and check every muscle and link name against the model."""
+    rows = _read_csv(file, list(PATH_COLUMNS), set())
+    by_muscle: dict[str, list[PathPoint]] = {m: [] for m in muscles}
+    for lineno, rec in rows:
+        m = rec["muscle"]
+        if m not in by_muscle:
+            raise ModelFileError(str(file), f"muscle '{m}' is not in the muscle table "
+                                 f"{closest(m, muscles)}".strip(), row=lineno, field="muscle",
+                                 valid=", ".join(muscles))
+        link = rec["link"]
+        if link not in links:
+            raise ModelFileError(str(file), f"link '{link}' is not in the URDF "
+                                 f"{closest(link, links)}".strip(), row=lineno, field="link",
+                                 valid=", ".join(links))
+        order_f = _number(file, lineno, "order", rec["order"], "pos")
+        if order_f != int(order_f):
+            raise ModelFileError(str(file), f"order {rec['order']} is not a whole number",
+                                 row=lineno, field="order", valid="1, 2, 3, ...")
+        xyz = tuple(_number(file, lineno, c, rec[c]) for c in ("x_m", "y_m", "z_m"))
+        by_muscle[m].append(PathPoint(m, int(order_f), link, xyz, lineno))  # type: ignore[arg-type]
+    out = []
+    for m, pts in by_muscle.items():
+        if len(pts) < 2:
+            raise ModelFileError(str(file), f"muscle '{m}' has {len(pts)} path point(s)",
+                                 field="muscle", valid="at least two points (origin, insertion)")
+        pts.sort(key=lambda p: p.order)
+        orders = [p.order for p in pts]
+        if orders != list(range(1, len(pts) + 1)):
+            raise ModelFileError(str(file), f"muscle '{m}' has point orders {orders}",
+                                 row=pts[0].row, field="order", valid="1, 2, ..., N without gaps")
+        out.append(tuple(pts))
+    return tuple(out)
+
+
+def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Validate the URDF with yourdfpy (parse + kinematic tree) and return (links, joints).
+
+    yourdfpy is used here because it reports malformed XML and broken trees with readable
+    messages before Pinocchio builds the model; the replay also takes its visual geometry.
+    """
+    if not file.is_file():
+        raise ModelFileError(str(file), "file not found")
+    import yourdfpy
+
+    try:
+        robot = yourdfpy.URDF.load(str(file), load_meshes=False, build_scene_graph=False,
+                                   build_collision_scene_graph=False)
+    except Exception as exc:  # yourdfpy/lxml raise many kinds
+        raise ModelFileError(str(file), f"the URDF does not parse: {exc}") from None
+    links = tuple(link.name for link in robot.robot.links)
+    joints = tuple(j.name for j in robot.robot.joints)
+    if not links:
+        raise ModelFileError(str(file), "the URDF has no links")
+    for j in robot.robot.joints:
+        if j.parent not in links or j.child not in links:
+            raise ModelFileError(str(file), f"joint '{j.name}' connects unknown links "
+                                 f"'{j.parent}' -> '{j.child}'", field="joint")
+        if j.type not in ("revolute", "continuous", "fixed"):
+            raise ModelFileError(str(file), f"joint '{j.name}' has type '{j.type}'",
+                                 field="joint", valid="revolute, continuous (planar model)")
+    return links, joints
+
+
+def _table(file: Path, data: dict, key: str) -> dict:
+    sec = data.get(key)
+    if not isinstance(sec, dict):
+        raise ModelFileError(str(file), f"missing section [{key}]", field=key)
+    return sec
+
+
+def _get(file: Path, sec: dict, section: str, key: str, rule: str = "any") -> float:
+    if key not in sec:
+        raise ModelFileError(str(file), f"missing key '{key}' in [{section}]", field=key)
+    return _number(file, None, f"{section}.{key}", sec[key], rule)
+
+
+def _path(file: Path, sec: dict, key: str) -> Path:
+    if key not in sec:
+        raise ModelFileError(str(file), f"missing key '{key}' in [model]", field=f"model.{key}")
+    p = (file.parent / str(sec[key])).resolve()
+    if not p.is_file():
+        raise ModelFileError(str(file), f"{key} = '{sec[key]}' points at a missing file {p}",
+                             field=f"model.{key}")
+    return p
+
+
+def load_description(file: str | Path | None = None) -> ModelDescription:
+    """Read a model TOML and everything it names; raise ModelFileError on any bad input."""
+    file = Path(file) if file is not None else default_model_file()
+    if not file.is_file():
+        raise ModelFileError(str(file), "model file not found")
+    try:
+        data = tomllib.loads(file.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(str(file), f"not valid TOML: {exc}") from None
+    model = _table(file, data, "model")
+    urdf = _path(file, model, "urdf")
+    muscles_file = _path(file, model, "muscles")
+    points_file = _path(file, model, "path_points")
+    links, joint_names = read_urdf(urdf)
+    muscles = read_muscle_table(muscles_file)
+    paths = read_path_points(points_file, tuple(m.name for m in muscles), links, muscles_file)
+
+    legs = _number(file, None, "model.legs", model.get("legs", 1), "pos")
+    if legs != int(legs):
+        raise ModelFileError(str(file), f"legs = {legs} is not whole", field="model.legs",
+                             valid="1 or 2")
+    gravity = _number(file, None, "model.gravity", model.get("gravity", 9.81), "pos")
+
+    jsec = _table(file, data, "joints")
+    joints = {}
+    for role in ("contact", "ankle", "knee", "hip"):
+        name = jsec.get(role)
+        if name not in joint_names:
+            raise ModelFileError(str(file), f"[joints] {role} = '{name}' is not a URDF joint "
+                                 f"{closest(str(name), joint_names)}".strip(),
+                                 field=f"joints.{role}", valid=", ".join(joint_names))
+        joints[role] = str(name)
+
+    asec = _table(file, data, "activation")
+    eq = str(asec.get("equation", "eq32"))
+    if eq not in ("eq31", "eq32"):
+        raise ModelFileError(str(file), f"unknown activation equation '{eq}'",
+                             field="activation.equation", valid="eq31, eq32")
+    act = ActivationSpec(eq, _get(file, asec, "activation", "tau_rise_s", "pos"),
+                         _get(file, asec, "activation", "tau_fall_s", "pos"),
+                         _get(file, asec, "activation", "a_min", "pos"))
+    if act.a_min >= 1:
+        raise ModelFileError(str(file), f"a_min = {act.a_min} must be below 1",
+                             field="activation.a_min", valid="0 < a_min < 1")
+
+    hsec = _table(file, data, "heel_spring")
+    hlink = str(hsec.get("heel_link", ""))
+    if hlink not in links:
+        raise ModelFileError(str(file), f"heel_link '{hlink}' is not a URDF link "
+                             f"{closest(hlink, links)}".strip(), field="heel_spring.heel_link",
+                             valid=", ".join(links))
+    hp = hsec.get("heel_point_m")
+    if not isinstance(hp, list) or len(hp) != 3:
+        raise ModelFileError(str(file), "heel_point_m must be [x, y, z]",
+                             field="heel_spring.heel_point_m")
+    heel = HeelSpec(_get(file, hsec, "heel_spring", "stiffness_Nm_per_rad", "pos"),
+                    _get(file, hsec, "heel_spring", "damping_Nms_per_rad", "nonneg"), hlink,
+                    tuple(_number(file, None, "heel_spring.heel_point_m", v) for v in hp))  # type: ignore[arg-type]
+
+    ssec = _table(file, data, "standing")
+    d2r = math.pi / 180.0
+    standing = StandingSpec(
+        _get(file, ssec, "standing", "ankle_dorsiflexion_deg") * d2r,
+        _get(file, ssec, "standing", "knee_flexion_deg") * d2r,
+        _get(file, ssec, "standing", "hip_flexion_deg") * d2r,
+        _get(file, ssec, "standing", "uniaxial_activation", "pos"),
+    )
+    return ModelDescription(
+        file=file.resolve(), name=str(model.get("name", file.stem)), urdf=urdf,
+        muscles_file=muscles_file, path_points_file=points_file, muscles=muscles, paths=paths,
+        legs=int(legs), gravity=gravity, joints=joints, activation=act, heel=heel,
+        standing=standing, link_names=links, joint_names=joint_names,
+    )
