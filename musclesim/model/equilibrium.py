@@ -1,0 +1,113 @@
+"""Static standing state by the paper's procedure (1992, 'Optimal Control Problem').
+
+Posture from the model file, zero velocities; uniaxial muscles at a(0) = a_stand with tendon
+forces from Eq. 30 at dF_T/dt = 0 (isometric equilibrium); the biarticular forces from the joint
+equations at zero acceleration, legs · Σᵢ r_ij Fᵢ = g_j(q) for the ankle, knee and hip (a linear
+solve), and their activations from isometric equilibrium. The contact-joint equation is closed by
+the heel spring: q_contact = −g_contact(q)/k (default-model.md §7), iterated to a fixed point
+because g depends slightly on q_contact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import EquilibriumError
+from .musculotendon import isometric_activation, isometric_tendon_force
+
+
+@dataclass(frozen=True)
+class StandingState:
+    """The standing initial state and what the procedure computed on the way."""
+
+    x: np.ndarray
+    q: np.ndarray
+    activations: np.ndarray
+    tendon_forces: np.ndarray
+    biarticular: tuple[str, ...]
+    heel_torque: float
+    residual_acceleration: float
+
+
+def spanned_joints(model, q: np.ndarray, tol: float = 1e-9) -> list[list[int]]:
+    """Indices of the joints each muscle spans (nonzero moment arm at q)."""
+    r = model.moment_arms(q)
+    return [list(np.flatnonzero(np.abs(row) > tol)) for row in r]
+
+
+def standing_posture(model) -> np.ndarray:
+    """Joint angles of the standing posture with the contact hinge at 0 (rad)."""
+    st = model.description.standing
+    q = np.zeros(model.nq)
+    q[model.joint_index["ankle"]] = st.ankle_dorsiflexion
+    q[model.joint_index["knee"]] = -st.knee_flexion
+    q[model.joint_index["hip"]] = st.hip_flexion
+    return q
+
+
+def standing_state(model, q: np.ndarray | None = None,
+                   uniaxial_activation: float | None = None) -> StandingState:
+    """Run the standing procedure; raise EquilibriumError if it has no admissible solution."""
+    q = standing_posture(model) if q is None else np.array(q, float)
+    a_u = model.description.standing.uniaxial_activation if uniaxial_activation is None \
+        else uniaxial_activation
+    c = model.contact_index
+    k = model.heel.stiffness
+    for _ in range(50):  # fixed point q_c = -g_c(q)/k; contraction factor ~ |∂g_c/∂q_c|/k << 1
+        g = model.gravity(q)
+        q_new = -g[c] / k
+        if abs(q_new - q[c]) < 1e-15:
+            break
+        q[c] = q_new
+    g = model.gravity(q)
+    if g[c] <= 0:
+        raise EquilibriumError(
+            f"standing posture puts the whole-body COM behind the heel-toe hinge (g_contact = "
+            f"{g[c]:.3g} N m ≤ 0): the heel spring cannot hold it; lean further forward")
+    spans = spanned_joints(model, q)
+    other = [j for j in range(model.nq) if j != c]
+    bi = [i for i, s in enumerate(spans) if len(s) > 1]
+    uni = [i for i, s in enumerate(spans) if len(s) == 1]
+    names = model.muscle_names
+    if len(bi) != len(other):
+        raise EquilibriumError(
+            f"the standing procedure needs as many multi-joint muscles as joints above the "
+            f"contact ({len(other)}); this model has {len(bi)}: {[names[i] for i in bi]}")
+    l_mt = model.musculotendon_lengths(q)
+    p = model.muscles
+    F = np.zeros(model.n_muscles)
+    a = np.full(model.n_muscles, float(a_u))
+    F_all = isometric_tendon_force(l_mt, a, p)
+    F[uni] = F_all[uni]
+    r = model.moment_arms(q)
+    rhs = g[other] - model.legs * (r[np.ix_(uni, other)].T @ F[uni])
+    A = model.legs * r[np.ix_(bi, other)].T
+    F_bi = np.linalg.solve(A, rhs)
+    if np.any(F_bi < 0):
+        bad = [f"{names[i]} = {f:.1f} N" for i, f in zip(bi, F_bi, strict=True) if f < 0]
+        raise EquilibriumError("standing equilibrium needs negative (pushing) biarticular "
+                               f"forces: {', '.join(bad)}; change the posture (knee flexion, COM "
+                               "position) or the uniaxial activation")
+    F[bi] = F_bi
+    a_bi = isometric_activation(F_bi, l_mt[bi], _subset(p, bi))
+    a_min = model.activation.a_min
+    bad = [(names[i], ai) for i, ai in zip(bi, a_bi, strict=True) if not a_min <= ai <= 1.0]
+    if bad:
+        raise EquilibriumError(
+            "standing equilibrium has no solution within [a_min, 1]: "
+            + ", ".join(f"{n} needs a = {v:.4f}" for n, v in bad)
+            + f" (a_min = {a_min}); change the standing posture in the model file")
+    a[bi] = a_bi
+    x = model.pack(q, np.zeros(model.nq), a, F)
+    res = float(np.max(np.abs(model.accelerations(x))))
+    return StandingState(x=x, q=q, activations=a, tendon_forces=F,
+                         biarticular=tuple(names[i] for i in bi),
+                         heel_torque=float(-k * q[c]), residual_acceleration=res)
+
+
+def _subset(p, idx):
+    return type(p)(names=tuple(p.names[i] for i in idx), F0=p.F0[idx], lM0=p.lM0[idx],
+                   lTs=p.lTs[idx], alpha0=p.alpha0[idx], vmax=p.vmax[idx],
+                   tendon_strain=p.tendon_strain[idx])

@@ -1,0 +1,247 @@
+"""The musculoskeletal model: state layout and the 24-state system of Eqs. 29–32.
+
+State x = [q (nq), q̇ (nq), a (n_m), F_T (n_m)], control u = excitations (n_m), named
+``q/<joint>``, ``qdot/<joint>``, ``activation/<muscle>``, ``tendon_force/<muscle>`` and
+``excitation/<muscle>``. Physics is staged: kinematics → paths → muscle forces → joint torques →
+accelerations, each stage a call into its own module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .activation import ActivationDynamics
+from .contact import HeelSpring
+from .description import ModelDescription, load_description
+from .musculotendon import MuscleParameters, fibre_guard_active, tendon_force_rate
+from .paths import MusclePaths
+from .skeleton import Skeleton, segment_angles
+
+
+@dataclass(frozen=True)
+class State:
+    """A state vector split by meaning (views, not copies)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    a: np.ndarray
+    F: np.ndarray
+
+
+class Model:
+    """A planar musculoskeletal model built from a model description.
+
+    Use :func:`load_model` to build one from files. The model is constant after construction:
+    change a parameter by editing the files, or with :meth:`with_muscle_forces`.
+    """
+
+    def __init__(self, description: ModelDescription,
+                 muscles: MuscleParameters | None = None) -> None:
+        d = description
+        self.description = d
+        self.skeleton = Skeleton(str(d.urdf), gravity=d.gravity)
+        names = d.muscle_names
+        self.paths = MusclePaths(self.skeleton, names,
+                                 [[(p.link, p.xyz) for p in pts] for pts in d.paths])
+        if muscles is None:
+            rows = d.muscles
+            muscles = MuscleParameters(
+                names=names,
+                F0=np.array([m.F0 for m in rows]), lM0=np.array([m.lM0 for m in rows]),
+                lTs=np.array([m.lTs for m in rows]), alpha0=np.array([m.alpha0 for m in rows]),
+                vmax=np.array([m.vmax for m in rows]),
+                tendon_strain=np.array([m.tendon_strain for m in rows]))
+        self.muscles = muscles
+        act = d.activation
+        self.activation = ActivationDynamics(equation=act.equation, tau_rise=act.tau_rise,
+                                             tau_fall=act.tau_fall, a_min=act.a_min)
+        self.heel = HeelSpring(stiffness=d.heel.stiffness, damping=d.heel.damping)
+        self.heel_point = self.skeleton.add_point(d.heel.link, d.heel.point)
+        self.legs = d.legs
+        self.joint_names = self.skeleton.joint_names
+        self.nq = self.skeleton.nq
+        self.n_muscles = muscles.n
+        self.muscle_names = names
+        self.contact_index = self.joint_names.index(d.joints["contact"])
+        self.joint_index = {role: self.joint_names.index(n) for role, n in d.joints.items()}
+        nq, nm = self.nq, self.n_muscles
+        self.slices = {"q": slice(0, nq), "qdot": slice(nq, 2 * nq),
+                       "activation": slice(2 * nq, 2 * nq + nm),
+                       "tendon_force": slice(2 * nq + nm, 2 * nq + 2 * nm)}
+        self.state_names: tuple[str, ...] = (
+            tuple(f"q/{j}" for j in self.joint_names)
+            + tuple(f"qdot/{j}" for j in self.joint_names)
+            + tuple(f"activation/{m}" for m in names)
+            + tuple(f"tendon_force/{m}" for m in names))
+        self.control_names: tuple[str, ...] = tuple(f"excitation/{m}" for m in names)
+        self.nx = len(self.state_names)
+        self.nu = len(self.control_names)
+        self.total_mass = self.skeleton.total_mass
+        self.body_weight = self.total_mass * d.gravity
+        self._theta1_0 = self._foot_line_angle()
+
+    # --- layout ----------------------------------------------------------------------------
+    def unpack(self, x: np.ndarray) -> State:
+        """Split a state vector (views)."""
+        x = np.asarray(x, float)
+        s = self.slices
+        return State(x[s["q"]], x[s["qdot"]], x[s["activation"]], x[s["tendon_force"]])
+
+    def pack(self, q, qd, a, F) -> np.ndarray:
+        """Assemble a state vector from its parts."""
+        return np.concatenate([np.asarray(v, float).ravel() for v in (q, qd, a, F)])
+
+    def state_index(self, name: str) -> int:
+        """Index of a named state, e.g. ``"q/knee"`` or ``"tendon_force/VAS"``."""
+        try:
+            return self.state_names.index(name)
+        except ValueError:
+            from ..errors import closest
+
+            raise KeyError(f"no state '{name}' {closest(name, self.state_names)}") from None
+
+    # --- stages ----------------------------------------------------------------------------
+    def moment_arms(self, q: np.ndarray) -> np.ndarray:
+        """Moment arms r = −∂l_MT/∂q, shape (n_muscles, nq), m."""
+        return self.paths.kinematics(q).moment_arms
+
+    def musculotendon_lengths(self, q: np.ndarray) -> np.ndarray:
+        """l_MT (n_muscles,), m."""
+        return self.paths.lengths(q)
+
+    def heel_torque(self, q, qd) -> np.ndarray:
+        """Generalised force of the heel spring (nonzero on the contact joint only), N m."""
+        tau = np.zeros(self.nq)
+        c = self.contact_index
+        tau[c] = self.heel.torque(np.asarray(q)[c], np.asarray(qd)[c])
+        return tau
+
+    def muscle_torques(self, q, F, moment_arms=None) -> np.ndarray:
+        """τ_m = legs · rᵀ F_T (the paper's D M(θ) Pᵀ with D = I), N m."""
+        r = self.moment_arms(q) if moment_arms is None else moment_arms
+        return self.legs * (r.T @ np.asarray(F, float))
+
+    def _evaluate(self, x: np.ndarray, u: np.ndarray | None):
+        s = self.unpack(x)
+        kin = self.paths.kinematics(s.q)
+        v_mt = -kin.moment_arms @ s.qd
+        tau = self.legs * (kin.moment_arms.T @ s.F) + self.heel_torque(s.q, s.qd)
+        qdd = self.skeleton.forward_dynamics(s.q, s.qd, tau)
+        dF = tendon_force_rate(s.F, kin.length, v_mt, s.a, self.muscles)
+        da = None if u is None else self.activation.rate(s.a, np.asarray(u, float))
+        return s, kin, qdd, dF, da
+
+    def rhs(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ẋ = f(x, u): Eq. 29 (ABA with muscle and heel torques), Eq. 30, Eq. 31 or 32."""
+        s, _, qdd, dF, da = self._evaluate(x, u)
+        return np.concatenate([s.qd, qdd, da, dF])
+
+    def accelerations(self, x: np.ndarray) -> np.ndarray:
+        """q̈ at state x (does not depend on the excitations)."""
+        return self._evaluate(x, None)[2]
+
+    def fibre_guard_active(self, x: np.ndarray) -> np.ndarray:
+        """Muscles whose fibre-projection guard is active at x (bool, n_muscles)."""
+        s = self.unpack(x)
+        return fibre_guard_active(s.F, self.paths.lengths(s.q), self.muscles)
+
+    # --- skeleton passthrough --------------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space mass matrix M(q) (CRBA)."""
+        return self.skeleton.mass_matrix(q)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Generalised gravity g(q) = ∂V/∂q."""
+        return self.skeleton.gravity_torque(q)
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """C(q, q̇) q̇."""
+        return self.skeleton.coriolis_torque(q, qd)
+
+    @cached_property
+    def segment_map(self) -> np.ndarray:
+        """P with q = P θ + const (θ: paper segment angles, Fig. 2)."""
+        n = self.nq
+        P = np.eye(n)
+        for i in range(1, n):
+            P[i, i - 1] = -1.0
+        return P
+
+    def segment_space_dynamics(self, q: np.ndarray):
+        """The paper's A(θ), B(θ), C(θ) of Eq. 29 at the configuration q.
+
+        A θ̈ = B θ̇² + C + (torques), with A = Pᵀ M P, C = −Pᵀ g and B[:, i] = −Pᵀ C(q, P eᵢ) P eᵢ
+        (in absolute segment angles the velocity terms of a planar chain are pure squares θ̇ᵢ²).
+        """
+        P = self.segment_map
+        A = P.T @ self.mass_matrix(q) @ P
+        C = -P.T @ self.gravity(q)
+        B = np.column_stack([-P.T @ self.coriolis(q, P[:, i]) for i in range(self.nq)])
+        return A, B, C
+
+    def segment_angles(self, q: np.ndarray) -> np.ndarray:
+        """Paper segment angles θ1..θ4 (rad)."""
+        return segment_angles(q, self._theta1_0)
+
+    def anatomical_angles(self, q: np.ndarray) -> np.ndarray:
+        """Fig. 3 (ankle, knee, hip) angles in rad, π = full extension."""
+        from .skeleton import anatomical_angles
+
+        return anatomical_angles(q, self._theta1_0)
+
+    def _foot_line_angle(self) -> float:
+        """θ1(0): slope of the foot line contact hinge → ankle at q = 0."""
+        pl = self.skeleton.model.jointPlacements[self.joint_index["ankle"] + 1].translation
+        return float(np.arctan2(pl[2], -pl[0]))
+
+    # --- whole body ------------------------------------------------------------------------
+    def center_of_mass(self, x: np.ndarray, *, acceleration: bool = False):
+        """Whole-body COM (x, z) position and velocity; with ``acceleration`` also its acceleration."""
+        s = self.unpack(x)
+        if not acceleration:
+            c, v = self.skeleton.center_of_mass(s.q, s.qd)
+            return c[[0, 2]], v[[0, 2]]
+        qdd = self.accelerations(x)
+        c, v, a = self.skeleton.center_of_mass(s.q, s.qd, qdd)
+        return c[[0, 2]], v[[0, 2]], a[[0, 2]]
+
+    def ground_reaction(self, x: np.ndarray) -> np.ndarray:
+        """Ground reaction (fore-aft F_h, vertical F_v), N, from the COM acceleration (Eq. 35).
+
+        F_v = Σ mᵢ(ÿ_ci + g), F_h = Σ mᵢ ẍ_ci: the whole force the ground exerts, toe hinge and
+        heel spring together.
+        """
+        _, _, acc = self.center_of_mass(x, acceleration=True)
+        return np.array([self.total_mass * acc[0],
+                         self.total_mass * (acc[1] + self.description.gravity)])
+
+    def path_points_world(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """World coordinates (k, 3) of each muscle's path points, by muscle name."""
+        return dict(zip(self.muscle_names, self.paths.world_points(q), strict=True))
+
+    # --- derived models --------------------------------------------------------------------
+    def with_muscle_forces(self, F0: np.ndarray) -> Model:
+        """A copy with other peak isometric forces (N, per leg)."""
+        return Model(self.description, self.muscles.with_F0(np.asarray(F0, float)))
+
+    def standing_state(self) -> np.ndarray:
+        """The paper's static standing initial state (default-model.md §7)."""
+        from .equilibrium import standing_state
+
+        return standing_state(self).x
+
+    @cached_property
+    def symbolic(self):
+        """The casadi twin of this model (exact derivatives, compiled evaluation)."""
+        from .symbolic import SymbolicModel
+
+        return SymbolicModel(self)
+
+
+def load_model(file: str | Path | None = None) -> Model:
+    """Load a model file (TOML); the shipped jumper when ``file`` is None."""
+    return Model(load_description(file))

@@ -1,0 +1,131 @@
+"""The casadi twin of a :class:`~musclesim.model.model.Model`: same physics, symbolic.
+
+Why a twin: the PyPI Pinocchio wheel has no casadi bindings, and the optimiser needs exact
+derivatives and fast compiled evaluation of ẋ = f(x, u) (issue 5). The twin rebuilds the rigid-body
+dynamics of the same Pinocchio model (joint placements, masses, COM levers, inertias are read from
+``pinocchio.Model``) by the Lagrangian of a planar serial chain, M(q) q̈ + h(q, q̇) = τ, and
+evaluates the muscle physics through the very same functions as the numpy model (``xp=CA``). The
+tests check the twin against Pinocchio (M, g, C q̇, ABA) and against ``Model.rhs`` to round-off.
+
+Only serial chains of revolute-y joints with identity joint rotations are supported (planar
+models, like the jumper); anything else raises ModelFileError when the twin is built.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ModelFileError
+from .backend import CA
+from .musculotendon import tendon_force_rate
+
+
+def _rot(phi, x, z):
+    """Rotate the (x, z) components of a vector by the pitch φ about +y."""
+    c, s = ca.cos(phi), ca.sin(phi)
+    return c * x + s * z, -s * x + c * z
+
+
+class SymbolicModel:
+    """casadi Functions of the model: ``rhs(x, u)``, ``grf(x)``, ``com(x)``, ``path(q)``."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+        pm = model.skeleton.model
+        nq, nm = model.nq, model.n_muscles
+        for jid in range(1, pm.njoints):
+            if pm.joints[jid].shortname() != "JointModelRY" or not np.allclose(
+                    pm.jointPlacements[jid].rotation, np.eye(3)):
+                raise ModelFileError(model.skeleton.urdf, f"joint '{pm.names[jid]}': the symbolic "
+                                     "twin supports revolute-y joints without rotated origins",
+                                     field="joint")
+        x = ca.SX.sym("x", model.nx)
+        u = ca.SX.sym("u", model.nu)
+        s = model.slices
+        q, qd = x[s["q"]], x[s["qdot"]]
+        a, F = x[s["activation"]], x[s["tendon_force"]]
+
+        # --- kinematics of the chain: pitch φ_j and origin p_j of every joint frame
+        phi, px, pz = [], [], []
+        ph, ox, oz = 0.0, 0.0, 0.0
+        for jid in range(1, pm.njoints):
+            t = pm.jointPlacements[jid].translation
+            dx, dz = _rot(ph, t[0], t[2])
+            ox, oz = ox + dx, oz + dz
+            ph = ph + q[jid - 1]
+            phi.append(ph)
+            px.append(ox)
+            pz.append(oz)
+
+        def world(jid: int, local) -> tuple:
+            dx, dz = _rot(phi[jid - 1], local[0], local[2])
+            return px[jid - 1] + dx, pz[jid - 1] + dz
+
+        # --- Lagrangian dynamics
+        g = model.description.gravity
+        T = 0
+        V = 0
+        mtot = 0.0
+        cx, cz = 0, 0
+        for jid in range(1, pm.njoints):
+            inert = pm.inertias[jid]
+            m = float(inert.mass)
+            xc, zc = world(jid, inert.lever)
+            vc = ca.jtimes(ca.vertcat(xc, zc), q, qd)
+            omega = ca.sum1(qd[:jid])
+            T += 0.5 * m * ca.sumsqr(vc) + 0.5 * float(inert.inertia[1, 1]) * omega ** 2
+            V += m * g * zc
+            mtot += m
+            cx, cz = cx + m * xc, cz + m * zc
+        com = ca.vertcat(cx, cz) / mtot
+        dTdqd = ca.gradient(T, qd)
+        M = ca.jacobian(dTdqd, qd)
+        h = ca.jacobian(dTdqd, q) @ qd - ca.gradient(T, q) + ca.gradient(V, q)
+        self.mass_matrix = ca.Function("M", [q], [M])
+        self.gravity = ca.Function("g", [q], [ca.gradient(V, q)])
+
+        # --- paths
+        pts = {}
+        for (link, xyz), bp in model.skeleton._points.items():
+            fr = pm.frames[bp.frame_id]
+            pts[bp.frame_id] = world(fr.parentJoint, fr.placement.translation)
+        lengths = []
+        for ids in model.paths._idx:
+            frames = [model.paths._points[i].frame_id for i in ids]
+            L = 0
+            for fa, fb in zip(frames[:-1], frames[1:], strict=True):
+                (xa, za), (xb, zb) = pts[fa], pts[fb]
+                L += ca.sqrt((xb - xa) ** 2 + (zb - za) ** 2)
+            lengths.append(L)
+        l_mt = ca.vertcat(*lengths)
+        dl = ca.jacobian(l_mt, q)
+        r = -dl
+        v_mt = dl @ qd
+        self.path = ca.Function("path", [q], [l_mt, r])
+
+        # --- forces and accelerations
+        c = model.contact_index
+        kh, ch = model.heel.stiffness, model.heel.damping
+        heel = ca.if_else(q[c] < 0, ca.fmax(0, -kh * q[c] - ch * qd[c]), 0)
+        tau = model.legs * (r.T @ F)
+        tau[c] += heel
+        qdd = ca.solve(M, tau - h)
+        dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=CA)
+        da = model.activation.rate(a, u, xp=CA)
+        xdot = ca.vertcat(qd, qdd, da, dF)
+        Jc = ca.jacobian(com, q)
+        vcom = Jc @ qd
+        acom = Jc @ qdd + ca.jtimes(vcom, q, qd)
+        grf = ca.vertcat(mtot * acom[0], mtot * (acom[1] + g))
+        self.rhs = ca.Function("rhs", [x, u], [xdot], ["x", "u"], ["xdot"])
+        self.accelerations = ca.Function("qdd", [x], [qdd])
+        self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"])
+        self.com = ca.Function("com", [x], [com, vcom], ["x"], ["pos", "vel"])
+        self.com_acceleration = ca.Function("acom", [x], [acom])
+        self.nx, self.nu = model.nx, model.nu
+        self._x, self._u = x, u
+
+    def rhs_numpy(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Evaluate the compiled ẋ on numbers (same call signature as ``Model.rhs``)."""
+        return np.asarray(self.rhs(x, u)).ravel()

@@ -1,0 +1,82 @@
+"""Forward simulation of a model: fixed-step RK4 with a lift-off event.
+
+Fixed steps (not adaptive) so that the map controls → outcome is smooth, as finite-difference
+gradients need (DESIGN.md). Lift-off (vertical ground force F_v reaching 0, Eq. 35) is located by
+linear interpolation of F_v inside the step where it changes sign, and the state there by the
+same interpolation; no step-size-dependent event logic.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+
+from .errors import IntegrationError
+from .results.trajectory import Trajectory
+
+log = logging.getLogger("musclesim.simulate")
+
+
+def _as_excitation(excitation, nu: int) -> Callable[[float], np.ndarray]:
+    if callable(excitation):
+        return excitation
+    u = np.broadcast_to(np.asarray(excitation, float), (nu,)).copy()
+    return lambda t: u
+
+
+def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2e-4,
+             stop_at_liftoff: bool = True, rhs: Callable | None = None,
+             record_every: int = 1) -> Trajectory:
+    """Integrate ẋ = f(x, u(t)) from x0 with fixed-step RK4.
+
+    Parameters
+    ----------
+    model : Model
+    x0 : initial state (e.g. ``model.standing_state()``)
+    excitation : callable t -> u (n_muscles,), or a constant array/scalar
+    t_final : end time, s
+    dt : step, s. RK4 needs dt ≲ 0.2 ms for the tendon states at low activation
+        (default-model.md §6); the benchmark prints the largest stable step.
+    stop_at_liftoff : stop where F_v crosses zero after having been positive (Eq. 35)
+    rhs : alternative f(t, x, u) with the model's layout (e.g. ``model.symbolic.rhs_numpy``)
+    record_every : keep every k-th step in the returned trajectory
+    """
+    f = model.rhs if rhs is None else rhs
+    uf = _as_excitation(excitation, model.nu)
+    n = int(np.ceil(t_final / dt - 1e-9))
+    h = t_final / n
+    x = np.array(x0, float)
+    ts, xs, us = [0.0], [x.copy()], [np.asarray(uf(0.0), float)]
+    fv_prev = model.ground_reaction(x)[1]
+    t = 0.0
+    events: dict[str, float] = {}
+    for k in range(n):
+        u0, um, u1 = uf(t), uf(t + h / 2), uf(t + h)
+        k1 = f(t, x, u0)
+        k2 = f(t + h / 2, x + h / 2 * k1, um)
+        k3 = f(t + h / 2, x + h / 2 * k2, um)
+        k4 = f(t + h, x + h * k3, u1)
+        x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not np.all(np.isfinite(x_new)):
+            raise IntegrationError(f"non-finite state at t = {t + h:.5f} s (step {k + 1}); "
+                                   f"try a smaller dt than {h:g} s")
+        fv = model.ground_reaction(x_new)[1] if stop_at_liftoff else 1.0
+        if stop_at_liftoff and fv_prev > 0 >= fv:
+            s = fv_prev / (fv_prev - fv)
+            t_lo = t + s * h
+            x_lo = x + s * (x_new - x)
+            ts.append(t_lo)
+            xs.append(x_lo)
+            us.append(np.asarray(uf(t_lo), float))
+            events["liftoff"] = t_lo
+            break
+        fv_prev = fv
+        x, t = x_new, t + h
+        if (k + 1) % record_every == 0 or k == n - 1:
+            ts.append(t)
+            xs.append(x.copy())
+            us.append(np.asarray(u1, float))
+    return Trajectory(np.array(ts), np.array(xs), np.array(us), model.state_names,
+                      model.control_names, events=events)
