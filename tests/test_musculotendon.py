@@ -295,6 +295,23 @@ def test_fibre_guard(p):
     assert not fibre_guard_active(F, p.lTs + F / p.kT + 1.01 * floor, p).any()
 
 
+# default-model.md §4 / JSON oracles.fibre_length_range_cmj_box: shortest zero-force fibre
+# length l/lM0 of each muscle over the countermovement-jump box
+L_NORM_MIN_CMJ = {
+    "SOL": 0.527, "GAS": 0.293, "OPF": 0.995, "TA": 0.578, "VAS": 0.522, "RF": 0.236,
+    "HAMS": 0.39, "GMAX": 0.561,
+}  # fmt: skip
+
+
+def test_fibre_guard_over_cmj_box(p):
+    """Guard inactive at each muscle's shortest CMJ-box length (zero force), except GAS at
+    full plantarflexion with deep knee flexion, whose projection there is 0.018 lM0."""
+    l_min = np.array([L_NORM_MIN_CMJ[n] for n in p.names]) * p.lM0
+    l_mt = p.lTs + np.sqrt(l_min**2 - p.width**2)
+    active = fibre_guard_active(np.zeros(p.n), l_mt, p)
+    assert active.tolist() == [n == "GAS" for n in p.names]
+
+
 # --- stiffness of the tendon state -----------------------------------------------------------
 def _central_dF(F, l_mt, v, a, p, h):
     return (tendon_force_rate(F + h, l_mt, v, a, p) - tendon_force_rate(F - h, l_mt, v, a, p)) / (

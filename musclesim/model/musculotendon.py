@@ -25,10 +25,14 @@ FIBRE_PROJECTION_FLOOR = 0.1
 """Floor of the fibre projection lM cos(alpha) = l_MT - l_T, as a fraction of lM0.
 
 *Our choice* (default-model.md §4 asks for a guard and leaves its value open). Eq. 30 needs
-l_MT - l_T > 0; below the floor the projection is held at 0.1 lM0. That is shorter than any
-fibre reaches in the countermovement-jump range (the smallest zero-force projection there is
-0.22 lM0, RF at 90 deg hip flexion with a straight knee), and no oracle state comes near it.
-0.1 keeps clear of l = 0.15, where the width of f_L's second Gaussian term vanishes.
+l_MT - l_T > 0; below the floor the projection is held at 0.1 lM0. No oracle state comes near
+it (the smallest projection in the standing state and the Eq. 30 spot checks is 0.66 lM0).
+Over the countermovement-jump box of default-model.md §4 the zero-force projection at each
+muscle's shortest length is >= 0.22 lM0 (RF at 90 deg hip flexion with a straight knee),
+except for GAS at full plantarflexion with 110 deg knee flexion (0.018 lM0: l/lM0 = 0.293
+against sin(alpha0) = 0.292), a corner that does not occur in jumping and where the guard
+engages. 0.1 keeps clear of l = 0.15, where the width of f_L's second Gaussian term vanishes
+(this matters for unpennated muscles, whose guarded length is 0.1 lM0).
 """
 
 
