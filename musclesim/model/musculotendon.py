@@ -134,7 +134,9 @@ def _projection_floor(p: MuscleParameters) -> np.ndarray:
     return FIBRE_PROJECTION_FLOOR * p.lM0
 
 
-def fibre_state(F_T: Any, l_MT: Any, p: MuscleParameters, xp: Any = NP):
+def fibre_state(
+    F_T: Any, l_MT: Any, p: MuscleParameters, xp: Any = NP
+) -> tuple[Any, Any, Any, Any]:
     """Tendon length, fibre length and pennation from tendon force (default-model.md §4).
 
     ``l_T = lTs + max(F_T, 0)/kT`` (linear tendon, slack at F_T <= 0); fibre projection
