@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -19,7 +20,8 @@ from typing import Any
 from ..errors import ModelFileError, closest
 
 # --- muscle table -----------------------------------------------------------------------------
-#: column -> (attribute, unit conversion, rule). Rules: "pos" > 0, "nonneg" >= 0, "angle" in [0, 90).
+#: column -> (attribute, unit conversion, rule).
+#: Rules: "pos" > 0, "nonneg" >= 0, "angle" in [0, 90).
 MUSCLE_COLUMNS: dict[str, tuple[str, float, str]] = {
     "max_isometric_force_N": ("F0", 1.0, "pos"),
     "optimal_fiber_length_m": ("lM0", 1.0, "pos"),
@@ -111,7 +113,7 @@ class ModelDescription:
 
 
 def default_model_file() -> Path:
-    """The shipped jumper: ``assets/jumper.toml`` in a checkout, ``musclesim/assets`` when installed."""
+    """The shipped jumper: ``assets/jumper.toml`` in a checkout, ``musclesim/assets`` installed."""
     here = Path(__file__).resolve().parents[2] / "assets" / "jumper.toml"
     if here.exists():
         return here
@@ -201,7 +203,9 @@ def read_muscle_table(file: Path) -> tuple[MuscleRow, ...]:
 
 
 def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...],
-                     muscle_file: Path | None = None) -> tuple[tuple[PathPoint, ...], ...]:
+                     muscle_file: Path | None = None,
+                     muscle_rows: dict[str, int] | None = None
+                     ) -> tuple[tuple[PathPoint, ...], ...]:
     """Read the path-point table and check every muscle and link name against the model."""
     rows = _read_csv(file, list(PATH_COLUMNS), set())
     by_muscle: dict[str, list[PathPoint]] = {m: [] for m in muscles}
@@ -224,9 +228,15 @@ def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...
         by_muscle[m].append(PathPoint(m, int(order_f), link, xyz, lineno))  # type: ignore[arg-type]
     out = []
     for m, pts in by_muscle.items():
+        if not pts:  # nothing to point at in this file: name the muscle's row in the muscle table
+            row = (muscle_rows or {}).get(m)
+            raise ModelFileError(str(muscle_file or file), f"muscle '{m}' has no path points in "
+                                 f"{file}", row=row, field="name",
+                                 valid="at least two points (origin, insertion)")
         if len(pts) < 2:
             raise ModelFileError(str(file), f"muscle '{m}' has {len(pts)} path point(s)",
-                                 field="muscle", valid="at least two points (origin, insertion)")
+                                 row=pts[0].row, field="muscle",
+                                 valid="at least two points (origin, insertion)")
         pts.sort(key=lambda p: p.order)
         orders = [p.order for p in pts]
         if orders != list(range(1, len(pts) + 1)):
@@ -245,7 +255,18 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
     if not file.is_file():
         raise ModelFileError(str(file), "file not found")
     import yourdfpy
+    from lxml import etree
 
+    # Strict XML parse first: yourdfpy falls back to a recovering parser on malformed XML and
+    # returns a truncated robot, which would surface later as a misleading error elsewhere.
+    try:
+        etree.parse(str(file))
+    except etree.XMLSyntaxError as exc:
+        line, col = exc.position
+        tag = re.search(r"\btag (\w+)", exc.msg or "")
+        raise ModelFileError(str(file), f"the URDF does not parse: {exc.msg}", row=line,
+                             field=tag.group(1) if tag else _xml_element_at(file, line, col),
+                             valid="well-formed URDF XML") from None
     try:
         robot = yourdfpy.URDF.load(str(file), load_meshes=False, build_scene_graph=False,
                                    build_collision_scene_graph=False)
@@ -263,6 +284,31 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
             raise ModelFileError(str(file), f"joint '{j.name}' has type '{j.type}'",
                                  field="joint", valid="revolute, continuous (planar model)")
     return links, joints
+
+
+def _xml_element_at(file: Path, line: int, col: int) -> str:
+    """Name of the XML element open at (line, col): the last '<tag' before that position."""
+    lines = file.read_text(encoding="utf-8", errors="replace").splitlines()
+    text = "\n".join(lines[: max(line - 1, 0)] + [lines[line - 1][: max(col - 1, 0)]]
+                     if 0 < line <= len(lines) else lines)
+    tags = re.findall(r"<\s*([A-Za-z_][\w.\-]*)", text)
+    return tags[-1] if tags else "xml"
+
+
+def _toml_line(file: Path, field: str) -> int | None:
+    """Line number (1-based) of ``section.key`` in a TOML file, or of ``[section]`` if the key
+    is absent; None if neither is found. Used to give TOML errors a row."""
+    section, _, key = field.rpartition(".")
+    current, header = "", None
+    for n, raw in enumerate(file.read_text(encoding="utf-8").splitlines(), start=1):
+        s = raw.strip()
+        if s.startswith("["):
+            current = s.strip("[] ")
+            if current == section:
+                header = n
+        elif current == section and re.match(rf"{re.escape(key)}\s*=", s):
+            return n
+    return header
 
 
 def _table(file: Path, data: dict, key: str) -> dict:
@@ -291,6 +337,18 @@ def _path(file: Path, sec: dict, key: str) -> Path:
 def load_description(file: str | Path | None = None) -> ModelDescription:
     """Read a model TOML and everything it names; raise ModelFileError on any bad input."""
     file = Path(file) if file is not None else default_model_file()
+    try:
+        return _load_description(file)
+    except ModelFileError as exc:  # give errors about the TOML's own keys their line number
+        if exc.row is None and exc.field and exc.file == str(file) and file.is_file():
+            row = _toml_line(file, exc.field)
+            if row is not None:
+                raise ModelFileError(exc.file, exc.problem, row=row, field=exc.field,
+                                     valid=exc.valid) from None
+        raise
+
+
+def _load_description(file: Path) -> ModelDescription:
     if not file.is_file():
         raise ModelFileError(str(file), "model file not found")
     try:
@@ -303,7 +361,8 @@ def load_description(file: str | Path | None = None) -> ModelDescription:
     points_file = _path(file, model, "path_points")
     links, joint_names = read_urdf(urdf)
     muscles = read_muscle_table(muscles_file)
-    paths = read_path_points(points_file, tuple(m.name for m in muscles), links, muscles_file)
+    paths = read_path_points(points_file, tuple(m.name for m in muscles), links, muscles_file,
+                             {m.name: m.row for m in muscles})
 
     legs = _number(file, None, "model.legs", model.get("legs", 1), "pos")
     if legs != int(legs):
