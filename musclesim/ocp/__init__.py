@@ -1,0 +1,30 @@
+"""Parameter-optimisation optimal control (Pandy, Anderson & Hull 1992, Eqs. 1-28, Fig. 1).
+
+>>> from musclesim.ocp import Problem, FreeFinalTime, ParameterOptimization, solve
+>>> sol = solve(problem, ParameterOptimization(nodes=21))           # doctest: +SKIP
+"""
+
+from musclesim.ocp.controls import NodalControls, SwitchingControls
+from musclesim.ocp.method import ParameterOptimization
+from musclesim.ocp.nlp import IterationInfo
+from musclesim.ocp.problem import FreeFinalTime, Problem
+from musclesim.ocp.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
+from musclesim.ocp.solution import Solution, Trajectory
+from musclesim.ocp.solve import solve
+
+__all__ = [
+    "ArrayNamespace",
+    "ExplicitEuler",
+    "FixedStepScheme",
+    "FreeFinalTime",
+    "Heun",
+    "IterationInfo",
+    "NodalControls",
+    "ParameterOptimization",
+    "Problem",
+    "RK4",
+    "Solution",
+    "SwitchingControls",
+    "Trajectory",
+    "solve",
+]

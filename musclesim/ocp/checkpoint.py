@@ -1,0 +1,130 @@
+"""Checkpoint and resume (no iteration of a long run is lost).
+
+Two files per checkpoint path ``P``:
+
+* ``P`` (JSON, rewritten atomically every iteration: written to ``P.tmp`` then ``os.replace``d):
+  format version, problem fingerprint, method settings, the scaled initial guess, and the history
+  of iterations (z, J, constraint values, max violation, elapsed time).
+* ``P.evals.jsonl`` (JSON lines, append-only, flushed and fsync'ed line by line): every shooting
+  evaluation and every gradient, keyed by the exact bytes of the scaled parameter vector.
+
+Resuming restarts the NLP from the same initial guess with the cache loaded: the optimiser is
+deterministic, so it requests the same points, gets the cached (bit-identical) values without
+integrating, and continues past the interruption exactly as the uninterrupted run would have. A
+torn last line of the cache (process killed mid-write) is ignored.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from musclesim.errors import MusclesimError
+
+VERSION = 1
+
+
+def zkey(zhat: np.ndarray) -> str:
+    """Cache key of a scaled parameter vector: SHA-256 of its float64 bytes."""
+    return hashlib.sha256(np.ascontiguousarray(zhat, dtype="<f8").tobytes()).hexdigest()
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class Checkpoint:
+    """The checkpoint of one run (see module docstring)."""
+
+    def __init__(self, path: str | os.PathLike[str], header: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.cache_path = self.path.with_name(self.path.name + ".evals.jsonl")
+        self.header = header
+        self.iterations: list[dict[str, Any]] = []
+        self.evaluations: dict[str, dict[str, Any]] = {}
+        self.gradients: dict[str, dict[str, Any]] = {}
+        self._fh = None
+
+    # ----------------------------------------------------------------- lifecycle
+    def start(self, *, resume: bool) -> None:
+        """Begin a fresh checkpoint, or load an existing one when resuming."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if resume:
+            self._load()
+        else:
+            if self.cache_path.exists():
+                self.cache_path.unlink()
+            self.write()
+        self._fh = open(self.cache_path, "a", encoding="utf-8")
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def _load(self) -> None:
+        if not self.path.exists():
+            raise MusclesimError(
+                f"{self.path}: no checkpoint to resume from; run once with resume=False"
+            )
+        data = json.loads(self.path.read_text(encoding="utf-8"))
+        if data.get("version") != VERSION:
+            raise MusclesimError(f"{self.path}: checkpoint version {data.get('version')} "
+                                 f"is not {VERSION}")
+        for key in ("problem", "settings", "nz"):
+            if data.get(key) != self.header.get(key):
+                raise MusclesimError(
+                    f"{self.path}: checkpoint was written for different {key} "
+                    f"({data.get(key)!r} != {self.header.get(key)!r}); resume with the same "
+                    f"problem and settings, or start afresh with resume=False"
+                )
+        self.header["z0hat"] = data["z0hat"]
+        self.iterations = list(data.get("iterations", []))
+        if self.cache_path.exists():
+            with open(self.cache_path, encoding="utf-8") as fh:
+                for line in fh:
+                    try:
+                        rec = json.loads(line)
+                    except json.JSONDecodeError:
+                        break  # torn last line of a killed run
+                    target = self.evaluations if rec.pop("type") == "eval" else self.gradients
+                    target[rec.pop("key")] = rec
+
+    # ----------------------------------------------------------------- records
+    def write(self) -> None:
+        """Rewrite the JSON file atomically."""
+        doc = dict(self.header, version=VERSION, iterations=self.iterations)
+        _atomic_write(self.path, json.dumps(doc, indent=1))
+
+    def _append(self, rec: dict[str, Any]) -> None:
+        if self._fh is None:
+            return
+        self._fh.write(json.dumps(rec) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def add_evaluation(self, key: str, rec: dict[str, Any]) -> None:
+        self.evaluations[key] = rec
+        self._append(dict(rec, type="eval", key=key))
+
+    def add_gradient(self, key: str, rec: dict[str, Any]) -> None:
+        self.gradients[key] = rec
+        self._append(dict(rec, type="grad", key=key))
+
+    def add_iteration(self, rec: dict[str, Any]) -> None:
+        """Record an iteration (replayed iterations already on file are not duplicated)."""
+        k = rec["iteration"]
+        if k <= len(self.iterations):
+            return
+        self.iterations.append(rec)
+        self.write()

@@ -1,0 +1,204 @@
+"""The optimal control problem, Eqs. 1-6, independent of any particular model.
+
+A :class:`Problem` holds the system ``xdot = f(t, x, u)`` (Eq. 1), the initial state (Eq. 2), the
+performance index ``J = phi(t_f, x_f) + int_0^{t_f} L dt`` (Eq. 6), the terminal equality
+constraints ``psi = 0`` (Eq. 3), terminal inequality constraints ``theta <= 0`` (Eq. 20), the
+control and state path inequality constraints ``C(t, x, u) <= 0`` (Eq. 4) and ``S(t, x) <= 0``
+(Eq. 5), the control bounds and a fixed or free final time. States and controls are named, so that
+bounds and results are addressed by name.
+
+Call signatures (time first, SI units throughout):
+
+* ``dynamics(t, x, u) -> xdot``; ``x`` has shape ``(n,)`` and ``u`` shape ``(m,)`` on the numpy
+  backend; on the casadi backend they are casadi column symbols and the function must return a
+  casadi expression (or a list of them).
+* ``terminal_cost(tf, xf) -> float``; ``running_cost(t, x, u) -> float``;
+  ``terminal_equality(tf, xf) -> (p,)``; ``terminal_inequality(tf, xf) -> (k,)`` (<= 0);
+  ``path_state_inequality(t, x) -> (r,)`` (<= 0); ``path_control_inequality(t, x, u) -> (q,)``.
+* Optional vectorised twins for the numpy backend (used for all columns of a batch at once, e.g.
+  the finite-difference perturbations): ``batched_dynamics(t, X, U) -> (B, n)`` with ``t`` of
+  shape ``(B,)``, ``X`` ``(B, n)``, ``U`` ``(B, m)``; likewise ``batched_running_cost -> (B,)``,
+  ``batched_path_state_inequality(t, X) -> (B, r)`` and
+  ``batched_path_control_inequality(t, X, U) -> (B, q)``. Rows can sit at different times (the
+  final time and switching times are perturbed too). Where a twin is missing the scalar function
+  is called once per row.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from musclesim.errors import MusclesimError, closest
+
+BoundsSpec = Mapping[str, tuple[float, float]] | tuple[Sequence[float], Sequence[float]] | None
+
+
+@dataclass(frozen=True)
+class FreeFinalTime:
+    """A free final time t_f in [lower, upper] s, starting from ``guess`` (Eq. 24, last entry)."""
+
+    lower: float
+    upper: float
+    guess: float
+
+    def __post_init__(self) -> None:
+        lo, up, g = float(self.lower), float(self.upper), float(self.guess)
+        if not (math.isfinite(lo) and math.isfinite(up) and math.isfinite(g)):
+            raise MusclesimError(f"FreeFinalTime: bounds and guess must be finite: {self}")
+        if not (0.0 < lo <= g <= up):
+            raise MusclesimError(
+                f"FreeFinalTime: need 0 < lower <= guess <= upper, got lower={lo}, guess={g}, "
+                f"upper={up}"
+            )
+
+
+@dataclass(frozen=True)
+class Problem:
+    """An optimal control problem (Eqs. 1-6); see the module docstring for the call signatures."""
+
+    dynamics: Callable[..., Any]
+    x0: Sequence[float] | np.ndarray
+    state_names: Sequence[str]
+    control_names: Sequence[str]
+    final_time: float | FreeFinalTime = 1.0
+    terminal_cost: Callable[..., Any] | None = None
+    running_cost: Callable[..., Any] | None = None
+    terminal_equality: Callable[..., Any] | None = None
+    terminal_inequality: Callable[..., Any] | None = None
+    path_state_inequality: Callable[..., Any] | None = None
+    path_control_inequality: Callable[..., Any] | None = None
+    control_bounds: BoundsSpec = None
+    backend: str = "numpy"
+    batched_dynamics: Callable[..., Any] | None = None
+    batched_running_cost: Callable[..., Any] | None = None
+    batched_path_state_inequality: Callable[..., Any] | None = None
+    batched_path_control_inequality: Callable[..., Any] | None = None
+    name: str = "problem"
+    _lower: np.ndarray = field(init=False, repr=False, compare=False)
+    _upper: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        states = tuple(str(s) for s in self.state_names)
+        controls = tuple(str(c) for c in self.control_names)
+        for kind, names in (("state", states), ("control", controls)):
+            if not names:
+                raise MusclesimError(f"Problem '{self.name}': at least one {kind} name is needed")
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise MusclesimError(f"Problem '{self.name}': duplicate {kind} names {dup}")
+        set_(self, "state_names", states)
+        set_(self, "control_names", controls)
+        x0 = np.array(self.x0, dtype=float).reshape(-1)
+        if x0.size != len(states):
+            raise MusclesimError(
+                f"Problem '{self.name}': x0 has {x0.size} entries but {len(states)} state names "
+                f"were given {list(states)}"
+            )
+        if not np.all(np.isfinite(x0)):
+            raise MusclesimError(f"Problem '{self.name}': x0 must be finite, got {x0}")
+        x0.setflags(write=False)
+        set_(self, "x0", x0)
+        if not isinstance(self.final_time, FreeFinalTime):
+            tf = float(self.final_time)
+            if not (math.isfinite(tf) and tf > 0):
+                raise MusclesimError(f"Problem '{self.name}': final_time must be > 0, got {tf}")
+            set_(self, "final_time", tf)
+        if self.backend not in ("numpy", "casadi"):
+            raise MusclesimError(
+                f"Problem '{self.name}': backend must be 'numpy' or 'casadi', got "
+                f"'{self.backend}' ({closest(self.backend, ['numpy', 'casadi'])})"
+            )
+        if not callable(self.dynamics):
+            raise MusclesimError(f"Problem '{self.name}': dynamics must be callable f(t, x, u)")
+        lower, upper = self._parse_bounds(controls)
+        set_(self, "_lower", lower)
+        set_(self, "_upper", upper)
+
+    def _parse_bounds(self, controls: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        m = len(controls)
+        lower = np.full(m, -np.inf)
+        upper = np.full(m, np.inf)
+        spec = self.control_bounds
+        if spec is None:
+            pass
+        elif isinstance(spec, Mapping):
+            for key, value in spec.items():
+                if key not in controls:
+                    raise MusclesimError(
+                        f"Problem '{self.name}': control_bounds names unknown control '{key}'; "
+                        f"valid: {', '.join(controls)} ({closest(key, controls)})"
+                    )
+                try:
+                    lo, up = value
+                except (TypeError, ValueError):
+                    raise MusclesimError(
+                        f"Problem '{self.name}': control_bounds['{key}'] must be (lower, upper), "
+                        f"got {value!r}"
+                    ) from None
+                i = controls.index(key)
+                lower[i], upper[i] = float(lo), float(up)
+        else:
+            try:
+                lo, up = spec
+                lower = np.broadcast_to(np.asarray(lo, float), (m,)).copy()
+                upper = np.broadcast_to(np.asarray(up, float), (m,)).copy()
+            except (TypeError, ValueError):
+                raise MusclesimError(
+                    f"Problem '{self.name}': control_bounds must be a mapping name -> (lower, "
+                    f"upper) or a pair of arrays of length {m}"
+                ) from None
+        bad = [controls[i] for i in range(m) if not lower[i] < upper[i]]
+        if bad:
+            raise MusclesimError(f"Problem '{self.name}': control bounds need lower < upper: {bad}")
+        lower.setflags(write=False)
+        upper.setflags(write=False)
+        return lower, upper
+
+    # --- derived quantities -------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        """Number of states (Eq. 1)."""
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        """Number of controls (Eq. 1)."""
+        return len(self.control_names)
+
+    @property
+    def free_final_time(self) -> bool:
+        """Whether t_f is a parameter of the optimisation (Eq. 24)."""
+        return isinstance(self.final_time, FreeFinalTime)
+
+    @property
+    def control_lower(self) -> np.ndarray:
+        """Lower control bounds, in the order of ``control_names``."""
+        return self._lower
+
+    @property
+    def control_upper(self) -> np.ndarray:
+        """Upper control bounds, in the order of ``control_names``."""
+        return self._upper
+
+    def state_index(self, name: str) -> int:
+        """Index of a state by name, with a suggestion when the name is unknown."""
+        if name not in self.state_names:
+            raise MusclesimError(
+                f"Problem '{self.name}': unknown state '{name}'; {closest(name, self.state_names)}"
+            )
+        return self.state_names.index(name)
+
+    def control_index(self, name: str) -> int:
+        """Index of a control by name, with a suggestion when the name is unknown."""
+        if name not in self.control_names:
+            raise MusclesimError(
+                f"Problem '{self.name}': unknown control '{name}'; "
+                f"{closest(name, self.control_names)}"
+            )
+        return self.control_names.index(name)

@@ -1,0 +1,239 @@
+"""The front door, ``solve(problem, method, z0=None)`` (Fig. 1, steps 1-7)."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import sys
+import time
+from collections.abc import Iterator
+
+import numpy as np
+
+from musclesim.errors import MusclesimError
+from musclesim.ocp.checkpoint import Checkpoint
+from musclesim.ocp.controls import NodalControls
+from musclesim.ocp.evaluation import Evaluator
+from musclesim.ocp.gradients import BatchRunner
+from musclesim.ocp.method import ParameterOptimization
+from musclesim.ocp.nlp import NLPOutcome, Progress, ScaledFunctions, run_scipy
+from musclesim.ocp.problem import Problem
+from musclesim.ocp.scaling import Scaling
+from musclesim.ocp.shooting import NumpyShooting, probe_dims_numpy
+from musclesim.ocp.solution import Solution, Trajectory
+from musclesim.ocp.transcription import Transcription, build_transcription
+
+log = logging.getLogger("musclesim.ocp")
+
+
+@contextlib.contextmanager
+def _verbose(enabled: bool) -> Iterator[None]:
+    """Show the ``musclesim.ocp`` INFO lines on stdout unless logging is configured already."""
+    if not enabled or log.handlers or logging.getLogger().handlers:
+        yield
+        return
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    old = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old)
+
+
+def _fingerprint(problem: Problem, tr: Transcription) -> dict:
+    ft = problem.final_time
+    return {
+        "name": problem.name,
+        "states": list(problem.state_names),
+        "controls": list(problem.control_names),
+        "x0": [float(v) for v in problem.x0],
+        "final_time": repr(ft),
+        "lower": [float(v) for v in problem.control_lower],
+        "upper": [float(v) for v in problem.control_upper],
+        "backend": problem.backend,
+        "dims": [tr.dims.p, tr.dims.k, tr.dims.r, tr.dims.q],
+        "functions": [fn is not None for fn in (
+            problem.terminal_cost, problem.running_cost, problem.terminal_equality,
+            problem.terminal_inequality, problem.path_state_inequality,
+            problem.path_control_inequality)],
+    }
+
+
+def _build(problem: Problem, method: ParameterOptimization):
+    tf_guess = (problem.final_time.guess if problem.free_final_time
+                else float(problem.final_time))
+    if problem.backend == "numpy":
+        if method.gradient == "exact":
+            raise MusclesimError("gradient='exact' needs backend='casadi' (algorithmic "
+                                 "differentiation); use 'forward' or 'central' with numpy")
+        if method.nlp == "ipopt":
+            raise MusclesimError("nlp='ipopt' needs backend='casadi'; use 'slsqp' or "
+                                 "'trust-constr' with numpy")
+        tr = build_transcription(problem, method, probe_dims_numpy(problem, tf_guess))
+        return tr, NumpyShooting(tr)
+    from musclesim.ocp.casadi_shooting import CasadiShooting, probe_dims_casadi
+
+    tr = build_transcription(problem, method, probe_dims_casadi(problem))
+    return tr, CasadiShooting(tr)
+
+
+def _control_fn(tr: Transcription, z: np.ndarray):
+    npar = tr.params.n_params
+    params = tr.params
+
+    def fn(tau: np.ndarray) -> np.ndarray:
+        return params.values(z[:npar], np.clip(tau, 0.0, 1.0))
+
+    return fn
+
+
+def _trajectory(tr: Transcription, shooting, z: np.ndarray) -> Trajectory:
+    data = shooting.trajectory(z)
+    p = tr.problem
+    y = data["y"]
+    extra = {}
+    col = p.n
+    if p.running_cost is not None:
+        extra["running_cost"] = y[:, col]
+        col += 1
+    for i in range(col, tr.n_aug):
+        extra[f"path_integral_{i - col}"] = y[:, i]
+    return Trajectory(t=data["t"], states=y[:, : p.n], controls=data["u"],
+                      state_names=p.state_names, control_names=p.control_names,
+                      tf=float(data["tf"]), extra=extra)
+
+
+def _message(tr: Transcription, out: NLPOutcome, c: np.ndarray, sc: np.ndarray,
+             feas_tol: float) -> tuple[bool, str]:
+    groups = tr.constraint_groups()
+    worst_name, worst = None, 0.0
+    for name, sl in groups.items():
+        vals = (sc * c)[sl]
+        if vals.size == 0:
+            continue
+        v = np.abs(vals) if name == "terminal_equality" else np.maximum(vals, 0.0)
+        if float(np.max(v)) > worst:
+            worst_name, worst = name, float(np.max(v))
+    feasible = worst <= feas_tol
+    hint = ("try more nodes, more steps, a different z0, wider final-time bounds, or check that "
+            "the constraints can be met")
+    if out.converged and feasible:
+        return True, f"converged: {out.message}"
+    if not feasible:
+        raw = c[groups[worst_name]]
+        return False, (f"{worst_name} constraint violated by {worst:.3e} (scaled; raw values "
+                       f"{np.array2string(raw, precision=3, threshold=6)}) after {out.nit} "
+                       f"iterations; {hint}. Optimiser: {out.message}")
+    if out.nit >= tr.method.max_iter:
+        return False, (f"iteration limit reached (max_iter={tr.method.max_iter}); the point is "
+                       f"feasible but not proven optimal: raise max_iter or restart from sol.z. "
+                       f"Optimiser: {out.message}")
+    return False, f"the optimiser stopped: {out.message}; {hint}"
+
+
+def solve(problem: Problem, method: ParameterOptimization | None = None,
+          z0: np.ndarray | None = None) -> Solution:
+    """Solve ``problem`` by parameter optimisation (Fig. 1) and return a :class:`Solution`.
+
+    ``z0`` is an initial guess of z = [a_1 ... a_m, t_f] (Eq. 24; physical units; t_f only when
+    free); it is clipped into the bounds. ``None`` uses mid-range controls (or evenly spread
+    switching times) and the final-time guess.
+    """
+    method = method if method is not None else ParameterOptimization()
+    t_start = time.perf_counter()
+    tr, shooting = _build(problem, method)
+    if isinstance(tr.params, NodalControls) and tr.steps_per_arc % tr.params.intervals:
+        log.warning("steps=%d is not a multiple of the %d control intervals: control kinks fall "
+                    "inside steps, which lowers the integration order", tr.steps_per_arc,
+                    tr.params.intervals)
+    if z0 is None:
+        z_init = tr.guess.copy()
+    else:
+        z_init = np.asarray(z0, float).reshape(-1)
+        if z_init.size != tr.nz:
+            raise MusclesimError(f"z0 has {z_init.size} entries; this problem has {tr.nz} "
+                                 f"parameters ({tr.params.n_params} control parameters"
+                                 f"{' + t_f' if problem.free_final_time else ''})")
+        clipped = np.clip(z_init, tr.lb, tr.ub)
+        if np.any(clipped != z_init):
+            log.warning("z0 was clipped into the bounds")
+        z_init = clipped
+    D = Scaling.variables(tr.lb, tr.ub, z_init, method.scaling)
+    checkpoint = None
+    if method.checkpoint is not None:
+        header = {"problem": _fingerprint(problem, tr), "settings": method.settings(),
+                  "nz": tr.nz, "D": D.tolist(), "z0hat": (z_init / D).tolist()}
+        checkpoint = Checkpoint(method.checkpoint, header)
+        checkpoint.start(resume=method.resume)
+        if method.resume:
+            D = np.asarray(checkpoint.header["D"], float)
+            z_init = np.asarray(checkpoint.header["z0hat"], float) * D
+            log.info("resuming from %s: %d iterations and %d evaluations on file",
+                     method.checkpoint, len(checkpoint.iterations), len(checkpoint.evaluations))
+    try:
+        with _verbose(method.verbose):
+            return _solve(tr, shooting, method, z_init, D, checkpoint, t_start)
+    finally:
+        if checkpoint is not None:
+            checkpoint.close()
+
+
+def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
+    runner = BatchRunner(shooting, method.executor)
+    ev = Evaluator(tr, shooting, runner, D, checkpoint)
+    zhat0 = z_init / D
+    base = ev.point(zhat0)
+    if not base.ok:
+        return _finish(tr, shooting, ev, zhat0, False,
+                       f"the initial guess does not integrate ({base.error}); give a z0 whose "
+                       f"forward integration succeeds (smaller controls, shorter t_f, more steps)",
+                       0, t_start, (), 1.0, np.ones(tr.nc))
+    _, dc0 = ev.gradient(zhat0)
+    sJ, sc = Scaling.functions(base.J, dc0, method.scaling)
+    progress = Progress(tr, ev, checkpoint, t_start, method.callback, zhat0)
+    log.info("parameter optimisation: %d variables, %d constraints (%d equality), %d steps "
+             "(%s), nlp=%s, gradient=%s; J(z0) = %.6e, max viol = %.3e", tr.nz, tr.nc, tr.n_eq,
+             tr.n_grid_steps, tr.scheme.name, method.nlp, method.gradient, base.J,
+             tr.violation(base.c))
+    if method.nlp == "ipopt":
+        from musclesim.ocp.ipopt import run_ipopt
+
+        out = run_ipopt(tr, shooting, ev, progress, zhat0, D, sJ, sc)
+    else:
+        fns = ScaledFunctions(tr, ev, sJ, sc, progress)
+        out = run_scipy(fns, zhat0, ev.lb_hat, ev.ub_hat, nlp=method.nlp,
+                        max_iter=method.max_iter, tol=method.tol)
+    zhat = out.zhat
+    rec = ev.point(zhat)
+    if not rec.ok:
+        zhat = progress.accepted
+        rec = ev.point(zhat)
+    feas_tol = max(1e-6, 100.0 * method.tol)
+    ok, msg = _message(tr, out, rec.c, sc, feas_tol)
+    return _finish(tr, shooting, ev, zhat, ok, msg, out.nit, t_start, tuple(progress.history),
+                   sJ, sc)
+
+
+def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc) -> Solution:
+    z = ev.z(zhat)
+    rec = ev.point(zhat)
+    groups = tr.constraint_groups()
+    constraints = {name: rec.c[sl].copy() for name, sl in groups.items()}
+    traj = _trajectory(tr, shooting, z) if rec.ok else None
+    log.info("%s: J = %.10g, max violation %.3e, %d iterations, %d evaluations, %d gradients, "
+             "%.2f s", "success" if ok else "FAILED", rec.J, tr.violation(rec.c), nit, ev.nfev,
+             ev.ngev, time.perf_counter() - t_start)
+    if not ok:
+        log.warning(msg)
+    return Solution(
+        success=ok, message=msg, z=z, J=rec.J, constraints=constraints,
+        max_violation=tr.violation(rec.c), nit=nit, nfev=ev.nfev, ngev=ev.ngev,
+        integrations=ev.integrations, wall_time=time.perf_counter() - t_start,
+        tf=float(tr.tf(z)), trajectory=traj, history=history, _control_fn=_control_fn(tr, z),
+        info={"objective_scale": sJ, "constraint_scale": np.asarray(sc), "variable_scale": ev.D,
+              "steps": tr.n_grid_steps, "replayed": ev.replayed},
+    )

@@ -1,0 +1,180 @@
+"""The layout of the parameter optimisation problem (Eqs. 16-28) shared by both backends.
+
+It fixes the parameter vector z (Eq. 24), its bounds and default guess, the integration grid, the
+augmented state y (Eqs. 7-15: x, then the running-cost state x_{n+1}, then one integral state per
+path constraint in "integral" mode) and the constraint vector
+
+    c(z) = [psi (p, = 0) | theta (k, <= 0) | path (<= 0) | switch ordering (<= 0)]
+
+where "path" is ``x_{n+i}(t_f) - path_epsilon`` per path constraint (integral mode, Eq. 15) or
+``S`` and ``C`` at the sampled grid points (nodes mode).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from musclesim.errors import MusclesimError
+from musclesim.ocp.controls import NodalControls, Parameterization, SwitchingControls
+from musclesim.ocp.method import ParameterOptimization
+from musclesim.ocp.problem import FreeFinalTime, Problem
+from musclesim.ocp.schemes import FixedStepScheme, get_scheme
+
+DEFAULT_MIN_STEPS = 200
+DEFAULT_MAX_PATH_POINTS = 200
+
+
+@dataclass(frozen=True)
+class Dims:
+    """Sizes of the problem's functions: p (Eq. 3), k (Eq. 20), r (Eq. 5), q (Eq. 4)."""
+
+    p: int
+    k: int
+    r: int
+    q: int
+
+
+@dataclass(frozen=True)
+class Transcription:
+    """Everything about z, the grid and c(z) that does not depend on the backend."""
+
+    problem: Problem
+    method: ParameterOptimization
+    dims: Dims
+    params: Parameterization
+    scheme: FixedStepScheme
+    steps_per_arc: int
+    arcs: int
+    lb: np.ndarray
+    ub: np.ndarray
+    guess: np.ndarray
+    samples: np.ndarray  # grid indices (1..N) at which path constraints are sampled
+
+    @property
+    def n_grid_steps(self) -> int:
+        """Total number of integration steps N."""
+        return self.steps_per_arc * self.arcs
+
+    @property
+    def nz(self) -> int:
+        """Number of parameters, m*w (+1 when t_f is free)."""
+        return self.params.n_params + (1 if self.problem.free_final_time else 0)
+
+    @property
+    def n_aug(self) -> int:
+        """Size of the augmented state y (Eq. 17)."""
+        extra = 1 if self.problem.running_cost is not None else 0
+        if self.method.path_constraints == "integral":
+            extra += self.dims.r + self.dims.q
+        return self.problem.n + extra
+
+    @property
+    def integral_mode(self) -> bool:
+        return self.method.path_constraints == "integral"
+
+    @property
+    def n_path(self) -> int:
+        d = self.dims
+        if self.integral_mode:
+            return d.r + d.q
+        return (d.r + d.q) * int(self.samples.size)
+
+    @property
+    def n_order(self) -> int:
+        return self.params.ordering().shape[0] if isinstance(self.params, SwitchingControls) else 0
+
+    @property
+    def n_eq(self) -> int:
+        return self.dims.p
+
+    @property
+    def nc(self) -> int:
+        return self.dims.p + self.dims.k + self.n_path + self.n_order
+
+    def constraint_groups(self) -> dict[str, slice]:
+        """Slices of c(z) per group: terminal_equality, terminal_inequality, path, ordering."""
+        d = self.dims
+        edges = np.cumsum([0, d.p, d.k, self.n_path, self.n_order])
+        names = ("terminal_equality", "terminal_inequality", "path", "ordering")
+        return {n: slice(int(edges[i]), int(edges[i + 1])) for i, n in enumerate(names)}
+
+    def tf(self, z: np.ndarray) -> np.ndarray:
+        """Final time(s) of parameter vector(s) z (last axis)."""
+        z = np.asarray(z, float)
+        if self.problem.free_final_time:
+            return z[..., -1]
+        return np.full(z.shape[:-1], float(self.problem.final_time))
+
+    def violation(self, c: np.ndarray) -> float:
+        """Max constraint violation: |c_eq| and max(c_ineq, 0)."""
+        c = np.asarray(c, float)
+        if c.size == 0:
+            return 0.0
+        eq = np.abs(c[: self.n_eq])
+        ineq = np.maximum(c[self.n_eq :], 0.0)
+        return float(np.max(np.concatenate([eq, ineq]))) if c.size else 0.0
+
+    def nodal_tau(self) -> np.ndarray:
+        """Normalised times of the nodal points (nodal parameterisations)."""
+        p = self.params
+        if isinstance(p, NodalControls):
+            if p.kind == "linear":
+                return np.linspace(0.0, 1.0, p.nodes)
+            return (np.arange(p.nodes) + 0.5) / p.nodes
+        raise MusclesimError("nodal_tau: switching controls have no nodes")
+
+
+def build_transcription(
+    problem: Problem, method: ParameterOptimization, dims: Dims
+) -> Transcription:
+    """Lay out z, the grid and c(z) for ``problem`` under ``method``."""
+    lo, up = problem.control_lower, problem.control_upper
+    if method.parameterization == "switching":
+        fl = method.first_level
+        if isinstance(fl, str):
+            first = tuple(fl == "upper" for _ in problem.control_names)
+        else:
+            for key in fl:
+                problem.control_index(key)
+            first = tuple(fl.get(c, "upper") == "upper" for c in problem.control_names)
+        params: Parameterization = SwitchingControls(method.switches, lo, up, first)
+        arcs = params.arcs
+        total = method.steps if method.steps is not None else DEFAULT_MIN_STEPS
+        per_arc = max(1, math.ceil(total / arcs))
+    else:
+        params = NodalControls(method.parameterization, method.nodes, lo, up)
+        arcs = 1
+        iv = params.intervals
+        if method.steps is None:
+            per_arc = iv * math.ceil(DEFAULT_MIN_STEPS / iv)
+        else:
+            per_arc = method.steps
+    scheme = get_scheme(method.scheme)
+    plb, pub = params.bounds()
+    pg = params.guess()
+    if problem.free_final_time:
+        ft = problem.final_time
+        assert isinstance(ft, FreeFinalTime)
+        plb = np.append(plb, ft.lower)
+        pub = np.append(pub, ft.upper)
+        pg = np.append(pg, ft.guess)
+    n_steps = per_arc * arcs
+    n_samp = method.path_points or min(n_steps, DEFAULT_MAX_PATH_POINTS)
+    n_samp = min(n_samp, n_steps)
+    samples = np.unique(np.round(np.linspace(0, n_steps, n_samp + 1)[1:]).astype(int))
+    return Transcription(
+        problem=problem,
+        method=method,
+        dims=dims,
+        params=params,
+        scheme=scheme,
+        steps_per_arc=per_arc,
+        arcs=arcs,
+        lb=plb,
+        ub=pub,
+        guess=pg,
+        samples=samples,
+    )
