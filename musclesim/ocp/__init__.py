@@ -10,7 +10,7 @@ from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import FreeFinalTime, Problem
 from musclesim.ocp.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
 from musclesim.ocp.solution import Solution, Trajectory
-from musclesim.ocp.solve import solve
+from musclesim.ocp.solve import evaluate_gradient, solve
 
 __all__ = [
     "ArrayNamespace",
@@ -26,5 +26,6 @@ __all__ = [
     "Solution",
     "SwitchingControls",
     "Trajectory",
+    "evaluate_gradient",
     "solve",
 ]

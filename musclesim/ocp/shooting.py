@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from musclesim.ocp.controls import NodalControls, SwitchingControls
+from musclesim.ocp.controls import NodalControls
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.schemes import numpy_namespace
 from musclesim.ocp.transcription import Dims, Transcription
@@ -72,6 +72,31 @@ def probe_dims_numpy(problem: Problem, tf: float) -> Dims:
     )
 
 
+def grid_tau(tr: Transcription, z: np.ndarray) -> np.ndarray:
+    """Normalised times of the integration grid points 0..N for one parameter vector z."""
+    N = tr.steps_per_arc
+    if isinstance(tr.params, NodalControls):
+        return np.arange(N + 1) / N
+    s = np.asarray(z, float)[: tr.params.n_params]
+    edges = np.concatenate([[0.0], s, [1.0]])
+    pts = [edges[a] + (edges[a + 1] - edges[a]) * np.arange(N) / N for a in range(tr.arcs)]
+    return np.concatenate(pts + [[1.0]])
+
+
+def grid_controls(tr: Transcription, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Controls at grid indices ``idx`` for every row of Z: (len(idx), m, B), right-continuous."""
+    Z = np.atleast_2d(np.asarray(Z, float))
+    B = Z.shape[0]
+    npar = tr.params.n_params
+    idx = np.asarray(idx, int)
+    if isinstance(tr.params, NodalControls):
+        A = Z[:, :npar].reshape(B, tr.problem.m, tr.params.nodes)
+        Wg = tr.params.grid_weights(tr.steps_per_arc)[idx]
+        return np.einsum("gw,bmw->gmb", Wg, A)
+    arc = np.minimum(idx // tr.steps_per_arc, tr.arcs - 1)
+    return np.repeat(tr.params.arc_levels()[arc][:, :, None], B, axis=2)
+
+
 class _Columns:
     """Call a per-column problem function on a batch, using the vectorised twin if given."""
 
@@ -120,7 +145,6 @@ class NumpyShooting:
         self._fractions = tr.scheme.stage_fractions
         if isinstance(tr.params, NodalControls):
             self._Wst = tr.params.stage_weights(tr.steps_per_arc, self._fractions)
-            self._Wgrid = tr.params.grid_weights(tr.steps_per_arc)
         else:
             self._levels = tr.params.arc_levels()
 
@@ -204,25 +228,11 @@ class NumpyShooting:
 
     def grid_tau(self, z: np.ndarray) -> np.ndarray:
         """Normalised times of the grid points 0..N for one z."""
-        tr = self.tr
-        N = tr.steps_per_arc
-        if isinstance(tr.params, NodalControls):
-            return np.arange(N + 1) / N
-        s = np.asarray(z, float)[: tr.params.n_params]
-        edges = np.concatenate([[0.0], s, [1.0]])
-        pts = [edges[a] + (edges[a + 1] - edges[a]) * np.arange(N) / N for a in range(tr.arcs)]
-        return np.concatenate(pts + [[1.0]])
+        return grid_tau(self.tr, z)
 
     def grid_controls(self, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """Controls at grid indices idx for every row of Z: (len(idx), m, B)."""
-        tr = self.tr
-        B = Z.shape[0]
-        npar = tr.params.n_params
-        if isinstance(tr.params, NodalControls):
-            A = Z[:, :npar].reshape(B, tr.problem.m, tr.params.nodes)
-            return np.einsum("gw,bmw->gmb", self._Wgrid[idx], A)
-        arc = np.minimum(np.asarray(idx) // tr.steps_per_arc, tr.arcs - 1)
-        return np.repeat(self._levels[arc][:, :, None], B, axis=2)
+        return grid_controls(self.tr, Z, idx)
 
     # ---------------------------------------------------------------- shooting map
     def evaluate(self, Z: np.ndarray) -> EvalBatch:
@@ -244,7 +254,8 @@ class NumpyShooting:
         errors: list[str | None] = [None] * B
         with np.errstate(all="ignore"):
             samp_S = samp_C = None
-            ts = (tf[None, :] * self._sample_tau(Z)) if (self._S or self._C) else None
+            has_path = self._S is not None or self._C is not None
+            ts = (tf[None, :] * self._sample_tau(Z)) if has_path else None
             if self._S is not None:
                 samp_S = np.stack([self._S(ts[j], kept[j, :n]) for j in range(len(tr.samples))])
             if self._C is not None:
@@ -309,4 +320,3 @@ class NumpyShooting:
         }
 
 
-__all__ = ["EvalBatch", "NumpyShooting", "probe_dims_numpy", "SwitchingControls"]

@@ -182,6 +182,26 @@ def solve(problem: Problem, method: ParameterOptimization | None = None,
             checkpoint.close()
 
 
+def evaluate_gradient(
+    problem: Problem, method: ParameterOptimization | None = None, z: np.ndarray | None = None
+) -> dict[str, np.ndarray | float | bool]:
+    """J, c and their derivatives with respect to z (physical units) at one point.
+
+    Uses the method's gradient setting (forward/central/exact) and executor, exactly as
+    :func:`solve` does in Fig. 1 step 4. Returns a dict with ``J``, ``c``, ``dJ`` (nz,),
+    ``dc`` (nc, nz), ``ok`` and ``integrations`` (forward integrations used).
+    """
+    method = method if method is not None else ParameterOptimization(verbose=False)
+    tr, shooting = _build(problem, method)
+    z = tr.guess.copy() if z is None else np.asarray(z, float).reshape(-1)
+    D = Scaling.variables(tr.lb, tr.ub, z, method.scaling)
+    ev = Evaluator(tr, shooting, BatchRunner(shooting, method.executor), D)
+    rec = ev.point(z / D)
+    gJ, Jc = ev.gradient(z / D)
+    return {"J": rec.J, "c": rec.c, "dJ": gJ / D, "dc": Jc / D[None, :], "ok": rec.ok,
+            "integrations": ev.integrations}
+
+
 def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
     runner = BatchRunner(shooting, method.executor)
     ev = Evaluator(tr, shooting, runner, D, checkpoint)
@@ -199,6 +219,7 @@ def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
              "(%s), nlp=%s, gradient=%s; J(z0) = %.6e, max viol = %.3e", tr.nz, tr.nc, tr.n_eq,
              tr.n_grid_steps, tr.scheme.name, method.nlp, method.gradient, base.J,
              tr.violation(base.c))
+    rejected = 0
     if method.nlp == "ipopt":
         from musclesim.ocp.ipopt import run_ipopt
 
@@ -207,6 +228,7 @@ def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
         fns = ScaledFunctions(tr, ev, sJ, sc, progress)
         out = run_scipy(fns, zhat0, ev.lb_hat, ev.ub_hat, nlp=method.nlp,
                         max_iter=method.max_iter, tol=method.tol)
+        rejected = fns.n_rejected
     zhat = out.zhat
     rec = ev.point(zhat)
     if not rec.ok:
@@ -215,10 +237,11 @@ def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
     feas_tol = max(1e-6, 100.0 * method.tol)
     ok, msg = _message(tr, out, rec.c, sc, feas_tol)
     return _finish(tr, shooting, ev, zhat, ok, msg, out.nit, t_start, tuple(progress.history),
-                   sJ, sc)
+                   sJ, sc, rejected)
 
 
-def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc) -> Solution:
+def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc,
+            rejected: int = 0) -> Solution:
     z = ev.z(zhat)
     rec = ev.point(zhat)
     groups = tr.constraint_groups()
@@ -235,5 +258,5 @@ def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc) -> S
         integrations=ev.integrations, wall_time=time.perf_counter() - t_start,
         tf=float(tr.tf(z)), trajectory=traj, history=history, _control_fn=_control_fn(tr, z),
         info={"objective_scale": sJ, "constraint_scale": np.asarray(sc), "variable_scale": ev.D,
-              "steps": tr.n_grid_steps, "replayed": ev.replayed},
+              "steps": tr.n_grid_steps, "replayed": ev.replayed, "rejected": rejected},
     )
