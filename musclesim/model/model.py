@@ -121,15 +121,19 @@ class Model:
         return tau
 
     def muscle_torques(self, q, F, moment_arms=None) -> np.ndarray:
-        """τ_m = legs · rᵀ F_T (the paper's D M(θ) Pᵀ with D = I), N m."""
+        """τ_m = legs · rᵀ max(F_T, 0) (the paper's D M(θ) Pᵀ with D = I), N m.
+
+        A slack tendon transmits no force (default-model.md §4): a negative tendon-force state
+        (an integration overshoot past slack) pushes nothing, as in Eq. 30's chain.
+        """
         r = self.moment_arms(q) if moment_arms is None else moment_arms
-        return self.legs * (r.T @ np.asarray(F, float))
+        return self.legs * (r.T @ np.maximum(np.asarray(F, float), 0.0))
 
     def _evaluate(self, x: np.ndarray, u: np.ndarray | None):
         s = self.unpack(x)
         kin = self.paths.kinematics(s.q)
         v_mt = -kin.moment_arms @ s.qd
-        tau = self.legs * (kin.moment_arms.T @ s.F) + self.heel_torque(s.q, s.qd)
+        tau = self.muscle_torques(s.q, s.F, kin.moment_arms) + self.heel_torque(s.q, s.qd)
         qdd = self.skeleton.forward_dynamics(s.q, s.qd, tau)
         dF = tendon_force_rate(s.F, kin.length, v_mt, s.a, self.muscles)
         da = None if u is None else self.activation.rate(s.a, np.asarray(u, float))
