@@ -42,6 +42,9 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
     stop_at_liftoff : stop where F_v crosses zero after having been positive (Eq. 35)
     rhs : alternative f(t, x, u) with the model's layout (e.g. ``model.symbolic.rhs_numpy``)
     record_every : keep every k-th step in the returned trajectory
+
+    Tendon forces that a step takes below 0 are set to 0 (slack tendon held at 0, §4); the
+    number of such steps is logged at INFO level.
     """
     f = model.rhs if rhs is None else rhs
     uf = _as_excitation(excitation, model.nu)
@@ -52,6 +55,8 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
     fv_prev = model.ground_reaction(x)[1]
     t = 0.0
     events: dict[str, float] = {}
+    f_slice = model.slices["tendon_force"]
+    n_clamped = 0
     for k in range(n):
         u0, um, u1 = uf(t), uf(t + h / 2), uf(t + h)
         k1 = f(t, x, u0)
@@ -59,6 +64,12 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
         k3 = f(t + h / 2, x + h / 2 * k2, um)
         k4 = f(t + h, x + h * k3, u1)
         x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # Slack tendon, discrete time: Eq. 30 holds F_T at 0 (dF_T/dt = max(rate, 0) at
+        # F_T <= 0, default-model.md §4), but a finite step can overshoot below 0. Hold it at 0.
+        neg = x_new[f_slice] < 0.0
+        if np.any(neg):
+            x_new[f_slice] = np.where(neg, 0.0, x_new[f_slice])
+            n_clamped += 1
         if not np.all(np.isfinite(x_new)):
             raise IntegrationError(f"non-finite state at t = {t + h:.5f} s (step {k + 1}); "
                                    f"try a smaller dt than {h:g} s")
@@ -78,5 +89,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
             ts.append(t)
             xs.append(x.copy())
             us.append(np.asarray(u1, float))
+    if n_clamped:
+        log.info("tendon force held at 0 (slack) after %d of %d steps", n_clamped, k + 1)
     return Trajectory(np.array(ts), np.array(xs), np.array(us), model.state_names,
                       model.control_names, events=events)
