@@ -108,7 +108,7 @@ class SymbolicModel:
         c = model.contact_index
         kh, ch = model.heel.stiffness, model.heel.damping
         heel = ca.if_else(q[c] < 0, ca.fmax(0, -kh * q[c] - ch * qd[c]), 0)
-        tau = model.legs * (r.T @ F)
+        tau = model.legs * (r.T @ ca.fmax(F, 0))  # a slack tendon pushes nothing (Model)
         tau[c] += heel
         qdd = ca.solve(M, tau - h)
         dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=CA)
