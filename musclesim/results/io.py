@@ -344,10 +344,9 @@ def _assemble(file: str, cols: dict[str, np.ndarray], model, *, label_row: int,
         if missing:
             shown = ", ".join(f"'{m}'" for m in missing[:8])
             more = f" and {len(missing) - 8} more" if len(missing) > 8 else ""
-            hint = closest(missing[0], [c for c in cols if c != "time"])
             raise ModelFileError(
                 file, f"the model's column(s) {shown}{more} are missing "
-                f"({len(missing)} of {len(state_names) + len(control_names)}) {hint}".strip(),
+                f"({len(missing)} of {len(state_names) + len(control_names)})",
                 row=label_row, field=missing[0])
     else:
         state_names = tuple(c for p in STATE_PREFIXES for c in cols if c.startswith(p))

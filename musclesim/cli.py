@@ -1,0 +1,103 @@
+"""The ``musclesim`` command line.
+
+Subcommands register themselves in :data:`COMMANDS` as ``name -> (add_arguments, run)``; add one
+(e.g. ``musclesim cmj ...``) by writing the two functions and one entry. ``run`` returns the exit
+status; a :class:`~musclesim.errors.MusclesimError` is reported as one line on stderr, status 1.
+
+    musclesim replay RESULTS [--html out.html] [--speed S] [--fps F] [--model model.toml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+from .errors import MusclesimError
+
+
+# --- replay ------------------------------------------------------------------------------------
+def _replay_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("results", metavar="RESULTS",
+                   help="results folder holding trajectories.csv or one .sto written by "
+                        "musclesim, or such a file itself")
+    p.add_argument("--html", metavar="OUT.html",
+                   help="write a self-contained HTML replay here instead of starting a server")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="playback rate, 1 = real time (default), 0.25 = four times slower")
+    p.add_argument("--fps", type=float, default=60.0,
+                   help="animation frames per second of playback (default 60)")
+    p.add_argument("--model", metavar="MODEL.toml",
+                   help="model file the trajectory belongs to (default: the shipped jumper)")
+    p.add_argument("--open", action="store_true",
+                   help="open the replay in the default web browser")
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from .model.model import load_model
+    from .results import io, replay
+
+    if args.speed <= 0:
+        raise MusclesimError(f"--speed must be positive, got {args.speed}")
+    if args.fps <= 0:
+        raise MusclesimError(f"--fps must be positive, got {args.fps}")
+    model = load_model(args.model)
+    path = io.find_trajectory(args.results)
+    traj = io.read_trajectory(path, model)
+    if args.html:
+        out = replay.write_html(model, traj, args.html, speed=args.speed, fps=args.fps,
+                                title=f"musclesim replay: {path.name}")
+        print(f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB); open it in a browser, "
+              f"append #t=<seconds> to see one instant")
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(out.resolve().as_uri())
+        return 0
+    vis = replay.serve(model, traj, speed=args.speed, fps=args.fps, open_browser=args.open)
+    print(f"replaying {path} ({traj.t[-1] - traj.t[0]:.3f} s at speed {args.speed:g}) at "
+          f"{vis.url()}\nthe animation plays when the page opens; replay it from the "
+          "Animations panel. Ctrl-C to stop the server.", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("stopped")
+    return 0
+
+
+COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None],
+                          Callable[[argparse.Namespace], int]]] = {
+    "replay": ("replay a trajectory in a browser (meshcat server or self-contained HTML)",
+               _replay_arguments, _replay),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand of :data:`COMMANDS`."""
+    parser = argparse.ArgumentParser(prog="musclesim", description="musclesim command line")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress (INFO)")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (help_text, add_arguments, run) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add_arguments(p)
+        p.set_defaults(run=run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``musclesim`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(name)s: %(message)s")
+    try:
+        return args.run(args)
+    except MusclesimError as exc:
+        print(f"musclesim {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

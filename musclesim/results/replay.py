@@ -1,0 +1,591 @@
+"""Replay a trajectory in a browser with meshcat: a live server, or one self-contained HTML file.
+
+The scene: the URDF's visual geometry on the four segments, each muscle drawn through its path
+points and coloured by its activation (blue at ``a_min`` → red at 1), the ground, the ground
+reaction force as an arrow at the toe (length ∝ |F| / body weight), the whole-body centre of mass,
+and a camera looking at the sagittal (x–z) plane from the subject's right side (−y): +x (anterior)
+to the right of the screen, z up.
+
+How it animates (meshcat 0.3.2, three.js r13x ``AnimationMixer``)
+    meshcat's animation tracks may name any property three.js's ``PropertyBinding`` can reach, not
+    only position/quaternion/scale/visible: a track called ``.material.color`` (type ``color``)
+    on a mesh node (the ``<object>`` child of a meshcat path) binds to that mesh's
+    ``material.color`` and is interpolated linearly like a position. So each muscle segment is a
+    thin unit cylinder (its own material) whose ``<object>`` mesh carries four tracks: position
+    (segment midpoint), quaternion (y axis → segment direction), scale (y = segment length) and
+    ``material.color`` (from the activation). Links, the GRF arrow and the COM marker carry
+    transform tracks on their groups. Key times are trajectory seconds (from ``t[0]``); frames
+    are sampled every ``speed / fps`` s of trajectory time.
+
+Two outputs, one scene (a list of meshcat commands):
+    :func:`write_html`   meshcat's viewer bundle (``main.min.js``, shipped inside the meshcat
+                         Python package) inlined with the msgpack-encoded commands: one file, no
+                         server, nothing fetched at view time. Unlike ``Visualizer.static_html()``
+                         (which asks a running server), the commands are encoded here and decoded
+                         synchronously in order, so a small controller script can then pause,
+                         seek, loop and set the playback rate. URL fragment: ``#t=0.2`` shows
+                         trajectory time 0.2 s, paused (deterministic screenshots);
+                         ``#speed=0.25`` overrides the playback rate; otherwise it plays in a
+                         loop with a 1 s hold at the end.
+    :func:`serve`        the same commands sent to a meshcat server bound to 127.0.0.1; the
+                         animation command is stored last in the server's scene tree so that a
+                         browser connecting later still receives it after the objects it drives.
+
+Drawing choices: muscles are drawn at y = −0.13 m (toward the camera, i.e. on the subject's
+right side, in front of the trunk cylinder of radius 0.11 m) so the bones do not hide them, each
+next muscle 4 mm nearer so that muscles sharing path points overlap in a fixed order; the
+GRF arrow and the COM marker are drawn in front of the muscles. The whole scene sits under
+``/musclesim`` translated by −(view centre), so that meshcat's orbit controls, which orbit about
+the world origin, orbit about the jumper.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import umsgpack
+from meshcat.animation import AnimationClip, AnimationTrack
+from meshcat.commands import SetObject, SetProperty, SetTransform
+from meshcat.path import Path as MPath
+from scipy.spatial.transform import Rotation
+
+from ..errors import ModelFileError
+from .trajectory import Trajectory
+
+log = logging.getLogger("musclesim.results.replay")
+
+# --- drawing constants (m, RGB 0..1) -------------------------------------------------------------
+MUSCLE_Y = -0.13           # muscles drawn this far toward the camera (subject's right side)
+MUSCLE_DY = -0.004         # and each next muscle a little nearer: no z-fighting where they meet
+MUSCLE_RADIUS = 0.011
+GRF_Y = -0.16
+GRF_M_PER_BODY_WEIGHT = 0.35   # arrow length for |F| = one body weight
+GRF_SHAFT_RADIUS = 0.012
+GRF_HEAD = (0.07, 0.03)        # length, radius
+GRF_MIN_BODY_WEIGHTS = 0.02    # hidden below this (and after lift-off, F_v ≤ 0)
+COM_Y = -0.2
+COM_RADIUS = 0.03
+GROUND_TOP = -0.02             # sole cylinder radius: the foot rests on the ground
+LOW = np.array([0.0, 0.0, 1.0])    # activation a_min
+HIGH = np.array([1.0, 0.0, 0.0])   # activation 1
+GRF_RGB = (0.1, 0.65, 0.2)
+COM_RGB = (0.05, 0.05, 0.05)
+GROUND_RGB = (0.62, 0.62, 0.60)
+BACKGROUND = ((1.0, 1.0, 1.0), (0.86, 0.87, 0.90))  # top, bottom
+ROOT = "/musclesim"
+ANIMATION_PATH = "/musclesim_animation"  # created last in the server's tree: replayed last
+
+
+def muscle_y(index: int) -> float:
+    """The y at which muscle number ``index`` is drawn (see the module doc), m."""
+    return MUSCLE_Y + MUSCLE_DY * index
+
+
+def _rgb_int(rgb) -> int:
+    r, g, b = (int(round(255 * float(np.clip(c, 0, 1)))) for c in rgb[:3])
+    return (r << 16) | (g << 8) | b
+
+
+def activation_color(a: np.ndarray, a_min: float) -> np.ndarray:
+    """RGB (…, 3) for activations ``a``: blue at ``a_min``, red at 1, linear in between."""
+    s = np.clip((np.asarray(a, float) - a_min) / (1.0 - a_min), 0.0, 1.0)[..., None]
+    return (1.0 - s) * LOW + s * HIGH
+
+
+# --- URDF visual geometry ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Visual:
+    """One URDF visual: meshcat geometry, colour and placement in its link frame."""
+
+    link: str
+    name: str
+    geometry: mg.Geometry
+    rgba: tuple[float, float, float, float]
+    offset: np.ndarray          # 4×4, link frame → meshcat geometry frame
+    extent: np.ndarray          # (k, 3) points in the link frame that bound the shape
+
+
+_Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(+90°)
+
+
+def load_visuals(urdf: str | Path) -> list[Visual]:
+    """The visual geometry of every link of ``urdf`` (cylinders, spheres, boxes, meshes).
+
+    This is where yourdfpy earns its place: Pinocchio reads the kinematics and inertias but not
+    the ``<visual>`` elements; yourdfpy parses them (geometry, origin, colour, named materials).
+    URDF cylinders lie along z, three.js cylinders along y: a fixed Rx(90°) maps one to the other.
+    """
+    import yourdfpy
+
+    urdf = Path(urdf)
+    try:
+        robot = yourdfpy.URDF.load(str(urdf), build_scene_graph=False,
+                                   build_collision_scene_graph=False, load_meshes=False,
+                                   load_collision_meshes=False).robot
+    except Exception as exc:  # yourdfpy raises lxml/ValueError on malformed files
+        raise ModelFileError(str(urdf), f"yourdfpy cannot read the visuals: {exc}") from None
+    named = {m.name: m for m in robot.materials}
+    out: list[Visual] = []
+    for link in robot.links:
+        for i, vis in enumerate(link.visuals):
+            name = vis.name or f"visual{i}"
+            origin = np.eye(4) if vis.origin is None else np.asarray(vis.origin, float)
+            rgba = (0.7, 0.7, 0.7, 1.0)
+            mat = vis.material
+            if mat is not None and mat.color is None and mat.name in named:
+                mat = named[mat.name]
+            if mat is not None and mat.color is not None:
+                rgba = tuple(float(c) for c in mat.color.rgba)
+            g = vis.geometry
+            if g.cylinder is not None:
+                r, h = g.cylinder.radius, g.cylinder.length
+                geom = mg.Cylinder(h, r)
+                offset = origin @ _Y_TO_Z
+                ext = [[sx * r, sy * r, sz * h / 2] for sx in (-1, 1) for sy in (-1, 1)
+                       for sz in (-1, 1)]
+                local = origin
+            elif g.sphere is not None:
+                r = g.sphere.radius
+                geom, offset, local = mg.Sphere(r), origin, origin
+                ext = [[sx * r, sy * r, sz * r] for sx in (-1, 1) for sy in (-1, 1)
+                       for sz in (-1, 1)]
+            elif g.box is not None:
+                size = np.asarray(g.box.size, float)
+                geom, offset, local = mg.Box(size), origin, origin
+                ext = [[sx * size[0] / 2, sy * size[1] / 2, sz * size[2] / 2] for sx in (-1, 1)
+                       for sy in (-1, 1) for sz in (-1, 1)]
+            elif g.mesh is not None:
+                file = (urdf.parent / g.mesh.filename).resolve()
+                loader = {".stl": mg.StlMeshGeometry, ".obj": mg.ObjMeshGeometry,
+                          ".dae": mg.DaeMeshGeometry}.get(file.suffix.lower())
+                if loader is None or not file.is_file():
+                    log.warning("%s: link '%s' visual '%s': mesh %s not drawn (missing or not "
+                                "stl/obj/dae)", urdf, link.name, name, g.mesh.filename)
+                    continue
+                geom = loader.from_file(str(file))
+                scale = np.eye(4)
+                if g.mesh.scale is not None:
+                    scale[:3, :3] = np.diag(np.broadcast_to(np.asarray(g.mesh.scale, float), 3))
+                offset, local, ext = origin @ scale, origin, [[0.0, 0.0, 0.0]]
+            else:
+                continue
+            ext = (local @ np.c_[np.asarray(ext, float), np.ones(len(ext))].T).T[:, :3]
+            out.append(Visual(link.name, name, geom, rgba, offset, ext))
+    return out
+
+
+# --- frames ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Frames:
+    """What the scene shows, sampled on a regular grid of trajectory time."""
+
+    t: np.ndarray                         # (n,) trajectory time, s
+    links: dict[str, np.ndarray]          # link → (n, 4, 4) world placements
+    muscles: dict[str, np.ndarray]        # muscle → (n, k, 3) world path points
+    activation: np.ndarray                # (n, n_muscles)
+    grf: np.ndarray                       # (n, 2) F_h, F_v, N
+    toe: np.ndarray                       # (n, 3) MTP hinge position, m
+    com: np.ndarray                       # (n, 2) COM (x, z), m
+
+
+def _require(traj: Trajectory, names, what: str) -> np.ndarray:
+    missing = [n for n in names if n not in traj.state_names]
+    if missing:
+        raise ModelFileError("trajectory", f"{what} missing for the replay: "
+                             + ", ".join(f"'{m}'" for m in missing), field=missing[0])
+    return np.column_stack([traj[n] for n in names])
+
+
+def _contact_link(model) -> str:
+    """The link the contact (toe, MTP) hinge carries: its frame origin is the toe."""
+    import pinocchio as pin
+
+    jid = model.contact_index + 1
+    for f in model.skeleton.model.frames:
+        if f.type == pin.FrameType.BODY and f.parentJoint == jid:
+            return f.name
+    raise ValueError("no link on the contact joint")
+
+
+def sample_frames(model, traj: Trajectory, *, step: float) -> Frames:
+    """Interpolate ``traj`` every ``step`` s (plus its last sample) and evaluate the scene."""
+    if len(traj.t) < 1:
+        raise ValueError("empty trajectory")
+    x_all = _require(traj, model.state_names, "state column(s)")
+    t0, t1 = float(traj.t[0]), float(traj.t[-1])
+    n = max(1, int(np.ceil((t1 - t0) / step - 1e-9))) if t1 > t0 else 0
+    t = np.linspace(t0, t1, n + 1) if n else np.array([t0])
+    if len(traj.t) > 1:
+        x = np.column_stack([np.interp(t, traj.t, x_all[:, j]) for j in range(x_all.shape[1])])
+    else:
+        x = x_all[:1].copy()
+    toe_link = _contact_link(model)
+    links: dict[str, list[np.ndarray]] = {}
+    muscles: dict[str, list[np.ndarray]] = {m: [] for m in model.muscle_names}
+    grf, toe, com, act = [], [], [], []
+    for xk in x:
+        s = model.unpack(xk)
+        placements = model.skeleton.placements(s.q)
+        for name, M in placements.items():
+            links.setdefault(name, []).append(M)
+        for name, pts in model.path_points_world(s.q).items():
+            muscles[name].append(pts)
+        grf.append(model.ground_reaction(xk))
+        com.append(model.center_of_mass(xk)[0])
+        toe.append(placements[toe_link][:3, 3])
+        act.append(s.a)
+    return Frames(t, {k: np.array(v) for k, v in links.items()},
+                  {k: np.array(v) for k, v in muscles.items()}, np.array(act), np.array(grf),
+                  np.array(toe), np.array(com))
+
+
+# --- camera ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SagittalCamera:
+    """A perspective camera on the −y side looking at ``target`` (+x right, z up on screen).
+
+    ``fov_deg`` is the vertical field of view (three.js convention); ``distance`` is from the
+    camera to the plane y = target_y.
+    """
+
+    target: np.ndarray
+    distance: float
+    fov_deg: float = 30.0
+
+    @classmethod
+    def fit(cls, points: np.ndarray, *, fov_deg: float = 30.0, min_aspect: float = 0.75,
+            margin: float = 0.12) -> SagittalCamera:
+        """Frame the x–z bounding box of ``points`` (k, 3) for windows at least ``min_aspect``
+        (width/height) wide."""
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        centre = (lo + hi) / 2
+        half = max((hi[2] - lo[2]) / 2, (hi[0] - lo[0]) / 2 / min_aspect) * (1 + margin)
+        d = half / np.tan(np.radians(fov_deg) / 2)
+        return cls(np.array([centre[0], 0.0, centre[2]]), float(d), fov_deg)
+
+    def project(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
+        """Pixel coordinates (k, 2) (column, row from the top-left) of world points (k, 3)."""
+        rel = np.atleast_2d(points) - self.target
+        depth = rel[:, 1] + self.distance
+        f = (height / 2) / np.tan(np.radians(self.fov_deg) / 2)
+        return np.column_stack([width / 2 + f * rel[:, 0] / depth,
+                                height / 2 - f * rel[:, 2] / depth])
+
+
+# --- scene -------------------------------------------------------------------------------------
+class _SetAnimation:
+    """meshcat ``set_animation`` with its options and a chosen tree path (see module doc)."""
+
+    def __init__(self, clips: dict[str, AnimationClip], *, play: bool = True,
+                 repetitions: int = 1) -> None:
+        self.clips, self.play, self.repetitions = clips, play, repetitions
+
+    def lower(self) -> dict:
+        return {"type": "set_animation", "path": ANIMATION_PATH,
+                "animations": [{"path": p, "clip": c.lower()} for p, c in self.clips.items()],
+                "options": {"play": self.play, "repetitions": self.repetitions,
+                            "clampWhenFinished": True}}
+
+
+def _mp(path: str) -> MPath:
+    return MPath(tuple(p for p in path.split("/") if p))
+
+
+def _translation(p) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, 3] = p
+    return M
+
+
+def _y_to(d: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) rotating +y onto the unit vectors d (n, 3)."""
+    q = np.column_stack([d[:, 2], np.zeros(len(d)), -d[:, 0], 1.0 + d[:, 1]])
+    norm = np.linalg.norm(q, axis=1)
+    flip = norm < 1e-9
+    q[flip] = [1.0, 0.0, 0.0, 0.0]          # d = −y: half turn about x
+    norm[flip] = 1.0
+    return q / norm[:, None]
+
+
+def _continuous(q: np.ndarray) -> np.ndarray:
+    """Flip quaternion signs so consecutive keys are on the same hemisphere."""
+    q = q.copy()
+    for k in range(1, len(q)):
+        if np.dot(q[k], q[k - 1]) < 0:
+            q[k] = -q[k]
+    return q
+
+
+def _track(name: str, jstype: str, times: list[float], values) -> AnimationTrack:
+    return AnimationTrack(name, jstype, list(times),
+                          [v.tolist() if isinstance(v, np.ndarray) else v for v in values])
+
+
+def _clip(tracks: list[AnimationTrack]) -> AnimationClip:
+    return AnimationClip(tracks={t.name: t for t in tracks}, fps=1)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A replay scene: static meshcat commands plus the sampled frames they animate."""
+
+    frames: Frames
+    camera: SagittalCamera
+    static: list               # meshcat commands (SetObject, SetTransform, SetProperty)
+    muscle_paths: dict[str, list[str]]   # muscle → its segment mesh paths
+    body_weight: float
+    a_min: float
+    speed: float
+    title: str
+
+    @property
+    def duration(self) -> float:
+        """Trajectory time covered, s."""
+        return float(self.frames.t[-1] - self.frames.t[0])
+
+    def animation(self, *, time_scale: float = 1.0, repetitions: int = 1) -> _SetAnimation:
+        """The ``set_animation`` command; key times are (t − t0) / ``time_scale`` s."""
+        f = self.frames
+        times = ((f.t - f.t[0]) / time_scale).tolist()
+        clips: dict[str, AnimationClip] = {}
+        for link, M in f.links.items():
+            quat = _continuous(Rotation.from_matrix(M[:, :3, :3]).as_quat())
+            clips[f"{ROOT}/links/{link}"] = _clip([
+                _track("position", "vector3", times, M[:, :3, 3]),
+                _track("quaternion", "quaternion", times, quat)])
+        for j, (muscle, pts) in enumerate(f.muscles.items()):
+            offset = np.array([0.0, muscle_y(j), 0.0])
+            rgb = activation_color(f.activation[:, j], self.a_min)
+            for k, path in enumerate(self.muscle_paths[muscle]):
+                a, b = pts[:, k] + offset, pts[:, k + 1] + offset
+                d = b - a
+                length = np.maximum(np.linalg.norm(d, axis=1), 1e-6)
+                scale = np.column_stack([np.ones_like(length), length, np.ones_like(length)])
+                clips[f"{path}/<object>"] = _clip([
+                    _track("position", "vector3", times, (a + b) / 2),
+                    _track("quaternion", "quaternion", times,
+                           _continuous(_y_to(d / length[:, None]))),
+                    _track("scale", "vector3", times, scale),
+                    _track("material.color", "color", times, rgb)])
+        F = np.column_stack([f.grf[:, 0], np.zeros(len(f.t)), f.grf[:, 1]])
+        mag = np.linalg.norm(F, axis=1)
+        shown = (mag > GRF_MIN_BODY_WEIGHTS * self.body_weight) & (f.grf[:, 1] > 0)
+        direction = np.where(mag[:, None] > 1e-9, F / np.maximum(mag, 1e-9)[:, None],
+                             [0.0, 0.0, 1.0])
+        length = GRF_M_PER_BODY_WEIGHT * mag / self.body_weight
+        shaft = np.maximum(length - GRF_HEAD[0], 1e-4)
+        ones = np.ones_like(shaft)
+        clips[f"{ROOT}/grf"] = _clip([
+            _track("position", "vector3", times, f.toe + [0.0, GRF_Y, 0.0]),
+            _track("quaternion", "quaternion", times, _continuous(_y_to(direction))),
+            _track("visible", "boolean", times, [bool(v) for v in shown])])
+        clips[f"{ROOT}/grf/shaft/<object>"] = _clip([
+            _track("position", "vector3", times, np.column_stack([0 * shaft, shaft / 2,
+                                                                  0 * shaft])),
+            _track("scale", "vector3", times, np.column_stack([ones, shaft, ones]))])
+        clips[f"{ROOT}/grf/head/<object>"] = _clip([
+            _track("position", "vector3", times,
+                   np.column_stack([0 * shaft, shaft + GRF_HEAD[0] / 2, 0 * shaft]))])
+        com = np.column_stack([f.com[:, 0], np.full(len(f.t), COM_Y), f.com[:, 1]])
+        clips[f"{ROOT}/com"] = _clip([_track("position", "vector3", times, com)])
+        return _SetAnimation(clips, play=True, repetitions=repetitions)
+
+    def commands(self, *, time_scale: float = 1.0, repetitions: int = 1) -> list:
+        """Every command, objects first and the animation last."""
+        return [*self.static, self.animation(time_scale=time_scale, repetitions=repetitions)]
+
+
+def _material(rgb, *, basic: bool = False) -> mg.Material:
+    cls = mg.MeshBasicMaterial if basic else mg.MeshLambertMaterial
+    return cls(color=_rgb_int(rgb))
+
+
+def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
+                 title: str = "musclesim replay") -> Replay:
+    """Build the scene for ``traj`` of ``model``: frames every ``speed / fps`` s of trajectory
+    time (so ``fps`` frames per second of playback at ``speed``)."""
+    if speed <= 0 or fps <= 0:
+        raise ValueError(f"speed and fps must be positive (got speed={speed}, fps={fps})")
+    frames = sample_frames(model, traj, step=speed / fps)
+    visuals = load_visuals(model.description.urdf)
+
+    # camera: frame everything the animation will show
+    pts = [np.concatenate([fr.reshape(-1, 3) for fr in frames.muscles.values()])]
+    for v in visuals:
+        M = frames.links[v.link]
+        ext = np.c_[v.extent, np.ones(len(v.extent))]
+        pts.append(np.einsum("nij,kj->nki", M, ext)[..., :3].reshape(-1, 3))
+    pts.append(np.array([[-0.3, 0.0, GROUND_TOP - 0.05]]))
+    camera = SagittalCamera.fit(np.concatenate(pts))
+
+    cmds: list = []
+    cam = "/Cameras/default/rotated/<object>"
+    cmds += [SetProperty("top_color", list(BACKGROUND[0]), _mp("/Background")),
+             SetProperty("bottom_color", list(BACKGROUND[1]), _mp("/Background")),
+             SetProperty("visible", False, _mp("/Grid")),
+             SetProperty("visible", False, _mp("/Axes")),
+             # the rotated camera frame is Rx(90°) of the world: local (0, 0, d) is world (0,−d,0)
+             SetProperty("position", [0.0, 0.0, camera.distance], _mp(cam)),
+             SetProperty("fov", camera.fov_deg, _mp(cam)),
+             SetTransform(_translation(-camera.target), _mp(ROOT))]
+    ground = mg.Box([3.0, 0.8, 0.04])
+    cmds += [SetObject(ground, _material(GROUND_RGB), _mp(f"{ROOT}/ground")),
+             SetTransform(_translation([0.0, 0.0, GROUND_TOP - 0.02]), _mp(f"{ROOT}/ground"))]
+    for v in visuals:
+        p = f"{ROOT}/links/{v.link}/{v.name}"
+        cmds += [SetObject(v.geometry, _material(v.rgba), _mp(p)), SetTransform(v.offset, _mp(p))]
+    for link, M in frames.links.items():
+        cmds.append(SetTransform(M[0], _mp(f"{ROOT}/links/{link}")))
+    muscle_paths: dict[str, list[str]] = {}
+    rgb0 = activation_color(frames.activation[0], model.activation.a_min)
+    for j, (muscle, pts_m) in enumerate(frames.muscles.items()):
+        muscle_paths[muscle] = []
+        for k in range(pts_m.shape[1] - 1):
+            p = f"{ROOT}/muscles/{muscle}/{k}"
+            muscle_paths[muscle].append(p)
+            cmds += [SetObject(mg.Cylinder(1.0, MUSCLE_RADIUS), _material(rgb0[j]), _mp(p)),
+                     SetProperty("color", [*rgb0[j].tolist(), 1.0], _mp(f"{p}/<object>"))]
+    cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(GRF_RGB),
+                       _mp(f"{ROOT}/grf/shaft")),
+             SetObject(mg.Cylinder(GRF_HEAD[0], radiusTop=0.0, radiusBottom=GRF_HEAD[1]),
+                       _material(GRF_RGB), _mp(f"{ROOT}/grf/head")),
+             SetObject(mg.Sphere(COM_RADIUS), _material(COM_RGB), _mp(f"{ROOT}/com"))]
+    return Replay(frames, camera, cmds, muscle_paths, float(model.body_weight),
+                  float(model.activation.a_min), float(speed), title)
+
+
+# --- outputs -----------------------------------------------------------------------------------
+def _viewer_js() -> str:
+    js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+    return js.replace("</script", "<\\/script")
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; overflow: hidden; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#ms-overlay {{ position: absolute; left: 8px; top: 8px; padding: 6px 9px; border-radius: 4px;
+  font: 13px/1.45 sans-serif; color: #222; background: rgba(255, 255, 255, 0.8);
+  pointer-events: none; }}
+#ms-bar {{ display: inline-block; width: 110px; height: 9px; vertical-align: middle;
+  background: linear-gradient(to right, rgb(0, 0, 255), rgb(255, 0, 0)); }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="ms-overlay"><b>{title}</b><br><span id="ms-time">t = {t0:.3f} s</span><br>
+activation {a_min:g} <span id="ms-bar"></span> 1<br>
+GRF arrow: {grf_len:g} m per body weight</div>
+<script>
+/* meshcat viewer bundle (three.js, dat.gui, msgpack), inlined from the meshcat Python package */
+{viewer_js}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+(function () {{
+  function bytes(b64) {{
+    var s = atob(b64), a = new Uint8Array(s.length);
+    for (var i = 0; i < s.length; i++) a[i] = s.charCodeAt(i);
+    return a;
+  }}
+  var commands = {commands};
+  for (var i = 0; i < commands.length; i++) viewer.handle_command_bytearray(bytes(commands[i]));
+}})();
+</script>
+<script>
+/* musclesim controller: #t=<s> shows that trajectory time paused; #speed=<x> sets the rate */
+(function () {{
+  var info = {info};
+  var args = new URLSearchParams((location.hash || location.search).replace(/^[#?]/, ""));
+  var animator = viewer.animator;
+  var speed = args.has("speed") ? parseFloat(args.get("speed")) : info.speed;
+  animator.mixer.timeScale = speed;
+  var label = document.getElementById("ms-time");
+  function now() {{
+    return animator.actions.reduce(function (m, a) {{ return Math.max(m, a.time); }}, 0);
+  }}
+  function show(t) {{
+    label.textContent = "t = " + (info.t0 + t).toFixed(3) + " s (\u00d7" + speed + ")";
+  }}
+  window.musclesimReplay = {{ info: info, speed: speed, paused: false }};
+  if (args.has("t")) {{
+    var t = Math.min(Math.max(parseFloat(args.get("t")) - info.t0, 0), info.duration);
+    animator.pause();
+    animator.seek(t);
+    show(t);
+    label.textContent += " paused";
+    window.musclesimReplay.paused = true;
+    window.musclesimReplay.time = info.t0 + t;
+    return;
+  }}
+  var held = null;
+  setInterval(function () {{
+    if (animator.playing) {{ show(now()); return; }}
+    if (held === null) {{ held = Date.now(); show(info.duration); return; }}
+    if (Date.now() - held > 1000 * info.hold) {{ held = null; animator.reset(); animator.play(); }}
+  }}, 50);
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def html_page(replay: Replay) -> str:
+    """The self-contained HTML text of ``replay`` (see the module doc for the URL fragment)."""
+    encoded = [base64.b64encode(umsgpack.packb(c.lower(), force_float_precision="single"))
+               .decode("ascii") for c in replay.commands(time_scale=1.0)]
+    info = {"t0": float(replay.frames.t[0]), "duration": replay.duration,
+            "speed": replay.speed, "hold": 1.0}
+    return _PAGE.format(title=html.escape(replay.title), t0=info["t0"], a_min=replay.a_min,
+                        grf_len=GRF_M_PER_BODY_WEIGHT, viewer_js=_viewer_js(),
+                        commands="[\n" + ",\n".join(f'"{c}"' for c in encoded) + "]",
+                        info=json.dumps(info))
+
+
+def write_html(model, traj: Trajectory, path: str | Path, *, speed: float = 1.0,
+               fps: float = 60.0, title: str = "musclesim replay") -> Path:
+    """Write a self-contained HTML replay (open it in any browser; no server, no network).
+
+    Append ``#t=0.2`` to the URL to see t = 0.2 s paused, ``#speed=0.25`` for slow motion.
+    """
+    replay = build_replay(model, traj, speed=speed, fps=fps, title=title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html_page(replay), encoding="utf-8")
+    log.info("wrote %s (%.0f kB, %d frames over %.3f s)", path, path.stat().st_size / 1e3,
+             len(replay.frames.t), replay.duration)
+    return path
+
+
+def serve(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
+          repetitions: int = 1, open_browser: bool = False,
+          visualizer: meshcat.Visualizer | None = None) -> meshcat.Visualizer:
+    """Send the replay to a meshcat server (a new one on 127.0.0.1 unless ``visualizer`` given).
+
+    Returns the :class:`meshcat.Visualizer`; the server lives as long as it does. Its URL is
+    ``vis.url()``. The animation plays ``repetitions`` times at ``speed`` when a browser shows it
+    (replay it from the viewer's Animations panel).
+    """
+    replay = build_replay(model, traj, speed=speed, fps=fps)
+    vis = visualizer if visualizer is not None else meshcat.Visualizer()
+    vis[ROOT].delete()
+    for cmd in replay.commands(time_scale=speed, repetitions=repetitions):
+        vis.window.send(cmd)
+    log.info("meshcat replay at %s (%d frames over %.3f s, speed %g)", vis.url(),
+             len(replay.frames.t), replay.duration, speed)
+    if open_browser:
+        vis.open()
+    return vis
