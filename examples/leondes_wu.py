@@ -54,9 +54,101 @@ def build_problem(*, backend: str = "numpy", batched: bool = True) -> Problem:
     )
 
 
-if __name__ == "__main__":
-    import sys
+def costate_switching_function(sol) -> np.ndarray:
+    """Costate lambda_2 along ``sol.trajectory`` (Pontryagin's necessary conditions).
 
-    w = int(sys.argv[1]) if len(sys.argv) > 1 else 21
-    sol = solve(build_problem(), ParameterOptimization(nodes=w, tol=1e-10))
-    print(sol.success, sol.message, sol.J, sol.nit, sol.nfev, sol.ngev, sol.wall_time)
+    H = (x1^2 + x2^2)/2 + lambda_1 x2 + lambda_2 (x2 - x1 + u), lambda(t_f) = 0,
+    lambda_1' = -x1 + lambda_2, lambda_2' = -x2 - lambda_1 - lambda_2. H is minimised by
+    u = -0.8 sign(lambda_2): an optimal bang-bang control switches where lambda_2 changes sign.
+    """
+    from scipy.integrate import solve_ivp
+
+    traj = sol.trajectory
+    t, keep = np.unique(traj.t, return_index=True)  # zero-length arcs repeat grid times
+    x1, x2 = traj["x1"][keep], traj["x2"][keep]
+
+    def rhs(s, lam):
+        return [-np.interp(s, t, x1) + lam[1], -np.interp(s, t, x2) - lam[0] - lam[1]]
+
+    out = solve_ivp(rhs, (t[-1], t[0]), [0.0, 0.0], t_eval=t[::-1], rtol=1e-10, atol=1e-12,
+                    max_step=float(np.max(np.diff(t))))
+    return np.interp(traj.t, t, out.y[1][::-1])
+
+
+def study(*, nodes=(5, 11, 21, 41, 81), switches=(1, 2, 3), verbose: bool = False) -> dict:
+    """Convergence study: nodal (linear) controls, then bang-bang switching times."""
+    problem = build_problem()
+    results: dict[str, dict] = {}
+    for w in nodes:
+        sol = solve(problem, ParameterOptimization(nodes=w, tol=1e-12, max_iter=500,
+                                                   verbose=verbose))
+        results[f"linear-{w}"] = {"J": sol.J, "iterations": sol.nit, "wall_time": sol.wall_time,
+                                  "success": sol.success, "nfev": sol.nfev, "ngev": sol.ngev}
+    best_switching = None
+    for k in switches:
+        for first in ("lower", "upper"):
+            sol = solve(problem, ParameterOptimization(
+                parameterization="switching", switches=k, first_level=first, steps=1000,
+                tol=1e-12, verbose=verbose))
+            results[f"switching-{k}-{first}"] = {
+                "J": sol.J, "iterations": sol.nit, "wall_time": sol.wall_time,
+                "success": sol.success, "switch_times": (sol.z * T_FINAL).tolist(),
+            }
+            if sol.success and (best_switching is None or sol.J < best_switching.J - 1e-9):
+                best_switching = sol
+    lam2 = costate_switching_function(best_switching)
+    t = best_switching.trajectory.t
+    ts = best_switching.z * T_FINAL
+    inner = t < T_FINAL - 0.05  # lambda(t_f) = 0: ignore the sign of round-off at the very end
+    sign_changes = np.unique(t[1:][inner[1:] & (np.diff(np.sign(lam2)) != 0)])
+    # lowest J; among equal J (to 1e-8) the first, i.e. the fewest parameters
+    ranked = [(round(r["J"], 8) if r["success"] else np.inf, i, name)
+              for i, (name, r) in enumerate(results.items())]
+    _, _, best_name = min(ranked)
+    best = (best_name, results[best_name])
+    return {
+        "results": results,
+        "best": {"parameterization": best[0], "J": best[1]["J"]},
+        "true_optimum": {
+            "J": best_switching.J,
+            "switch_times": ts.tolist(),
+            "costate_sign_changes": sign_changes.tolist(),
+            "paper_J_star": 5.86,
+            "paper_excess_percent": 100.0 * (5.86 - best_switching.J) / best_switching.J,
+            "note": f"single switch u=-0.8 -> +0.8 at t={float(ts[0]):.4f} s",
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--verbose", action="store_true", help="print every iteration")
+    args = ap.parse_args(argv)
+    out = study(verbose=args.verbose)
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(f"{'parameterisation':<24} {'J':>12} {'iterations':>10} {'wall [s]':>9}  ok")
+    for name, r in out["results"].items():
+        print(f"{name:<24} {r['J']:12.6f} {r['iterations']:10d} {r['wall_time']:9.2f}  "
+              f"{r['success']}")
+    tru = out["true_optimum"]
+    print(f"\nbest J found: {out['best']['J']:.6f} ({out['best']['parameterization']})")
+    print(f"true optimum of the continuous problem: J* = {tru['J']:.6f}, bang-bang, "
+          f"{tru['note']}")
+    print(f"  Pontryagin check: costate lambda_2 changes sign at t = "
+          f"{', '.join(f'{v:.3f}' for v in tru['costate_sign_changes'])} s")
+    print(f"  nodal refinement approaches it from above "
+          f"(81 nodes: {out['results']['linear-81']['J']:.6f})")
+    j21 = out["results"]["linear-21"]["J"]
+    print(f"paper (Leondes & Wu) J* = 5.86 is {tru['paper_excess_percent']:.1f} % above the "
+          f"true optimum {tru['J']:.4f}, so it is not optimal; the 21-node optimum "
+          f"({j21:.4f}; paper: 5.97) is {100 * (j21 - tru['J']) / tru['J']:.1f} % above it")
+
+
+if __name__ == "__main__":
+    main()
