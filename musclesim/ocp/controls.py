@@ -66,11 +66,9 @@ class NodalControls:
 
     def guess(self) -> np.ndarray:
         """Default initial guess: mid-range, or 0 clipped into the bounds when a bound is open."""
-        mid = np.where(
-            np.isfinite(self.lower) & np.isfinite(self.upper),
-            0.5 * (self.lower + self.upper),
-            np.clip(0.0, self.lower, self.upper),
-        )
+        finite = np.isfinite(self.lower) & np.isfinite(self.upper)
+        mid = np.clip(np.zeros(self.m), self.lower, self.upper)
+        mid[finite] = 0.5 * (self.lower[finite] + self.upper[finite])
         return np.repeat(mid, int(self.nodes))
 
     def weights(self, tau: np.ndarray) -> np.ndarray:

@@ -148,6 +148,22 @@ class NumpyShooting:
         else:
             self._levels = tr.params.arc_levels()
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle for executors: drop the run-time settings (executor, callback) that cannot
+        or need not travel to a worker."""
+        from dataclasses import replace
+
+        state = self.__dict__.copy()
+        method = replace(self.tr.method, executor=None, callback=None, checkpoint=None,
+                         resume=False)
+        state["tr"] = replace(self.tr, method=method)
+        del state["_xp"]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._xp = numpy_namespace()
+
     # ---------------------------------------------------------------- integration
     def _rhs(self, tf: np.ndarray) -> Callable[[Any, np.ndarray, np.ndarray], np.ndarray]:
         n = self.tr.problem.n
