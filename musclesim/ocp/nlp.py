@@ -14,10 +14,14 @@ A rejected point is reported to the optimiser as far worse than the current iter
 ``Jhat = Jhat(iterate) + 1e4`` and every scaled constraint violated by 1e4. SLSQP's line search
 (an Armijo search on its L1 merit function, each backtrack shortening the step by a factor of at
 least 10) therefore shortens the step until the trial point is acceptable; trust-constr shrinks
-its trust radius. The gradient is never requested at a rejected point by a line search that
-succeeded; if the optimiser nevertheless stops on one (its line search exhausted), the run ends
-and the last accepted iterate is returned with an explanatory message. The "current iterate" is
-updated after every iteration (the NLP callback).
+its trust radius. An SQP asks for derivatives only at the iterate it accepted, so each new point
+where a gradient is requested is an *iteration* (progress line, checkpoint, callback, and the
+safeguard's reference point); scipy's own callback is not used, because SLSQP calls it with the
+first trial point of the line search, before any backtracking. If the optimiser asks for a
+gradient at a rejected point (its line search exhausted), the run ends and the last accepted
+iterate is returned with an explanatory message. trust-constr also asks for derivatives at
+trial points; there iterations are taken from its callback, and the derivatives requested at a
+rejected trial point are those of the current iterate.
 """
 
 from __future__ import annotations
@@ -88,7 +92,14 @@ class Progress:
         self.history: list[dict[str, Any]] = []
         self.n_replayed_iterations = len(checkpoint.iterations) if checkpoint else 0
 
+    def at_gradient(self, zhat: np.ndarray) -> None:
+        """An SQP requests a gradient only at an accepted iterate: report it once."""
+        zhat = np.asarray(zhat, float)
+        if not np.array_equal(zhat, self.accepted):
+            self(zhat)
+
     def __call__(self, zhat: np.ndarray) -> None:
+        """Report the accepted iterate zhat (one progress line, checkpoint, user callback)."""
         zhat = np.asarray(zhat, float).copy()
         self.iteration += 1
         rec = self.ev.point(zhat)
@@ -124,6 +135,8 @@ class ScaledFunctions:
         self.tr, self.ev, self.sJ, self.sc, self.progress = tr, ev, sJ, sc, progress
         self.margin = tr.method.safeguard_margin
         self.n_rejected = 0
+        # SLSQP asks for gradients only at accepted iterates; trust-constr also at trial points
+        self.gradient_means_accepted = tr.method.nlp == "slsqp"
 
     def rejection(self, rec: Record) -> str | None:
         if not rec.ok:
@@ -156,17 +169,21 @@ class ScaledFunctions:
         return self.sc * rec.c
 
     def dJ(self, zhat: np.ndarray) -> np.ndarray:
-        self._check(zhat)
-        return self.sJ * self.ev.gradient(zhat)[0]
+        return self.sJ * self.ev.gradient(self._check(zhat))[0]
 
     def dc(self, zhat: np.ndarray) -> np.ndarray:
-        self._check(zhat)
-        return self.sc[:, None] * self.ev.gradient(zhat)[1]
+        return self.sc[:, None] * self.ev.gradient(self._check(zhat))[1]
 
-    def _check(self, zhat: np.ndarray) -> None:
+    def _check(self, zhat: np.ndarray) -> np.ndarray:
+        """The point whose derivatives to return (see the module docstring)."""
         _, why = self._rec(zhat)
+        if not self.gradient_means_accepted:
+            # trust-constr: derivatives at a rejected trial point are those of the iterate
+            return self.progress.accepted if why is not None else zhat
         if why is not None:
             raise Rejected(np.asarray(zhat, float).copy(), why)
+        self.progress.at_gradient(zhat)
+        return zhat
 
 
 def run_scipy(fns: ScaledFunctions, zhat0: np.ndarray, lb: np.ndarray, ub: np.ndarray,
@@ -178,9 +195,6 @@ def run_scipy(fns: ScaledFunctions, zhat0: np.ndarray, lb: np.ndarray, ub: np.nd
     neq = tr.n_eq
     bounds = Bounds(lb, ub)
 
-    def cb(intermediate_result: Any) -> None:
-        fns.progress(intermediate_result.x)
-
     try:
         if nlp == "slsqp":
             cons = []
@@ -191,8 +205,7 @@ def run_scipy(fns: ScaledFunctions, zhat0: np.ndarray, lb: np.ndarray, ub: np.nd
                 cons.append({"type": "ineq", "fun": lambda z: -fns.c(z)[neq:],
                              "jac": lambda z: -fns.dc(z)[neq:]})
             res = minimize(fns.J, zhat0, jac=fns.dJ, method="SLSQP", bounds=bounds,
-                           constraints=cons, callback=cb,
-                           options={"maxiter": max_iter, "ftol": tol})
+                           constraints=cons, options={"maxiter": max_iter, "ftol": tol})
         else:
             from scipy.optimize import BFGS
 
@@ -201,6 +214,11 @@ def run_scipy(fns: ScaledFunctions, zhat0: np.ndarray, lb: np.ndarray, ub: np.nd
                 lo = np.concatenate([np.zeros(neq), np.full(tr.nc - neq, -np.inf)])
                 cons.append(NonlinearConstraint(fns.c, lo, np.zeros(tr.nc), jac=fns.dc,
                                                 hess=BFGS()))
+            def cb(intermediate_result: Any) -> None:
+                x = np.asarray(intermediate_result.x, float)
+                if fns.rejection(fns.ev.point(x)) is None:
+                    fns.progress.at_gradient(x)
+
             res = minimize(fns.J, zhat0, jac=fns.dJ, hess=BFGS(), method="trust-constr",
                            bounds=bounds, constraints=cons, callback=cb,
                            options={"maxiter": max_iter, "gtol": tol, "xtol": tol * 1e-2})
@@ -211,6 +229,8 @@ def run_scipy(fns: ScaledFunctions, zhat0: np.ndarray, lb: np.ndarray, ub: np.nd
                      f"({exc.reason}); the last accepted iterate is returned. Try a smaller "
                      f"safeguard_margin, more steps, or a different z0"),
         )
-    nit = int(getattr(res, "nit", fns.progress.iteration))
-    return NLPOutcome(zhat=np.asarray(res.x, float), converged=bool(res.success),
-                      message=str(res.message), nit=nit)
+    x = np.asarray(res.x, float)
+    if fns.rejection(fns.ev.point(x)) is None:
+        fns.progress.at_gradient(x)  # the final iterate, if no gradient was asked there
+    return NLPOutcome(zhat=x, converged=bool(res.success), message=str(res.message),
+                      nit=fns.progress.iteration)
