@@ -32,8 +32,8 @@ Two outputs, one scene (a list of meshcat commands):
                          browser connecting later still receives it after the objects it drives.
 
 Drawing choices: muscles are drawn at y = −0.13 m (toward the camera, i.e. on the subject's
-right side, in front of the trunk cylinder of radius 0.11 m) so the bones do not hide them, each
-next muscle 4 mm nearer so that muscles sharing path points overlap in a fixed order; the
+right side, in front of the trunk cylinder of radius 0.11 m) so the bones do not hide them, as
+cylinders of radius ∝ √F0, thinner ones nearer (:func:`muscle_styles`); the
 GRF arrow and the COM marker are drawn in front of the muscles. The whole scene sits under
 ``/musclesim`` translated by −(view centre), so that meshcat's orbit controls, which orbit about
 the world origin, orbit about the jumper.
@@ -64,8 +64,8 @@ log = logging.getLogger("musclesim.results.replay")
 
 # --- drawing constants (m, RGB 0..1) -------------------------------------------------------------
 MUSCLE_Y = -0.13           # muscles drawn this far toward the camera (subject's right side)
-MUSCLE_DY = -0.004         # and each next muscle a little nearer: no z-fighting where they meet
-MUSCLE_RADIUS = 0.011
+MUSCLE_DY = -0.004         # each thinner muscle a little nearer (see muscle_styles)
+MUSCLE_RADIUS = 0.016      # drawn radius of the strongest muscle; others ∝ sqrt(F0)
 GRF_Y = -0.16
 GRF_M_PER_BODY_WEIGHT = 0.35   # arrow length for |F| = one body weight
 GRF_SHAFT_RADIUS = 0.012
@@ -84,9 +84,24 @@ ROOT = "/musclesim"
 ANIMATION_PATH = "/musclesim_animation"  # created last in the server's tree: replayed last
 
 
-def muscle_y(index: int) -> float:
-    """The y at which muscle number ``index`` is drawn (see the module doc), m."""
-    return MUSCLE_Y + MUSCLE_DY * index
+@dataclass(frozen=True)
+class MuscleStyle:
+    """How one muscle is drawn: depth plane ``y`` and cylinder ``radius``, m."""
+
+    y: float
+    radius: float
+
+
+def muscle_styles(names, F0: np.ndarray) -> dict[str, MuscleStyle]:
+    """Radius ∝ √F0 (a cross-section ∝ strength), the strongest muscle at MUSCLE_RADIUS; the
+    thicker a muscle, the farther from the camera, so a thinner one drawn over it leaves its
+    edges showing (SOL behind GAS, VAS behind RF), and muscles sharing path points overlap in a
+    fixed order instead of z-fighting."""
+    F0 = np.asarray(F0, float)
+    radius = MUSCLE_RADIUS * np.sqrt(F0 / F0.max())
+    rank = np.argsort(np.argsort(-F0, kind="stable"), kind="stable")  # 0 = strongest
+    return {n: MuscleStyle(MUSCLE_Y + MUSCLE_DY * int(rank[i]), float(radius[i]))
+            for i, n in enumerate(names)}
 
 
 def _rgb_int(rgb) -> int:
@@ -341,6 +356,7 @@ class Replay:
     camera: SagittalCamera
     static: list               # meshcat commands (SetObject, SetTransform, SetProperty)
     muscle_paths: dict[str, list[str]]   # muscle → its segment mesh paths
+    muscle_styles: dict[str, MuscleStyle]
     body_weight: float
     a_min: float
     speed: float
@@ -362,7 +378,7 @@ class Replay:
                 _track("position", "vector3", times, M[:, :3, 3]),
                 _track("quaternion", "quaternion", times, quat)])
         for j, (muscle, pts) in enumerate(f.muscles.items()):
-            offset = np.array([0.0, muscle_y(j), 0.0])
+            offset = np.array([0.0, self.muscle_styles[muscle].y, 0.0])
             rgb = activation_color(f.activation[:, j], self.a_min)
             for k, path in enumerate(self.muscle_paths[muscle]):
                 a, b = pts[:, k] + offset, pts[:, k + 1] + offset
@@ -445,20 +461,22 @@ def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60
     for link, M in frames.links.items():
         cmds.append(SetTransform(M[0], _mp(f"{ROOT}/links/{link}")))
     muscle_paths: dict[str, list[str]] = {}
+    styles = muscle_styles(model.muscle_names, model.muscles.F0)
     rgb0 = activation_color(frames.activation[0], model.activation.a_min)
     for j, (muscle, pts_m) in enumerate(frames.muscles.items()):
         muscle_paths[muscle] = []
         for k in range(pts_m.shape[1] - 1):
             p = f"{ROOT}/muscles/{muscle}/{k}"
             muscle_paths[muscle].append(p)
-            cmds += [SetObject(mg.Cylinder(1.0, MUSCLE_RADIUS), _material(rgb0[j]), _mp(p)),
+            radius = styles[muscle].radius
+            cmds += [SetObject(mg.Cylinder(1.0, radius), _material(rgb0[j]), _mp(p)),
                      SetProperty("color", [*rgb0[j].tolist(), 1.0], _mp(f"{p}/<object>"))]
     cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(GRF_RGB),
                        _mp(f"{ROOT}/grf/shaft")),
              SetObject(mg.Cylinder(GRF_HEAD[0], radiusTop=0.0, radiusBottom=GRF_HEAD[1]),
                        _material(GRF_RGB), _mp(f"{ROOT}/grf/head")),
              SetObject(mg.Sphere(COM_RADIUS), _material(COM_RGB), _mp(f"{ROOT}/com"))]
-    return Replay(frames, camera, cmds, muscle_paths, float(model.body_weight),
+    return Replay(frames, camera, cmds, muscle_paths, styles, float(model.body_weight),
                   float(model.activation.a_min), float(speed), title)
 
 
@@ -520,8 +538,9 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     label.textContent = "t = " + (info.t0 + t).toFixed(3) + " s (\u00d7" + speed + ")";
   }}
   window.musclesimReplay = {{ info: info, speed: speed, paused: false }};
-  if (args.has("t")) {{
-    var t = Math.min(Math.max(parseFloat(args.get("t")) - info.t0, 0), info.duration);
+  var t = args.has("t") ? parseFloat(args.get("t")) - info.t0 : NaN;
+  if (isFinite(t)) {{
+    t = Math.min(Math.max(t, 0), info.duration);
     animator.pause();
     animator.seek(t);
     show(t);
