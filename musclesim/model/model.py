@@ -204,7 +204,7 @@ class Model:
 
     # --- whole body ------------------------------------------------------------------------
     def center_of_mass(self, x: np.ndarray, *, acceleration: bool = False):
-        """Whole-body COM (x, z) position and velocity; with ``acceleration`` also its acceleration."""
+        """Whole-body COM (x, z) position and velocity; with ``acceleration`` also acceleration."""
         s = self.unpack(x)
         if not acceleration:
             c, v = self.skeleton.center_of_mass(s.q, s.qd)
