@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -60,11 +61,18 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"replaying {path} ({traj.t[-1] - traj.t[0]:.3f} s at speed {args.speed:g}) at "
           f"{vis.url()}\nthe animation plays when the page opens; replay it from the "
           "Animations panel. Ctrl-C to stop the server.", flush=True)
+    def _stop(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, _stop)  # `kill` stops the server too
     try:
         while True:
             time.sleep(3600)
     except KeyboardInterrupt:
         print("stopped")
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        replay.stop_server(vis)
     return 0
 
 

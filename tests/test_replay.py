@@ -9,6 +9,7 @@ right, and each muscle shows its activation colour where the model says it is.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -215,12 +216,28 @@ def test_live_server_serves_the_scene(model, traj, tmp_path):
     try:
         url = vis.url()
         assert url.startswith("http://127.0.0.1:")
+        assert listening_only_on_loopback(vis.window.server_proc.pid)
         img = screenshot(url, tmp_path / "live.png", offline=False)
     finally:
-        vis.window.server_proc.kill()
-        vis.window.server_proc.wait()
+        replay.stop_server(vis)
     assert is_bone(img).sum() > 1000
     assert (is_blue(img) | is_red(img)).sum() > 1000
+
+
+def listening_only_on_loopback(pid: int) -> bool:
+    """Every TCP socket ``pid`` listens on is bound to 127.0.0.1 (from /proc/net/tcp{,6})."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        target = os.readlink(fd)
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    bound = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] == "0A" and f[9] in inodes:  # state LISTEN, one of pid's sockets
+                bound.append(f[1].split(":")[0])
+    return bool(bound) and all(a == "0100007F" for a in bound)  # 127.0.0.1, little-endian
 
 
 # --- the command line --------------------------------------------------------------------------

@@ -589,17 +589,97 @@ def write_html(model, traj: Trajectory, path: str | Path, *, speed: float = 1.0,
     return path
 
 
+# The meshcat server, bound to 127.0.0.1. meshcat's own launcher (``meshcat.Visualizer()``)
+# binds its ZeroMQ socket to 127.0.0.1 but its web server to every interface (tornado's
+# ``listen(port)``); this child process runs meshcat's bridge with the web server on the
+# loopback only, and exits when its parent has gone. It imports meshcat and tornado, not musclesim.
+_SERVER_CODE = """
+import os
+
+import tornado.ioloop
+from meshcat.servers import zmqserver
+
+class LoopbackBridge(zmqserver.ZMQWebSocketBridge):
+    def make_app(self):
+        app = super().make_app()
+        listen = app.listen
+        app.listen = lambda port, **kw: listen(port, address="127.0.0.1", **kw)
+        return app
+
+bridge = LoopbackBridge(host="127.0.0.1")
+parent = os.getppid()
+
+def exit_with_parent():
+    if os.getppid() != parent:  # the Python that started us is gone
+        bridge.ioloop.stop()
+
+tornado.ioloop.PeriodicCallback(exit_with_parent, 1000).start()
+print("zmq_url=" + bridge.zmq_url, flush=True)
+print("web_url=" + bridge.web_url, flush=True)
+try:
+    bridge.run()
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def start_server(*, timeout: float = 20.0) -> meshcat.Visualizer:
+    """Start a meshcat server on 127.0.0.1 in a child process and connect to it.
+
+    The child is ``vis.window.server_proc``; it is killed at interpreter exit, or earlier by
+    :func:`stop_server`.
+    """
+    import atexit
+    import contextlib
+    import io
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-u", "-c", _SERVER_CODE], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, start_new_session=True, text=True)
+    atexit.register(_kill, proc)
+    urls: dict[str, str] = {}
+    deadline = time.monotonic() + timeout
+    while len(urls) < 2:
+        line = proc.stdout.readline()
+        if not line or time.monotonic() > deadline:
+            _kill(proc)
+            raise RuntimeError(f"the meshcat server did not start (exit code {proc.poll()})")
+        key, _, value = line.strip().partition("=")
+        if key in ("zmq_url", "web_url"):
+            urls[key] = value
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL; we log it
+        vis = meshcat.Visualizer(zmq_url=urls["zmq_url"])
+    vis.window.server_proc = proc
+    log.info("meshcat server (pid %d) at %s", proc.pid, urls["web_url"])
+    return vis
+
+
+def _kill(proc) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def stop_server(vis: meshcat.Visualizer) -> None:
+    """Stop the server :func:`start_server` (or :func:`serve`) started for ``vis``."""
+    proc = getattr(vis.window, "server_proc", None)
+    if proc is not None:
+        _kill(proc)
+
+
 def serve(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
           repetitions: int = 1, open_browser: bool = False,
           visualizer: meshcat.Visualizer | None = None) -> meshcat.Visualizer:
-    """Send the replay to a meshcat server (a new one on 127.0.0.1 unless ``visualizer`` given).
+    """Send the replay to a meshcat server: ``visualizer``'s, or a new one on 127.0.0.1.
 
-    Returns the :class:`meshcat.Visualizer`; the server lives as long as it does. Its URL is
-    ``vis.url()``. The animation plays ``repetitions`` times at ``speed`` when a browser shows it
-    (replay it from the viewer's Animations panel).
+    Returns the :class:`meshcat.Visualizer` (URL: ``vis.url()``); a server started here runs
+    until :func:`stop_server` or interpreter exit. The animation plays ``repetitions`` times at
+    ``speed`` when a browser shows it (replay it from the viewer's Animations panel).
     """
     replay = build_replay(model, traj, speed=speed, fps=fps)
-    vis = visualizer if visualizer is not None else meshcat.Visualizer()
+    vis = visualizer if visualizer is not None else start_server()
     vis[ROOT].delete()
     for cmd in replay.commands(time_scale=speed, repetitions=repetitions):
         vis.window.send(cmd)
