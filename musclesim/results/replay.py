@@ -6,14 +6,16 @@ reaction force as an arrow at the toe (length ∝ |F| / body weight), the whole-
 and a camera looking at the sagittal (x–z) plane from the subject's right side (−y): +x (anterior)
 to the right of the screen, z up.
 
-How it animates (meshcat 0.3.2, three.js r13x ``AnimationMixer``)
+How it animates (meshcat 0.3.2: the three.js ``AnimationMixer`` of its bundled viewer)
     meshcat's animation tracks may name any property three.js's ``PropertyBinding`` can reach, not
     only position/quaternion/scale/visible: a track called ``.material.color`` (type ``color``)
     on a mesh node (the ``<object>`` child of a meshcat path) binds to that mesh's
     ``material.color`` and is interpolated linearly like a position. So each muscle segment is a
     thin unit cylinder (its own material) whose ``<object>`` mesh carries four tracks: position
     (segment midpoint), quaternion (y axis → segment direction), scale (y = segment length) and
-    ``material.color`` (from the activation). Links, the GRF arrow and the COM marker carry
+    ``material.color`` (from the activation); no colour bins or visibility switching needed
+    (``tests/test_replay.py`` checks the colours in Chromium, and fails if this track is
+    renamed). Links, the GRF arrow and the COM marker carry
     transform tracks on their groups. Key times are trajectory seconds (from ``t[0]``); frames
     are sampled every ``speed / fps`` s of trajectory time.
 
