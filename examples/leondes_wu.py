@@ -101,8 +101,8 @@ def study(*, nodes=(5, 11, 21, 41, 81), switches=(1, 2, 3), verbose: bool = Fals
     ts = best_switching.z * T_FINAL
     inner = t < T_FINAL - 0.05  # lambda(t_f) = 0: ignore the sign of round-off at the very end
     sign_changes = np.unique(t[1:][inner[1:] & (np.diff(np.sign(lam2)) != 0)])
-    # lowest J; among equal J (to 1e-8) the first, i.e. the fewest parameters
-    ranked = [(round(r["J"], 8) if r["success"] else np.inf, i, name)
+    # lowest J; among equal J (to 1e-6) the first, i.e. the fewest parameters
+    ranked = [(round(r["J"], 6) if r["success"] else np.inf, i, name)
               for i, (name, r) in enumerate(results.items())]
     _, _, best_name = min(ranked)
     best = (best_name, results[best_name])

@@ -55,6 +55,9 @@ class ParameterOptimization:
             sqrt(1e-6 / t_f), i.e. 1e-3 [S] over one second.
         path_points: grid points at which path constraints are sampled ("nodes" mode and the
             step safeguard); ``None``: every grid point, but at most 200 (evenly sub-sampled).
+            In "nodes" mode every sample is a constraint row: with gradient="exact" the
+            Jacobian costs about min(nz, nc) forward sweeps, so keep it to tens of points on
+            large problems (or use "integral", whose few rows are differentiated in reverse).
         safeguard_margin: step-size safeguard (Fig. 1 step 6). ``None``: only trial points whose
             integration fails are rejected; a number: trial points whose sampled path
             constraints exceed max(0, value at the current iterate) + margin are rejected too.

@@ -44,7 +44,13 @@ PENALTY = 1e4
 
 @dataclass(frozen=True)
 class IterationInfo:
-    """One line of progress: iteration, J, max constraint violation, step norm, elapsed s."""
+    """One line of progress: iteration, J, max constraint violation, step norm, elapsed s.
+
+    ``J`` and ``max_violation`` are in physical units (max of |psi| and of the positive parts of
+    the inequalities); ``step_norm`` is the infinity norm of the step in the scaled variables
+    zhat; ``z`` the iterate in physical units; ``replayed`` marks iterations served from a
+    checkpoint on resume.
+    """
 
     iteration: int
     J: float

@@ -2,9 +2,9 @@
 
 Variables: ``zhat_i = z_i / D_i`` with ``D_i`` the half-range of the bounds when both are finite
 (nodal values of a control bounded by [-0.8, 0.8] get D = 0.8, switching times D = 0.5), and
-``max(1, |z0_i|)`` otherwise. The final time gets ``D = max(guess, (upper - lower)/2)``-type
-scaling from its bounds, so a change of t_f by one unit of zhat is comparable to moving a nodal
-value across its range.
+``max(1, |z0_i|)`` otherwise. A free final time always has finite bounds, so it gets half its
+range too (t_f in [0.3, 2] s: D = 0.85 s): one unit of zhat moves t_f by about as much, relative
+to its range, as it moves a nodal value across half of its range.
 
 Objective: ``Jhat = J / max(1, |J(z0)|)``, which makes the NLP tolerance relative.
 
