@@ -33,7 +33,6 @@ class SymbolicModel:
     def __init__(self, model) -> None:
         self.model = model
         pm = model.skeleton.model
-        nq, nm = model.nq, model.n_muscles
         for jid in range(1, pm.njoints):
             if pm.joints[jid].shortname() != "JointModelRY" or not np.allclose(
                     pm.jointPlacements[jid].rotation, np.eye(3)):
@@ -87,7 +86,7 @@ class SymbolicModel:
 
         # --- paths
         pts = {}
-        for (link, xyz), bp in model.skeleton._points.items():
+        for bp in model.skeleton._points.values():
             fr = pm.frames[bp.frame_id]
             pts[bp.frame_id] = world(fr.parentJoint, fr.placement.translation)
         lengths = []
@@ -123,6 +122,16 @@ class SymbolicModel:
         self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"])
         self.com = ca.Function("com", [x], [com, vcom], ["x"], ["pos", "vel"])
         self.com_acceleration = ca.Function("acom", [x], [acom])
+        # Diagonal of ∂ẋ/∂x on the stiff states: activations, tendon forces (each muscle's
+        # stiff term is scalar, default-model.md §6) and the contact hinge's velocity (heel
+        # damper). Zeros elsewhere. Used by the semi-implicit Rosenbrock-W scheme.
+        stiff = list(range(s["activation"].start, s["tendon_force"].stop))
+        stiff.append(s["qdot"].start + c)
+        diag = ca.SX.zeros(model.nx)
+        for i in stiff:
+            diag[i] = ca.jacobian(xdot[i], x[i])
+        self.stiff_indices = tuple(stiff)
+        self.stiff_diagonal = ca.Function("stiff_diag", [x, u], [diag], ["x", "u"], ["d"])
         self.nx, self.nu = model.nx, model.nu
         self._x, self._u = x, u
 
