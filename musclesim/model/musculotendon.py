@@ -36,6 +36,20 @@ engages. 0.1 keeps clear of l = 0.15, where the width of f_L's second Gaussian t
 """
 
 
+FIBRE_VELOCITY_LIMIT = 50.0
+"""Bound on |normalised fibre velocity| in Eq. 30, in units of vmax (i.e. 500 lM0/s).
+
+*Our choice*, a numerical guard like the projection floor. The inverse force–velocity curve is
+exponential beyond its plateau (f_V > 1.8): a stretched, nearly inactive muscle whose tendon
+holds more than ~1.8 a f_L F0 would need a lengthening speed that overflows sinh (f_V ≳ 230)
+and makes Eq. 30 arbitrarily stiff. The required f_V is therefore clipped to
+[f_V(−50), f_V(50)] = [−1.27, 3.03] before the inversion. Physiological contractions stay
+within |ṽ| ≤ 1, and no oracle state comes near the bound; the guard only keeps the integration
+finite in non-physiological states (e.g. a trial step of the optimiser, or the pinned foot after
+lift-off).
+"""
+
+
 @dataclass(frozen=True)
 class MuscleParameters:
     """Parameters of n musculotendon actuators (one leg), SI units.
@@ -130,6 +144,10 @@ class MuscleParameters:
             raise KeyError(f"no muscle '{name}'; valid: {', '.join(self.names)}") from None
 
 
+_FV_MIN = float(curves.force_velocity(-FIBRE_VELOCITY_LIMIT))
+_FV_MAX = float(curves.force_velocity(FIBRE_VELOCITY_LIMIT))
+
+
 def _projection_floor(p: MuscleParameters) -> np.ndarray:
     return FIBRE_PROJECTION_FLOOR * p.lM0
 
@@ -200,6 +218,7 @@ def tendon_force_rate(
     F_pos = xp.maximum(F_T, 0.0)
     _, _, cos_alpha, l_norm = fibre_state(F_pos, l_MT, p, xp)
     f_v = _required_fv(F_pos, a, cos_alpha, l_norm, p, xp)
+    f_v = xp.minimum(xp.maximum(f_v, _FV_MIN), _FV_MAX)  # fibre-velocity guard
     v_M = curves.force_velocity_inverse(f_v, xp) * p.vmax * p.lM0
     rate = p.kT * (v_MT - v_M / cos_alpha)
     return xp.where(F_T <= 0.0, xp.maximum(rate, 0.0), rate)
@@ -239,8 +258,10 @@ def tendon_force_rate_dF(
     dden = a * curves.active_force_length_derivative(l_norm) * dl
     dfv = (dnum - f_v * dden) / den
 
+    clipped = (f_v < _FV_MIN) | (f_v > _FV_MAX)  # fibre-velocity guard: flat outside
+    f_v = np.clip(f_v, _FV_MIN, _FV_MAX)
     v_norm = curves.force_velocity_inverse(f_v)
-    dv_norm = curves.force_velocity_inverse_derivative(f_v) * dfv
+    dv_norm = np.where(clipped, 0.0, curves.force_velocity_inverse_derivative(f_v) * dfv)
     scale = p.vmax * p.lM0
     # d(vM / cos) = scale (dv / cos - v dcos / cos^2)
     d_ratio = scale * (dv_norm / cos_alpha - v_norm * dcos / cos_alpha**2)
