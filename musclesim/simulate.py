@@ -1,4 +1,9 @@
-"""Forward simulation of a model: fixed-step RK4 with a lift-off event.
+"""Forward simulation of a model: fixed-step Rosenbrock-W (default) or RK4, with a lift-off event.
+
+The default scheme is the two-stage Rosenbrock-W method of :mod:`musclesim.ocp.rosenbrock`,
+semi-implicit on the stiff tendon-force states (Eq. 30), evaluated on the model's compiled
+casadi twin; explicit RK4 on the Pinocchio model stays available (``scheme="rk4"``) but needs
+steps ≲ 0.2 ms near standing and fails when a tendon goes slack at low activation.
 
 Fixed steps (not adaptive) so that the map controls → outcome is smooth, as finite-difference
 gradients need (DESIGN.md). Lift-off (vertical ground force F_v reaching 0, Eq. 35) is located by
@@ -26,10 +31,10 @@ def _as_excitation(excitation, nu: int) -> Callable[[float], np.ndarray]:
     return lambda t: u
 
 
-def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2e-4,
-             stop_at_liftoff: bool = True, rhs: Callable | None = None,
-             record_every: int = 1) -> Trajectory:
-    """Integrate ẋ = f(x, u(t)) from x0 with fixed-step RK4.
+def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | None = None,
+             scheme: str = "rosenbrock", stop_at_liftoff: bool = True,
+             rhs: Callable | None = None, record_every: int = 1) -> Trajectory:
+    """Integrate ẋ = f(x, u(t)) from x0 with a fixed-step scheme.
 
     Parameters
     ----------
@@ -37,8 +42,11 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
     x0 : initial state (e.g. ``model.standing_state()``)
     excitation : callable t -> u (n_muscles,), or a constant array/scalar
     t_final : end time, s
-    dt : step, s. RK4 needs dt ≲ 0.2 ms for the tendon states at low activation
-        (default-model.md §6); the benchmark prints the largest stable step.
+    dt : step, s; default 0.5 ms (Rosenbrock-W) or 0.2 ms (RK4). RK4 needs dt ≲ 0.2 ms for the
+        tendon states at low activation (default-model.md §6); the benchmark prints the
+        largest stable step of each scheme.
+    scheme : "rosenbrock" (semi-implicit, compiled twin) or "rk4" (explicit, Pinocchio model
+        or ``rhs``)
     stop_at_liftoff : stop where F_v crosses zero after having been positive (Eq. 35)
     rhs : alternative f(t, x, u) with the model's layout (e.g. ``model.symbolic.rhs_numpy``)
     record_every : keep every k-th step in the returned trajectory
@@ -46,24 +54,40 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
     Tendon forces that a step takes below 0 are set to 0 (slack tendon held at 0, §4); the
     number of such steps is logged at INFO level.
     """
+    if scheme not in ("rosenbrock", "rk4"):
+        raise ValueError(f"scheme must be 'rosenbrock' or 'rk4', got '{scheme}'")
+    dt = (5e-4 if scheme == "rosenbrock" else 2e-4) if dt is None else dt
     f = model.rhs if rhs is None else rhs
+    if scheme == "rosenbrock":
+        ros = model.symbolic.rosenbrock_step
+        grf = model.symbolic.grf
+
+        def fv_of(x):
+            return float(grf(x)[1])
+    else:
+        def fv_of(x):
+            return model.ground_reaction(x)[1]
     uf = _as_excitation(excitation, model.nu)
     n = int(np.ceil(t_final / dt - 1e-9))
     h = t_final / n
     x = np.array(x0, float)
     ts, xs, us = [0.0], [x.copy()], [np.asarray(uf(0.0), float)]
-    fv_prev = model.ground_reaction(x)[1]
+    fv_prev = fv_of(x)
     t = 0.0
     events: dict[str, float] = {}
     f_slice = model.slices["tendon_force"]
     n_clamped = 0
     for k in range(n):
-        u0, um, u1 = uf(t), uf(t + h / 2), uf(t + h)
-        k1 = f(t, x, u0)
-        k2 = f(t + h / 2, x + h / 2 * k1, um)
-        k3 = f(t + h / 2, x + h / 2 * k2, um)
-        k4 = f(t + h, x + h * k3, u1)
-        x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        u0, u1 = uf(t), uf(t + h)
+        if scheme == "rosenbrock":
+            x_new = np.asarray(ros(x, u0, u1, h)).ravel()
+        else:
+            um = uf(t + h / 2)
+            k1 = f(t, x, u0)
+            k2 = f(t + h / 2, x + h / 2 * k1, um)
+            k3 = f(t + h / 2, x + h / 2 * k2, um)
+            k4 = f(t + h, x + h * k3, u1)
+            x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         # Slack tendon, discrete time: Eq. 30 holds F_T at 0 (dF_T/dt = max(rate, 0) at
         # F_T <= 0, default-model.md §4), but a finite step can overshoot below 0. Hold it at 0.
         neg = x_new[f_slice] < 0.0
@@ -73,7 +97,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float = 2
         if not np.all(np.isfinite(x_new)):
             raise IntegrationError(f"non-finite state at t = {t + h:.5f} s (step {k + 1}); "
                                    f"try a smaller dt than {h:g} s")
-        fv = model.ground_reaction(x_new)[1] if stop_at_liftoff else 1.0
+        fv = fv_of(x_new) if stop_at_liftoff else 1.0
         if stop_at_liftoff and fv_prev > 0 >= fv:
             s = fv_prev / (fv_prev - fv)
             t_lo = t + s * h

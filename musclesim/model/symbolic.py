@@ -135,6 +135,22 @@ class SymbolicModel:
         self.nx, self.nu = model.nx, model.nu
         self._x, self._u = x, u
 
+    @property
+    def rosenbrock_step(self) -> ca.Function:
+        """One Rosenbrock-W step ``(x, u0, u1, h) -> x⁺`` (:mod:`musclesim.ocp.rosenbrock`)."""
+        if getattr(self, "_ros", None) is None:
+            from ..ocp.rosenbrock import RosenbrockW2
+            from ..ocp.schemes import casadi_namespace
+
+            scheme = RosenbrockW2(diagonal=lambda t, x, u: self.stiff_diagonal(x, u))
+            x = ca.SX.sym("x", self.nx)
+            u0, u1 = ca.SX.sym("u0", self.nu), ca.SX.sym("u1", self.nu)
+            h = ca.SX.sym("h")
+            xn = scheme.step(lambda t, x, u: self.rhs(x, u), 0.0, x, [u0, u1], h,
+                             casadi_namespace())
+            self._ros = ca.Function("rosenbrock_step", [x, u0, u1, h], [xn])
+        return self._ros
+
     def rhs_numpy(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Evaluate the compiled ẋ on numbers (same call signature as ``Model.rhs``)."""
         return np.asarray(self.rhs(x, u)).ravel()
