@@ -166,6 +166,38 @@ def first_below(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
     return upward_crossing(t, -np.asarray(y, float), -level)
 
 
+def moving_mean_peak(t: np.ndarray, y: np.ndarray, window: float) -> float:
+    """Largest mean of ``y`` over any ``window``-long interval inside [t0, t_end] (trapezoid).
+
+    Less sensitive than the sample maximum to one-sample impacts (e.g. the heel striking the
+    ground); equals the maximum of ``y`` when the trajectory is shorter than the window.
+    """
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    if t[-1] - t[0] <= window:
+        return float(y.max())
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
+    starts = t[t <= t[-1] - window]
+    return float(np.max((np.interp(starts + window, t, integral)
+                         - np.interp(starts, t, integral)) / window))
+
+
+def heel_contact(model, traj: Trajectory) -> dict[str, Any]:
+    """When the heel leaves and strikes the ground (the contact hinge angle crossing 0).
+
+    The heel spring-damper acts while the contact (MTP) hinge angle is negative; a strike with
+    the heel moving fast shows as a short spike in the ground force.
+    """
+    t = np.asarray(traj.t, float)
+    q = np.asarray(traj[model.state_names[model.contact_index]], float)
+    on = q < 0.0
+    change = np.flatnonzero(on[1:] != on[:-1])
+    lifts = [float(t[k + 1]) for k in change if on[k] and not on[k + 1]]
+    strikes = [float(t[k + 1]) for k in change if not on[k] and on[k + 1]]
+    return {"heel_on_ground_at_start": bool(on[0]), "heel_lifts_s": lifts,
+            "heel_strikes_s": strikes, "heel_on_ground_at_liftoff": bool(on[-1])}
+
+
 def muscle_onsets(model, traj: Trajectory, *, threshold: float = ONSET_THRESHOLD,
                   t_bottom: float | None = None) -> dict[str, Any]:
     """Onset times of excitation and activation per muscle, their order, and the extensor check.
@@ -336,15 +368,18 @@ def jump_summary(model, traj: Trajectory, *, solver: dict | None = None,
                 "peak_vertical_velocity_ms": float(vz.max()),
                 "min_vertical_velocity_ms": float(vz.min()),
                 "min_vertical_acceleration_ms2": float(az.min()),
-                "time_of_peak_vertical_acceleration_s": float(t[int(np.argmax(az))])},
+                "time_of_peak_vertical_acceleration_s": float(t[int(np.argmax(az))]),
+                "peak_vertical_acceleration_10ms_mean_ms2": moving_mean_peak(t, az, 0.010)},
         "ground_reaction": {
             "body_weight_N": model.body_weight,
             "peak_vertical_N": float(sig["grf/vertical_N"].max()),
+            "peak_vertical_bw_10ms_mean": moving_mean_peak(t, fv, 0.010),
             "time_of_peak_vertical_s": float(t[int(np.argmax(fv))]),
             "min_vertical_bw_during_contact": float(fv.min()),
             "vertical_bw_at_liftoff": float(fv[-1]),
             "fore_aft_bw_min": float(fh.min()), "fore_aft_bw_max": float(fh.max()),
         },
+        "heel": heel_contact(model, ct),
         "paper_zero_percent": {
             "definition": f"first instant F_v <= {PAPER_ZERO_PERCENT_BW} body weight (the "
                           "paper's 0 % of ground contact for its subjects)",
