@@ -5,6 +5,7 @@ Subcommands register themselves in :data:`COMMANDS` as ``name -> (add_arguments,
 status; a :class:`~musclesim.errors.MusclesimError` is reported as one line on stderr, status 1.
 
     musclesim replay RESULTS [--html out.html] [--speed S] [--fps F] [--model model.toml]
+    musclesim cmj [--out DIR] [--nodes W] [--quick] [--resume] [--bang-bang] [--starts N] [--seed S]
 """
 
 from __future__ import annotations
@@ -76,10 +77,25 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- cmj ---------------------------------------------------------------------------------------
+def _cmj_arguments(p: argparse.ArgumentParser) -> None:
+    from .results.cmj_run import add_arguments
+
+    add_arguments(p)
+
+
+def _cmj(args: argparse.Namespace) -> int:
+    from .results.cmj_run import run
+
+    return run(args)
+
+
 COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None],
                           Callable[[argparse.Namespace], int]]] = {
     "replay": ("replay a trajectory in a browser (meshcat server or self-contained HTML)",
                _replay_arguments, _replay),
+    "cmj": ("solve the maximum-height countermovement jump and write its results "
+            "(summary.json, CSV/.sto, Figs. 5-8, replay.html)", _cmj_arguments, _cmj),
 }
 
 

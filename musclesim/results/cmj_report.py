@@ -41,16 +41,28 @@ def _objective(solution) -> float | None:
 
 
 def multistart_summary(starts: Sequence[Mapping[str, Any]] | None) -> dict[str, Any] | None:
-    """The spread of J over the starts (each a dict with ``J``, the minimised −height, m)."""
+    """The spread of the objective over the starts of a multi-start solve.
+
+    Each start is a dict with ``J_m`` (the objective of Eq. 33, m, larger is better) or ``J``
+    (the minimised cost, −J of Eq. 33); ``feasible`` is kept when present.
+    """
     if not starts:
         return None
-    J = [float(s["J"]) for s in starts if s.get("J") is not None and np.isfinite(s["J"])]
+
+    def objective(s: Mapping[str, Any]) -> float | None:
+        v = s.get("J_m", None if s.get("J") is None else -float(s["J"]))
+        return None if v is None or not np.isfinite(v) else float(v)
+
+    values = [v for v in (objective(s) for s in starts) if v is not None]
     out: dict[str, Any] = {"n_starts": len(starts), "starts": list(starts)}
-    if J:
-        heights = [-j for j in J]
-        out.update({"J": J, "best_J": min(J), "worst_J": max(J), "spread_J_m": max(J) - min(J),
-                    "objective_J_m_best": max(heights), "objective_J_m_median":
-                    float(np.median(heights))})
+    if values:
+        out.update({"objective_J_m": values, "best_J_m": max(values), "worst_J_m": min(values),
+                    "median_J_m": float(np.median(values)),
+                    "spread_J_m": max(values) - min(values)})
+        feasible = [objective(s) for s in starts if s.get("feasible", True)]
+        feasible = [v for v in feasible if v is not None]
+        if feasible and len(feasible) < len(values):
+            out["spread_J_m_feasible_only"] = max(feasible) - min(feasible)
     return out
 
 
@@ -103,6 +115,8 @@ ROWS = (  # label, summary key, scale, format, paper key, subjects' value
      "peak_com_vertical_acceleration_ms2", "14 (mean)"),
     ("peak fore-aft GRF (BW)", "peak_fore_aft_grf_bw", 1.0, ".2f", None, "< 0.5"),
     ("countermovement depth (cm)", "countermovement_depth_m", 100.0, ".1f", None, "-"),
+    ("objective J, Eq. 33 (m)", "objective_J_m", 1.0, ".4f", None, "-"),
+    ("multi-start spread of J (cm)", "multistart/spread_J_m", 100.0, ".2f", None, "-"),
 )
 
 
@@ -151,16 +165,25 @@ def comparison_summary(columns: Sequence[tuple[str, str, Mapping[str, Any]]]) ->
 
 
 # --- writing -----------------------------------------------------------------------------------
-def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None, kind: str = "nodal",
-                      comparison_kind: str = "bang_bang", label: str | None = None,
+def result_kind(result_like) -> str:
+    """"bang_bang" for a switching-time (Eq. 31) result, else "nodal" (Eq. 32)."""
+    return "bang_bang" if getattr(result_like, "parameterization", None) == "switching" \
+        else "nodal"
+
+
+def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
+                      kind: str | None = None, comparison_kind: str | None = None,
+                      label: str | None = None,
                       comparison_label: str | None = None,
                       replay_html: bool = True) -> dict[str, Path]:
     """Write the jump's files into ``out_dir`` (see the module doc); return their paths by name.
 
     ``kind`` names which of the paper's solutions ``result_like`` is compared with ("nodal",
-    Eq. 32, or "bang_bang", Eq. 31); ``comparison`` (a second result, of ``comparison_kind``) is
-    drawn in the figures in a lighter line and tabulated in ``comparison.json``/``.txt``.
+    Eq. 32, or "bang_bang", Eq. 31; default from its ``parameterization``, see
+    :func:`result_kind`); ``comparison`` (a second result, of ``comparison_kind``) is drawn in
+    the figures in a lighter line and tabulated in ``comparison.json``/``.txt``.
     """
+    kind = kind or result_kind(result_like)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model, traj = result_like.model, result_like.trajectory
@@ -175,6 +198,7 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None, kind
 
     other = None
     if comparison is not None:
+        comparison_kind = comparison_kind or result_kind(comparison)
         comparison_label = comparison_label or LABELS.get(comparison_kind, comparison_kind)
         other = (comparison.trajectory, comparison_label)
     paths.update(plots.write_figures(model, traj, out, label=label, comparison=other))

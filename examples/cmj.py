@@ -1,0 +1,63 @@
+"""The maximum-height countermovement jump of Pandy, Anderson & Hull (1992), end to end.
+
+    python examples/cmj.py                       # 8 muscles x 21 nodes + t_f = 169 variables
+    python examples/cmj.py --quick               # coarse check, under a minute
+    python examples/cmj.py --bang-bang           # also the Eq. 31 comparator, and a table of both
+    python examples/cmj.py --starts 4 --seed 1   # multi-start: the spread of J
+    python examples/cmj.py --resume              # continue an interrupted run
+    musclesim cmj ...                            # the same from the command line
+
+Writes to ``--out`` (default ``results/cmj``): ``summary.json``, ``trajectories.csv``,
+``trajectories.sto`` (OpenSim), ``fig5_joint_angles.png`` … ``fig8_com.png`` (the paper's
+Figs. 5–8 against percent of ground contact time), ``replay.html``; with ``--bang-bang`` also
+``bang_bang/`` (the same for Eq. 31) and ``comparison.txt``/``.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import musclesim as ms
+from musclesim.results import cmj_run
+from musclesim.tasks.cmj import build_problem
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    cmj_run.add_arguments(parser)
+    args = parser.parse_args(argv)
+
+    # %% 1. Build: the shipped jumper, standing still, and the problem of Eqs. 33-35 ----------
+    model = ms.load_model()
+    cmj = build_problem(model)
+    print(f"model {model.description.name}: {len(model.muscle_names)} muscles, body weight "
+          f"{model.body_weight:.1f} N, standing COM height {cmj.standing_com_height:.3f} m")
+    print(f"problem: {len(model.muscle_names)} x {args.nodes} nodes + t_f = "
+          f"{len(model.muscle_names) * args.nodes + 1} variables"
+          + (" (--quick: a coarse stage only)" if args.quick else ""))
+
+    # %% 2. Solve (musclesim.tasks.cmj.solve_cmj; with --bang-bang also Eq. 31) -------------
+    t0 = time.perf_counter()
+    try:
+        solved = cmj_run.solve(args, model)
+    except ms.MusclesimError as exc:
+        print(f"cmj: {exc}", file=sys.stderr)
+        return 1
+    print(f"solved in {time.perf_counter() - t0:.0f} s wall time")
+
+    # %% 3. Write: summary.json, CSV/.sto, Figs. 5-8, replay.html (+ bang_bang/, comparison) --
+    paths = cmj_run.write(args, solved)
+
+    # %% 4. Print the summary table (next to the paper's and the subjects' values) and files -
+    print()
+    print(cmj_run.table(paths))
+    print()
+    for name, path in paths.items():
+        print(f"  {name:28s} {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

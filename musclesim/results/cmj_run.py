@@ -1,0 +1,129 @@
+"""Solve the countermovement jump and write its results: the steps behind ``musclesim cmj``.
+
+``examples/cmj.py`` walks through the same steps one section at a time; the command line runs
+:func:`run`. Options (:func:`add_arguments`): ``--out DIR`` (default ``results/cmj``),
+``--nodes``, ``--quick``, ``--resume``, ``--bang-bang``, ``--starts N``, ``--seed``,
+``--workers``.
+
+With ``--bang-bang`` both solutions are computed: ``solve_cmj(bang_bang=True)`` solves the nodal
+problem first and starts the Eq. 31 comparator from it, so it runs first, and the nodal result
+is then recovered by resuming the same checkpoints (its evaluations replay from the cache
+without integrating). The nodal outputs go to DIR, the bang-bang ones to DIR/bang_bang, and the
+table of both to DIR/comparison.txt (and .json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import MusclesimError
+from . import cmj_report
+
+log = logging.getLogger("musclesim.results.cmj_run")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The jump's command-line options (shared by ``musclesim cmj`` and ``examples/cmj.py``)."""
+    p.add_argument("--out", default="results/cmj", metavar="DIR",
+                   help="output folder (default results/cmj)")
+    p.add_argument("--nodes", type=int, default=21,
+                   help="control nodes per muscle (default 21: 8 x 21 + 1 = 169 variables)")
+    p.add_argument("--quick", action="store_true",
+                   help="one coarse stage (few nodes, short integration): a check in < 1 min")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run from the checkpoints in DIR/checkpoints")
+    p.add_argument("--bang-bang", action="store_true",
+                   help="also solve the bang-bang comparator (Eq. 31, switching times) and "
+                        "tabulate both")
+    p.add_argument("--starts", type=int, default=1,
+                   help="solve from N initial guesses and report the spread of J (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the perturbed initial guesses")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes for the multi-start (default: min(starts, CPUs); 1 = serial)")
+
+
+@dataclass
+class Solved:
+    """The nodal result and, with ``--bang-bang``, the bang-bang one."""
+
+    nodal: object
+    bang_bang: object | None = None
+
+
+def _executor(args: argparse.Namespace) -> Executor | None:
+    if args.starts <= 1:
+        return None
+    workers = args.workers or min(args.starts, os.cpu_count() or 1)
+    if workers <= 1:
+        return None
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solved:
+    """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc)."""
+    from ..tasks import cmj as task
+
+    if not hasattr(task, "solve_cmj"):
+        raise MusclesimError("musclesim.tasks.cmj.solve_cmj is not available in this version")
+    if args.nodes < 2:
+        raise MusclesimError(f"--nodes must be at least 2, got {args.nodes}")
+    if args.starts < 1:
+        raise MusclesimError(f"--starts must be at least 1, got {args.starts}")
+    checkpoint = str(Path(args.out) / "checkpoints" / "cmj")
+    executor = _executor(args)
+    kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
+              checkpoint=checkpoint, verbose=verbose, executor=executor)
+    try:
+        if not args.bang_bang:
+            return Solved(task.solve_cmj(model, resume=args.resume, **kw))
+        bang = task.solve_cmj(model, bang_bang=True, resume=args.resume, **kw)
+        try:  # the nodal stages are in the checkpoints now: replay them
+            nodal = task.solve_cmj(model, resume=True, **kw)
+        except MusclesimError as exc:
+            log.warning("could not resume the nodal solution (%s); solving it again", exc)
+            nodal = task.solve_cmj(model, resume=False, **kw)
+        return Solved(nodal, bang)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+
+
+def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
+    """Write the outputs (bang-bang ones in DIR/bang_bang); return the paths by name."""
+    out = Path(args.out)
+    paths = cmj_report.write_cmj_outputs(out, solved.nodal, comparison=solved.bang_bang)
+    if solved.bang_bang is not None:
+        bb = cmj_report.write_cmj_outputs(out / "bang_bang", solved.bang_bang,
+                                          comparison=solved.nodal)
+        paths.update({f"bang_bang/{k}": v for k, v in bb.items() if not k.startswith("comp")})
+    return paths
+
+
+def table(paths: dict[str, Path]) -> str:
+    """The summary table of the written results (both solutions with ``--bang-bang``)."""
+    if "comparison_txt" in paths:
+        return paths["comparison_txt"].read_text(encoding="utf-8").rstrip()
+    import json
+
+    summary = json.loads(paths["summary_json"].read_text(encoding="utf-8"))
+    return cmj_report.comparison_table([(cmj_report.LABELS[summary["kind"]], summary)])
+
+
+def run(args: argparse.Namespace, *, echo=print) -> int:
+    """Solve, write, and ``echo`` the table and the output paths; return the exit status."""
+    extras = (", quick" if args.quick else "") + (
+        ", with the bang-bang comparator" if args.bang_bang else "")
+    echo(f"solving the countermovement jump ({args.nodes} nodes per muscle{extras}, "
+         f"{args.starts} start(s)); outputs in {args.out}")
+    solved = solve(args)
+    paths = write(args, solved)
+    echo(table(paths))
+    for name, p in paths.items():
+        echo(f"  {name:28s} {p}")
+    return 0
