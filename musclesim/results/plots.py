@@ -169,7 +169,8 @@ def fig7_excitations(curves: Sequence[Curve], path: str | Path,
     first = axes[0, 0]
     first.plot([], [], color="grey", ls="-", label="excitation u")
     first.plot([], [], color="grey", ls="--", label="activation a")
-    first.legend(fontsize=6, loc="upper left", ncol=2)
+    handles, labels = first.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=7)
     return _finish(fig, axes, curves, "Muscle excitations and activations (cf. paper Fig. 7)",
                    Path(path))
 
