@@ -1,0 +1,114 @@
+"""Optional C compilation of casadi Functions (code generation + the system C compiler).
+
+casadi evaluates a Function in its virtual machine (VM) by default: an interpreter over the
+expression graph, about 4 ns per elementary operation. ``Function.generate`` writes the same graph
+as plain C; compiled with ``gcc -O2`` it runs 5–15× faster (issue 5; numbers in
+``benchmarks/run.py``). :func:`compile_function` does that once and caches the shared library:
+
+* the C source is generated in memory (``CodeGenerator.dump``) and hashed together with the
+  compiler command, so an unchanged graph is compiled once per machine, not once per process;
+* the library is built under a temporary name and moved into place atomically, so concurrent
+  processes (other developers' solves, dask workers) never load a half-written file;
+* anything that goes wrong (no compiler, a compiler error, a library that does not load) is
+  logged and the VM Function is returned instead, unless ``required=True``.
+
+The cache lives in ``$MUSCLESIM_CACHE`` (default ``~/.cache/musclesim``); ``$MUSCLESIM_CC``
+overrides the compiler (default ``gcc``, or ``$CC``), and ``MUSCLESIM_COMPILE=0`` turns
+compilation off globally (everything then runs in the VM, with identical results to round-off).
+The generated code evaluates the same operations in the same order as the VM, so results agree
+to the last bits (the tests check 1e-12).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger("musclesim.compiled")
+
+DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
+
+
+def cache_dir() -> Path:
+    """Directory of the compiled libraries (created on demand)."""
+    root = os.environ.get("MUSCLESIM_CACHE")
+    path = Path(root) if root else Path.home() / ".cache" / "musclesim"
+    return path / "casadi-c"
+
+
+def compiler() -> str | None:
+    """The C compiler command, or None if none is available."""
+    cc = os.environ.get("MUSCLESIM_CC") or os.environ.get("CC") or "gcc"
+    return shutil.which(cc)
+
+
+def compilation_enabled() -> bool:
+    """False when ``MUSCLESIM_COMPILE=0`` or no C compiler is found."""
+    if os.environ.get("MUSCLESIM_COMPILE", "1").strip().lower() in ("0", "false", "no", "off"):
+        return False
+    return compiler() is not None
+
+
+def _source(fn: Any, name: str) -> str:
+    import casadi as ca
+
+    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    cg.add(fn)
+    return cg.dump()
+
+
+def compile_function(fn: Any, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                     required: bool = False) -> Any:
+    """``fn`` as a compiled casadi external Function (cached), or ``fn`` itself on failure.
+
+    Parameters
+    ----------
+    fn : casadi.Function to compile (any Function casadi can generate code for)
+    flags : compiler flags (part of the cache key)
+    required : raise instead of falling back to the VM Function
+
+    The returned Function has the same name, inputs and outputs as ``fn``.
+    """
+    import casadi as ca
+
+    if not compilation_enabled():
+        if required:
+            raise RuntimeError("C compilation is disabled (MUSCLESIM_COMPILE=0) or no compiler")
+        log.info("no C compilation for %s: running in the casadi VM", fn.name())
+        return fn
+    cc = compiler()
+    assert cc is not None
+    name = fn.name()
+    try:
+        src = _source(fn, name)
+        key = hashlib.sha256("\0".join([src, cc, *flags, ca.__version__]).encode()).hexdigest()
+        d = cache_dir()
+        d.mkdir(parents=True, exist_ok=True)
+        lib = d / f"{name}_{key[:20]}.so"
+        if not lib.exists():
+            t0 = time.perf_counter()
+            with tempfile.TemporaryDirectory(dir=d) as tmp:
+                c_file = Path(tmp) / f"{name}.c"
+                c_file.write_text(src)
+                out = Path(tmp) / "lib.so"
+                res = subprocess.run([cc, *flags, "-o", str(out), str(c_file), "-lm"],
+                                     capture_output=True, text=True)
+                if res.returncode != 0:
+                    raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
+                os.replace(out, lib)
+            log.info("compiled %s (%d kB of C) in %.2f s -> %s", name, len(src) // 1000,
+                     time.perf_counter() - t0, lib)
+        return ca.external(name, str(lib))
+    except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
+        if required:
+            raise
+        log.warning("C compilation of %s failed (%s: %s); using the casadi VM", name,
+                    type(exc).__name__, exc)
+        return fn

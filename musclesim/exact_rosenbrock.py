@@ -1,0 +1,75 @@
+"""ROS2 with the exact Jacobian, solved through the model's block structure (no dense solve).
+
+The scheme of :mod:`musclesim.ocp.rosenbrock` (two-stage ROS2, γ = 1 + 1/√2) is second order
+for *any* W; its default W = I − γ h diag(min(D, 0)) keeps only the diagonal of the stiff states.
+On the jumper the error is then dominated by what that diagonal leaves out: the stiff heel spring
+(∂q̈/∂q, ∂q̈/∂q̇ on the contact hinge) and the tendon–skeleton coupling (∂q̈/∂F_T, ∂Ḟ_T/∂q̇). With
+the exact Jacobian J = ∂f/∂x the same two stages are ~20× more accurate per step on the
+countermovement jump (``benchmarks/run.py`` prints the comparison against Radau).
+
+W = I − γ h J is never formed densely. With x = [q, q̇, a, F_T] the Jacobian has the pattern
+
+    q̇ = v:        [0,    I,    0,   0  ]
+    v̇ = q̈(q,v,F): [Jvq,  Jvv,  0,   JvF]
+    ȧ(a, u):      [0,    0,    Da,  0  ]   Da, DF diagonal (each muscle's own state)
+    Ḟ(q,v,a,F):   [JFq,  JFv,  JFa, DF ]   JFa diagonal
+
+so W k = b reduces (c = γh) to ka = ba / (1 − c Da), an nq × nq system for kv,
+
+    [I − c² Jvq − c Jvv − c² JvF (1 − c DF)⁻¹ (c JFq + JFv)] kv
+        = bv + c Jvq bq + c JvF (1 − c DF)⁻¹ r,   r = bF + c JFa ka + c JFq bq,
+
+then kq = bq + c kv and kF = (r + c (c JFq + JFv) kv) / (1 − c DF). The nq × nq matrix is inverted
+once per step (symbolically, nq ≤ 14 here) and used by both stages. The map (x, u0, u1, h) → x⁺
+is smooth wherever f is, and fixed-step, as finite differences need.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .ocp.rosenbrock import GAMMA
+
+
+def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
+    """casadi Function ``(x, u0, u1, h) -> x⁺``: one ROS2 step with the exact Jacobian.
+
+    ``hold_slack`` sets negative tendon forces to 0 after the step (as ``simulate`` does).
+    """
+    import casadi as ca
+
+    S = model.symbolic
+    s = model.slices
+    sq, sv, sa, sF = s["q"], s["qdot"], s["activation"], s["tendon_force"]
+    nq = model.nq
+    x = ca.SX.sym("x", model.nx)
+    u0, u1 = ca.SX.sym("u0", model.nu), ca.SX.sym("u1", model.nu)
+    h = ca.SX.sym("h")
+    f0 = S.rhs(x, u0)
+    J = ca.jacobian(f0, x)
+    c = GAMMA * h
+    Jvq, Jvv, JvF = J[sv, sq], J[sv, sv], J[sv, sF]
+    JFq, JFv = J[sF, sq], J[sF, sv]
+    JFa, DF, Da = ca.diag(J[sF, sa]), ca.diag(J[sF, sF]), ca.diag(J[sa, sa])
+    dF = 1.0 - c * DF
+    da = 1.0 - c * Da
+    Mv = c * JFq + JFv
+    A = ca.SX.eye(nq) - c ** 2 * Jvq - c * Jvv - c ** 2 * (JvF @ (Mv / ca.repmat(dF, 1, nq)))
+    A_inv = ca.solve(A, ca.SX.eye(nq))
+
+    def solve_w(b):
+        bq, bv, ba, bF = b[sq], b[sv], b[sa], b[sF]
+        ka = ba / da
+        r = bF + c * (JFa * ka) + c * (JFq @ bq)
+        kv = A_inv @ (bv + c * (Jvq @ bq) + c * (JvF @ (r / dF)))
+        kq = bq + c * kv
+        kF = (r + c * (Mv @ kv)) / dF
+        return ca.vertcat(kq, kv, ka, kF)
+
+    k1 = solve_w(f0)
+    k2 = solve_w(S.rhs(x + h * k1, u1) - 2.0 * k1)
+    xn = x + (1.5 * h) * k1 + (0.5 * h) * k2
+    if hold_slack:
+        xn = ca.vertcat(xn[: sF.start], ca.fmax(xn[sF], 0.0), xn[sF.stop:])
+    return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn], ["x", "u0", "u1", "h"],
+                       ["x_next"])

@@ -1,0 +1,80 @@
+"""A fine reference integration: scipy's Radau IIA (order 5, adaptive) with the exact Jacobian.
+
+Used to measure the accuracy of the fixed-step schemes (``benchmarks/run.py``,
+``tests/test_fastsim.py``): ẋ = f(x, u(t)) and ∂f/∂x both come from the model's casadi twin,
+the tolerance is relative ``rtol`` with absolute floors scaled per state (rad, rad/s, activation,
+and ``rtol``·F0 for the tendon forces), and the integration restarts at the excitation's
+``breakpoints`` (kinks of the control) so that the adaptive steps never straddle one. Lift-off
+(F_v = 0 falling, Eq. 35) is a terminal event located by Radau's dense output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from .results.trajectory import Trajectory
+
+
+def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndarray],
+                    t_final: float, *, t_eval: np.ndarray | None = None, rtol: float = 1e-9,
+                    breakpoints: Sequence[float] = (),
+                    stop_at_liftoff: bool = True) -> Trajectory:
+    """Integrate from x0 over [0, t_final] with Radau at ``rtol``; states at ``t_eval``.
+
+    Returns a Trajectory at the requested times that lie before lift-off (plus the lift-off
+    point itself, event ``"liftoff"``, when ``stop_at_liftoff`` and it happens); ``extra``
+    holds ``nfev`` and ``njev`` (one-element arrays).
+    """
+    import casadi as ca
+    from scipy.integrate import solve_ivp
+
+    S = model.symbolic
+    xs, us = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+    jac_fn = ca.Function("rhs_jac", [xs, us], [ca.jacobian(S.rhs(xs, us), xs)])
+    rhs, grf = S.rhs, S.grf
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return np.asarray(rhs(x, excitation(t))).ravel()
+
+    def jac(t: float, x: np.ndarray) -> np.ndarray:
+        return np.asarray(jac_fn(x, excitation(t)))
+
+    def liftoff(t: float, x: np.ndarray) -> float:
+        return float(grf(x)[1])
+
+    liftoff.terminal = True  # type: ignore[attr-defined]
+    liftoff.direction = -1  # type: ignore[attr-defined]
+    scale = np.ones(model.nx)
+    scale[model.slices["tendon_force"]] = model.muscles.F0
+    atol = rtol * scale
+    t_eval = np.linspace(0.0, t_final, 2) if t_eval is None else np.asarray(t_eval, float)
+    edges = np.unique(np.r_[0.0, [b for b in breakpoints if 0.0 < b < t_final], t_final])
+    ts, xs_out, events = [], [], {}
+    x = np.asarray(x0, float)
+    nfev = njev = 0
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        inside = t_eval[(t_eval >= a) & ((t_eval < b) | ((b == t_final) & (t_eval <= b)))]
+        sol = solve_ivp(f, (a, b), x, method="Radau", jac=jac, rtol=rtol, atol=atol,
+                        dense_output=True, events=liftoff if stop_at_liftoff else None)
+        if not sol.success:
+            raise RuntimeError(f"Radau reference failed on [{a}, {b}]: {sol.message}")
+        nfev, njev = nfev + sol.nfev, njev + sol.njev
+        end = sol.t[-1]
+        keep = inside[inside <= end]
+        if keep.size:
+            ts.append(keep)
+            xs_out.append(sol.sol(keep).T)
+        if stop_at_liftoff and sol.status == 1:
+            t_lo = float(sol.t_events[0][0])
+            events["liftoff"] = t_lo
+            ts.append(np.array([t_lo]))
+            xs_out.append(sol.y_events[0][:1])
+            break
+        x = sol.y[:, -1]
+    t = np.concatenate(ts)
+    X = np.vstack(xs_out)
+    U = np.array([np.asarray(excitation(tk), float).reshape(model.nu) for tk in t])
+    return Trajectory(t, X, U, model.state_names, model.control_names,
+                      extra={"nfev": np.array([nfev]), "njev": np.array([njev])}, events=events)
