@@ -232,6 +232,14 @@ class Model:
         """A copy with other peak isometric forces (N, per leg)."""
         return Model(self.description, self.muscles.with_F0(np.asarray(F0, float)))
 
+    def with_activation(self, equation: str) -> Model:
+        """A copy whose excitation–activation dynamics is Eq. 31 ("eq31") or Eq. 32 ("eq32")."""
+        from dataclasses import replace
+
+        d = self.description
+        return Model(replace(d, activation=replace(d.activation, equation=equation)),
+                     self.muscles)
+
     def standing_state(self) -> np.ndarray:
         """The paper's static standing initial state (default-model.md §7)."""
         from .equilibrium import standing_state

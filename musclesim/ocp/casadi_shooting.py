@@ -104,7 +104,11 @@ class CasadiShooting:
 
         u_st = [us[s * m:(s + 1) * m] for s in range(S)]
         y_next = tr.scheme.step(rhs, tau, y, u_st, h, casadi_namespace())
-        return ca.Function("step", [y, tau, h, tf, us], [y_next])
+        opts = {}
+        if tr.method.compile:
+            jit = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}}
+            opts = {**jit, "der_options": jit}
+        return ca.Function("step", [y, tau, h, tf, us], [y_next], opts)
 
     def _build(self) -> None:
         import casadi as ca

@@ -70,6 +70,10 @@ class ParameterOptimization:
         verbose: print one line per iteration (always logged to ``musclesim.ocp``).
         callback: called after every iteration with an :class:`~musclesim.ocp.nlp.IterationInfo`.
         ipopt_options: extra options for IPOPT (``nlp="ipopt"``).
+        compile: casadi backend only: compile the one-step Function (and its derivatives) to
+            machine code with casadi's JIT (the system C compiler, ``-O1``). About 10x faster
+            evaluations and gradients on the muscle model; costs a few seconds of compilation
+            per build and needs a C compiler (gcc) at run time.
     """
 
     nodes: int = 21
@@ -94,6 +98,7 @@ class ParameterOptimization:
     verbose: bool = True
     callback: Callable[[Any], None] | None = None
     ipopt_options: Mapping[str, Any] | None = None
+    compile: bool = False
 
     def __post_init__(self) -> None:
         _choice("parameterization", self.parameterization, PARAMETERIZATIONS)

@@ -44,8 +44,19 @@ class CMJ:
 
 
 def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] = (0.3, 2.0),
-                  tf_guess: float = 1.0, hyperextension: bool = True) -> CMJ:
-    """Pose the countermovement jump (Eqs. 33–35) on ``model`` (the shipped jumper by default)."""
+                  tf_guess: float = 1.0, hyperextension: bool = True,
+                  control_order: tuple[str, ...] | None = None,
+                  path_scale: float = 30.0) -> CMJ:
+    """Pose the countermovement jump (Eqs. 33–35) on ``model`` (the shipped jumper by default).
+
+    ``control_order`` lists the muscles in the order the problem declares its controls (the
+    switching-time parameterisation orders switches by declaration); default: the model's.
+
+    ``path_scale`` multiplies the path-constraint rows (F_v in body weights, angles in rad)
+    before they enter the integral form of Eqs. 12–15, whose value is quadratic in the
+    violation: unscaled, a 0.9 BW pull for 1 ms adds only 8e-4 BW² s and the SQP merit function
+    trades it for height. *Our choice*: 30, so that the same violation counts 0.7.
+    """
     import casadi as ca
 
     model = load_model() if model is None else model
@@ -56,8 +67,13 @@ def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] 
     ik = model.state_index("q/" + model.description.joints["knee"])
     ih = model.state_index("q/" + model.description.joints["hip"])
 
+    order = model.muscle_names if control_order is None else tuple(control_order)
+    if sorted(order) != sorted(model.muscle_names):
+        raise ValueError(f"control_order {order} must be a permutation of {model.muscle_names}")
+    perm = [order.index(n) for n in model.muscle_names]  # model control i = problem control perm[i]
+
     def dynamics(t, x, u):
-        return S.rhs(x, u)
+        return S.rhs(x, ca.vertcat(*[u[j] for j in perm]) if control_order else u)
 
     def terminal_cost(tf, xf):  # −J of Eq. 33 (m)
         pos, vel = S.com(xf)
@@ -70,13 +86,13 @@ def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] 
         rows = [-S.grf(x)[1] / bw]
         if hyperextension:
             rows += [x[ik], -x[ih]]
-        return ca.vertcat(*rows)
+        return path_scale * ca.vertcat(*rows)
 
     com0 = float(model.center_of_mass(x0)[0][1])
     lo, up = tf_bounds
     problem = Problem(
         dynamics=dynamics, x0=x0, state_names=model.state_names,
-        control_names=model.control_names,
+        control_names=tuple(f"excitation/{n}" for n in order),
         final_time=FreeFinalTime(lower=lo, upper=up, guess=min(max(tf_guess, lo), up)),
         terminal_cost=terminal_cost, terminal_equality=terminal_equality,
         path_state_inequality=path, control_bounds=(np.zeros(model.nu), np.ones(model.nu)),
@@ -103,18 +119,34 @@ def rosenbrock_scheme(model: Model) -> RosenbrockW2:
     return RosenbrockW2(diagonal=diagonal)
 
 
-def method(model: Model, *, nodes: int = 21, steps: int = 2000, gradient: str = "exact",
-           nlp: str = "slsqp", max_iter: int = 300, checkpoint=None, resume: bool = False,
-           verbose: bool = True, executor=None, tol: float = 1e-8) -> ParameterOptimization:
+#: Fixed integration steps over [0, t_f]: 4200 ≈ 0.24 ms at t_f = 1 s, where the Rosenbrock-W
+#: scheme's jump-height error against Radau (rtol 1e-10) is ~4 mm on the guess profile
+#: (15.8 mm at 0.5 ms, 42 mm at 1 ms; `benchmarks/` prints the study). Coarser grids let the
+#: optimiser exploit integration error: a 1000-step optimum "jumped" 38 cm that re-integrates
+#: at 4000 steps to a crash through the floor. 4200 is a multiple of 7, 20 and 5 intervals.
+DEFAULT_STEPS = 4200
+
+
+def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS,
+           gradient: str = "exact", nlp: str = "slsqp", max_iter: int = 300, checkpoint=None,
+           resume: bool = False, verbose: bool = True, executor=None, tol: float = 1e-8,
+           compile: bool | None = None, scaling: bool = False) -> ParameterOptimization:
     """The paper's method (Fig. 1) with the settings the jump needs.
 
-    ``steps`` fixed Rosenbrock-W steps over [0, t_f] (2000 ≈ 0.5 ms at t_f = 1 s); path constraints
-    in the integral form of Eqs. 12–15.
+    ``steps`` fixed Rosenbrock-W steps over [0, t_f]; path constraints in the integral form of
+    Eqs. 12–15; ``compile`` (default: when a C compiler is found) JIT-compiles the step.
+    ``scaling`` is off: the problem is posed in O(1) units already (u ∈ [0, 1], t_f in s,
+    J in m, F_v in body weights), and the generic row scaling by the gradient norm at z0 shrinks
+    the very sensitive F_v(t_f) row ~100-fold, which lets SQP ignore lift-off.
     """
+    import shutil
+
+    if compile is None:
+        compile = shutil.which("gcc") is not None or shutil.which("cc") is not None
     return ParameterOptimization(
         nodes=nodes, steps=steps, scheme=rosenbrock_scheme(model), gradient=gradient, nlp=nlp,
         path_constraints="integral", max_iter=max_iter, checkpoint=checkpoint, resume=resume,
-        verbose=verbose, executor=executor, tol=tol)
+        verbose=verbose, executor=executor, tol=tol, compile=compile, scaling=scaling)
 
 
 def countermovement_profile(model: Model, *, onset: dict[str, float] | None = None,
@@ -124,7 +156,8 @@ def countermovement_profile(model: Model, *, onset: dict[str, float] | None = No
     Every muscle is off (u = 0) until its onset time, then ramps (over ``ramp`` s) to its level:
     the relaxed start lets the body sink (the countermovement), and the extensors switch on from
     proximal to distal (the order the paper reports). The defaults are *our choice*, picked from a
-    coarse grid of onset times and levels (20 cm jump, lift-off at 0.5 s, hip 1° past neutral); the optimiser does the rest.
+    coarse grid of onset times and levels (20 cm jump, lift-off at 0.5 s, hip 1° past
+    neutral); the optimiser does the rest.
     """
     names = model.muscle_names
     on = {"GMAX": 0.30, "HAMS": 0.30, "VAS": 0.30, "RF": 0.35, "GAS": 0.35, "SOL": 0.35,
@@ -161,3 +194,339 @@ def liftoff_guess(model: Model, profile, *, nodes: int = 21, dt: float = 5e-4,
     tau = np.linspace(0.0, 1.0, nodes)
     U = np.array([profile(tj * t_lo) for tj in tau])  # (nodes, nu)
     return np.concatenate([U.T.ravel(), [t_lo]])
+
+
+# --- solving ------------------------------------------------------------------------------------
+@dataclass
+class CMJResult:
+    """What :func:`solve_cmj` found: the solution, its trajectory and how it got there."""
+
+    model: Model
+    cmj: CMJ
+    solution: object  # musclesim.ocp.Solution
+    trajectory: object  # musclesim.results.trajectory.Trajectory, t = 0 .. lift-off
+    stages: list[dict]
+    starts: list[dict]
+    parameterization: str = "linear"
+
+
+def refine_nodes(z: np.ndarray, nu: int, nodes_to: int) -> np.ndarray:
+    """Resample linearly interpolated nodal controls (Eq. 23) onto ``nodes_to`` nodes; keep t_f."""
+    A = np.asarray(z[:-1], float).reshape(nu, -1)
+    w = A.shape[1]
+    tau_from = np.linspace(0.0, 1.0, w)
+    tau_to = np.linspace(0.0, 1.0, nodes_to)
+    B = np.array([np.interp(tau_to, tau_from, a) for a in A])
+    return np.concatenate([B.ravel(), [z[-1]]])
+
+
+def _to_trajectory(model: Model, sol, order: tuple[str, ...]):
+    """The optimiser's trajectory as a results Trajectory in the model's control order."""
+    from ..results.trajectory import Trajectory
+
+    tr = sol.trajectory
+    idx = [order.index(n) for n in model.muscle_names]
+    return Trajectory(np.asarray(tr.t), np.asarray(tr.states)[:, :model.nx],
+                      np.asarray(tr.controls)[:, idx], model.state_names, model.control_names,
+                      events={"liftoff": float(sol.tf)})
+
+
+def _stage_record(name: str, nodes: int, steps: int, sol, cmj: CMJ) -> dict:
+    return {"stage": name, "nodes": nodes, "steps": steps, "success": bool(sol.success),
+            "message": sol.message, "J_m": -float(sol.J),
+            "jump_height_m": -float(sol.J) - cmj.standing_com_height, "tf_s": float(sol.tf),
+            "iterations": int(sol.nit), "function_evaluations": int(sol.nfev),
+            "gradient_evaluations": int(sol.ngev), "wall_time_s": float(sol.wall_time),
+            "max_violation": float(sol.max_violation)}
+
+
+def _perturbed_profile(model: Model, rng: np.random.Generator | None):
+    if rng is None:
+        return countermovement_profile(model)
+    base = {"GMAX": 0.30, "HAMS": 0.30, "VAS": 0.30, "RF": 0.35, "GAS": 0.35, "SOL": 0.35,
+            "OPF": 0.35}
+    onset = {k: v + rng.uniform(-0.04, 0.04) for k, v in base.items()}
+    level = {"HAMS": rng.uniform(0.1, 0.4), "RF": rng.uniform(0.1, 0.5),
+             "GAS": rng.uniform(0.5, 1.0)}
+    return countermovement_profile(model, onset=onset, level=level)
+
+
+@dataclass
+class JumpSolution:
+    """The optimiser's answer in the form the outputs read (like :class:`musclesim.ocp.Solution`).
+
+    ``z`` = [controls, T] of the lift-off formulation (:mod:`musclesim.tasks.liftoff`), ``tf``
+    the lift-off time (the final time of Eqs. 33–35), ``J`` = −(Y_c + Ẏ_c²/2g) at lift-off.
+    """
+
+    success: bool
+    message: str
+    z: np.ndarray
+    J: float
+    tf: float
+    horizon: float
+    nit: int
+    nfev: int
+    ngev: int
+    wall_time: float
+    max_violation: float
+    constraints: dict
+    kind: str
+    nodes: int
+    first_on: tuple[bool, ...] = ()
+
+    @property
+    def integrations(self) -> int:
+        return self.nfev + self.ngev  # each gradient is one reverse sweep per output row
+
+    def controls(self, t):
+        """Excitations u(t) (model order): piecewise linear in t (nodal) or bang-bang."""
+        arr = np.atleast_1d(np.asarray(t, float))
+        nu = len(self.first_on) if self.kind == "switching" else (self.z.size - 1) // self.nodes
+        if self.kind == "linear":
+            A = self.z[:-1].reshape(nu, self.nodes)
+            tn = np.linspace(0.0, self.horizon, self.nodes)
+            out = np.array([np.interp(arr, tn, a) for a in A]).T
+        else:
+            out = np.empty((arr.size, nu))
+            for i in range(nu):
+                s1, s2 = self.z[2 * i] * self.horizon, self.z[2 * i + 1] * self.horizon
+                on = (arr >= s1) & (arr < s2)
+                out[:, i] = np.where(on, 0.0, 1.0) if self.first_on[i] else np.where(on, 1.0, 0.0)
+        return out[0] if np.ndim(t) == 0 else out
+
+
+def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4) -> JumpSolution:
+    return JumpSolution(
+        success=bool(r.success), message=r.message, z=r.z, J=-r.J, tf=r.liftoff_time,
+        horizon=r.horizon, nit=r.nit, nfev=r.nfev, ngev=r.ngev, wall_time=r.wall_time,
+        max_violation=max(0.0, r.penalty - epsilon), kind=kind, nodes=nodes,
+        first_on=tuple(first_on),
+        constraints={"Fv_at_liftoff_bw": 0.0, "hyperextension_integral": r.penalty,
+                     "hyperextension_epsilon": epsilon})
+
+
+def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="linear",
+                 first_on=None):
+    from .liftoff import solve_liftoff
+
+    T = float(z0[-1])
+    r, sh = solve_liftoff(model, z0, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
+                          horizon_bounds=(T, T), max_iter=iters, verbose=verbose)
+    sol = _jump_solution(r, kind, nodes, first_on or ())
+    rec = {"stage": name, "nodes": nodes if kind == "linear" else 0, "steps": steps,
+           "horizon_s": T, "success": sol.success, "message": sol.message, "J_m": r.J,
+           "jump_height_m": r.J - cmj.standing_com_height, "tf_s": r.liftoff_time,
+           "iterations": r.nit, "function_evaluations": r.nfev, "gradient_evaluations": r.ngev,
+           "wall_time_s": r.wall_time, "max_violation": sol.max_violation}
+    return sol, sh, rec
+
+
+def _resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: float,
+              nodes_to: int) -> np.ndarray:
+    A = z[:-1].reshape(nu, nodes_from)
+    t_from = np.linspace(0.0, T_from, nodes_from)
+    t_to = np.linspace(0.0, T_to, nodes_to)
+    B = np.array([np.interp(t_to, t_from, a) for a in A])
+    return np.concatenate([B.ravel(), [T_to]])
+
+
+def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0):
+    prof = _perturbed_profile(model, rng)
+    w = min(nodes, 11) if quick else nodes
+    n_steps = steps or (2100 if quick else DEFAULT_STEPS)
+    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, horizon, w)]).T.ravel(),
+                         [horizon]])
+    sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
+                                iters=max_iter or (40 if quick else 150), verbose=verbose)
+    stages = [rec]
+    if not quick and np.isfinite(sol.tf):
+        # second stage: the same number of nodes spread over the contact phase only
+        T2 = min(2.0, 1.1 * sol.tf)
+        z1 = _resample(sol.z, model.nu, w, sol.horizon, T2, w)
+        sol2, sh2, rec2 = _event_stage(model, cmj, "event-2", z1, nodes=w, steps=n_steps,
+                                       iters=max_iter or 150, verbose=verbose)
+        stages.append(rec2)
+        if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
+            sol, sh = sol2, sh2
+    return sol, sh, stages
+
+
+def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = False,
+              bang_bang: bool = False, starts: int = 1, seed: int = 0,
+              checkpoint: str | None = None, resume: bool = False, verbose: bool = True,
+              executor=None, max_iter: int | None = None, steps: int | None = None,
+              formulation: str = "event") -> CMJResult:
+    """Solve the maximum-height countermovement jump (Eqs. 33–35) by parameter optimisation.
+
+    ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
+    (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
+    the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
+    integral constraint (Eqs. 12–15), in two stages (T = 1 s, then T = 1.1 t_lo with the nodes
+    resampled over the contact phase). ``quick``: one stage, 11 nodes, 2100 steps, 40
+    iterations. ``formulation="paper"``: the literal free-t_f problem through
+    :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
+
+    ``bang_bang`` solves the Eq. 31 comparator (two switching times per muscle, started from
+    the nodal solution's switches). ``starts`` > 1 repeats the solve from perturbed initial
+    guesses (through ``executor`` when given) and keeps the best; every start's J is reported.
+    ``checkpoint``/``resume`` apply to the paper formulation (the ocp's checkpoint cache).
+    """
+    model = load_model() if model is None else model
+    cmj = build_problem(model)
+    if formulation == "paper":
+        return solve_cmj_paper(model, nodes=nodes, quick=quick, checkpoint=checkpoint,
+                               resume=resume, verbose=verbose, max_iter=max_iter, steps=steps)
+    kw = dict(nodes=nodes, quick=quick, verbose=verbose, steps=steps, max_iter=max_iter)
+    rngs = [None] + [np.random.default_rng(seed + k) for k in range(1, starts)]
+    if starts > 1 and executor is not None:
+        futures = [executor.submit(_event_worker, str(model.description.file), k, seed,
+                                   {**kw, "verbose": False}) for k in range(starts)]
+        runs = [f.result() for f in futures]
+    else:
+        runs = []
+        for rng in rngs:
+            sol_k, sh_k, st_k = _solve_event(model, cmj, rng=rng, **kw)
+            runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k, "sh": sh_k})
+    records = []
+    for k, r in enumerate(runs):
+        last = r["stages"][-1] if r["stages"][-1]["max_violation"] <= 1e-9 else r["stages"][0]
+        best_st = max(r["stages"], key=lambda s: s["J_m"] if s["max_violation"] <= 1e-9 else -9)
+        records.append({"start": k, "J_m": best_st["J_m"],
+                        "jump_height_m": best_st["jump_height_m"], "tf_s": best_st["tf_s"],
+                        "feasible": best_st["max_violation"] <= 1e-9, "stages": r["stages"],
+                        "last": last["stage"]})
+    k_best = max(range(len(runs)), key=lambda k: records[k]["J_m"]
+                 if records[k]["feasible"] else -9)
+    best = runs[k_best]
+    if "sol" not in best:  # from a worker: rebuild the solution in-process (one evaluation)
+        sol, sh, rec = _event_stage(model, cmj, "rebuild", np.asarray(best["z"]),
+                                    nodes=(len(best["z"]) - 1) // model.nu,
+                                    steps=best["stages"][-1]["steps"], iters=1, verbose=False)
+        best = {**best, "sol": sol, "sh": sh}
+    sol, sh, stages = best["sol"], best["sh"], best["stages"]
+    from .liftoff import liftoff_trajectory
+
+    traj = liftoff_trajectory(model, sh, sol.z)
+    result = CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj, stages=stages,
+                       starts=records if starts > 1 else [], parameterization="linear")
+    if bang_bang:
+        return solve_bang_bang_event(model, result, verbose=verbose, steps=steps)
+    return result
+
+
+def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
+    """One multi-start run in a worker process (picklable in and out)."""
+    model = load_model(model_file)
+    cmj = build_problem(model)
+    rng = None if k == 0 else np.random.default_rng(seed + k)
+    sol, _, stages = _solve_event(model, cmj, rng=rng, **kw)
+    return {"z": sol.z.tolist(), "stages": stages}
+
+
+def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = True,
+                          steps: int | None = None, max_iter: int = 150) -> CMJResult:
+    """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
+
+    Started from the nodal (Eq. 32) solution's switches (excitation crossing 0.5), on the same
+    horizon; solved in the lift-off formulation with the step-averaged bang-bang control.
+    """
+    from .liftoff import liftoff_trajectory
+
+    model31 = model.with_activation("eq31")
+    cmj31 = build_problem(model31)
+    sol = nodal.solution
+    T = float(sol.horizon)
+    tau = np.linspace(0.0, 1.0, 801)
+    U = sol.controls(tau * T)
+    z, first_on = [], []
+    for i in range(model.nu):
+        on = U[:, i] > 0.5
+        first_on.append(bool(on[0]))
+        change = np.flatnonzero(on[1:] != on[:-1])
+        s1 = tau[change[0] + 1] if len(change) else 1.0
+        s2 = tau[change[1] + 1] if len(change) > 1 else 1.0
+        z += [s1, max(s1, s2)]
+    z0 = np.array(z + [T])
+    n_steps = steps or DEFAULT_STEPS
+    sol31, sh, rec = _event_stage(model31, cmj31, "bang-bang", z0, nodes=0, steps=n_steps,
+                                  iters=max_iter, verbose=verbose, kind="switching",
+                                  first_on=tuple(first_on))
+    traj = liftoff_trajectory(model31, sh, sol31.z)
+    return CMJResult(model=model31, cmj=cmj31, solution=sol31, trajectory=traj,
+                     stages=[rec], starts=[], parameterization="switching")
+
+
+def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, checkpoint=None,
+                    resume: bool = False, verbose: bool = True, max_iter: int | None = None,
+                    steps: int | None = None, z0: np.ndarray | None = None) -> CMJResult:
+    """The literal formulation: free t_f, F_v(t_f) = 0, F_v ≥ 0 and hyperextension as integral
+    path constraints, solved by :func:`musclesim.ocp.solve` (SLSQP, exact gradients) from the
+    lift-off-consistent guess. Kept for comparison: from this guess SLSQP tends to move t_f
+    past the first lift-off (see :mod:`musclesim.tasks.liftoff`)."""
+    from ..ocp import solve
+
+    cmj = build_problem(model)
+    w = min(nodes, 11) if quick else nodes
+    z = liftoff_guess(model, countermovement_profile(model), nodes=w) if z0 is None else z0
+    meth = method(model, nodes=w, steps=steps or (2100 if quick else DEFAULT_STEPS),
+                  max_iter=max_iter or (40 if quick else 300), checkpoint=checkpoint,
+                  resume=resume, verbose=verbose)
+    sol = solve(cmj.problem, meth, z0=z)
+    rec = _stage_record("paper", w, meth.steps, sol, cmj)
+    traj = _to_trajectory(model, sol, model.muscle_names)
+    return CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj, stages=[rec],
+                     starts=[], parameterization="linear")
+
+
+def verify_with_radau(result: CMJResult, *, rtol: float = 1e-9, atol: float = 1e-9) -> dict:
+    """Re-simulate the optimal excitations with scipy's Radau (stiff, adaptive, tight tolerances).
+
+    The acceptance check of the jump: the same controls u(t) (piecewise linear or bang-bang)
+    integrated by an independent stiff integrator with the casadi Jacobian, to the optimiser's
+    lift-off time and on to Radau's own first F_v = 0 crossing. Returns both jump heights
+    (Eq. 33 at lift-off, relative to standing), F_v there and the smallest F_v before.
+    """
+    import casadi as ca
+    from scipy.integrate import solve_ivp
+
+    model, sol = result.model, result.solution
+    S = model.symbolic
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    jac = ca.Function("rhs_jacobian", [x, u], [ca.jacobian(S.rhs(x, u), x)])
+    tf = float(sol.tf)
+    bw = model.body_weight
+    g = model.description.gravity
+
+    def f(t, y):
+        return np.asarray(S.rhs(y, sol.controls(t))).ravel()
+
+    def J(t, y):
+        return np.asarray(jac(y, sol.controls(t)))
+
+    def fv(t, y):
+        return float(S.grf(y)[1]) / bw
+
+    fv.terminal, fv.direction = True, -1
+    x0 = model.standing_state()
+    out = solve_ivp(f, (0.0, min(2.0, 1.2 * tf)), x0, method="Radau", jac=J, rtol=rtol,
+                    atol=atol, dense_output=True, max_step=tf / 400, events=fv)
+
+    def height(xx):
+        pos, vel = (np.asarray(v).ravel() for v in S.com(xx))
+        return float(pos[1] + vel[1] ** 2 / (2 * g)) - result.cmj.standing_com_height
+
+    t_lo = float(out.t_events[0][0]) if len(out.t_events[0]) else float("nan")
+    ts = np.linspace(0.0, tf, 801)
+    fvs = np.array([fv(t, out.sol(t)) for t in ts])
+    h_opt = height(result.trajectory.x[-1])
+    return {"radau_success": bool(out.success), "radau_nfev": int(out.nfev), "rtol": rtol,
+            "jump_height_optimizer_m": h_opt,
+            "jump_height_radau_at_tf_m": height(out.sol(tf)),
+            "jump_height_radau_at_own_liftoff_m": height(out.sol(t_lo)) if t_lo == t_lo
+            else float("nan"),
+            "difference_at_tf_m": height(out.sol(tf)) - h_opt,
+            "liftoff_time_optimizer_s": tf, "liftoff_time_radau_s": t_lo,
+            "Fv_at_tf_radau_bw": fv(tf, out.sol(tf)), "Fv_min_before_tf_radau_bw":
+            float(fvs[:-1].min())}

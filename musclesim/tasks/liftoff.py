@@ -1,0 +1,274 @@
+"""Shooting with a lift-off event: the jump height where F_v first reaches zero.
+
+The paper's formulation (free t_f, terminal constraint F_v(t_f) = 0, F_v ≥ 0 before) lets an SQP
+iterate put t_f past the first lift-off, where the model's foot stays pinned to the ground and
+the dynamics are meaningless; from a rough start the optimiser wanders there (we saw SLSQP trade
+a −0.9 BW pull on the ground for height). This module solves the same jump with the lift-off as
+an *event* instead: controls are w nodal values per muscle on a fixed horizon [0, T]; each
+evaluation integrates the fixed grid (Rosenbrock-W, compiled), finds the first step where F_v
+changes sign, and interpolates the crossing linearly inside that step (DESIGN.md: no
+step-size-dependent event logic). J = Y_c + Ẏ_c²/2g at the crossing (Eq. 33) and the
+hyperextension integral up to it are smooth functions of z as long as the crossing stays in the
+same step and moves continuously between steps; their exact gradients come from one reverse
+sweep each, seeded at the two grid points around the crossing.
+
+The result converts exactly to the paper's variables (t_f = crossing time; the nodes resampled
+on [0, t_f]) for checking and polishing with :func:`musclesim.ocp.solve`.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+log = logging.getLogger("musclesim.tasks.liftoff")
+
+
+@dataclass
+class LiftoffResult:
+    """Outcome of :func:`solve_liftoff`."""
+
+    z: np.ndarray
+    horizon: float
+    nodes: int
+    J: float
+    liftoff_time: float
+    penalty: float
+    success: bool
+    message: str
+    nit: int
+    nfev: int
+    ngev: int
+    wall_time: float
+    history: list[dict] = field(default_factory=list)
+
+
+class LiftoffShooting:
+    """z ↦ lift-off height, hyperextension integral and their exact gradients.
+
+    z = [controls, T]: ``kind="linear"``: w nodal values per muscle on [0, T] (Eq. 23, muscle
+    after muscle as in Eq. 24); ``kind="switching"``: two switching times per muscle, as
+    fractions of T (bang-bang between 0 and 1, starting off, or on where ``first_on``). The
+    horizon T plays the part of the paper's t_f in the normalised time of Eq. 21; the final time
+    of the jump is the lift-off event t_lo ≤ T. A bang-bang control enters each step as its
+    average over the step, which keeps z ↦ J continuous in the switching times on a fixed grid.
+    """
+
+    def __init__(self, model, *, nodes: int, steps: int, kind: str = "linear",
+                 first_on: tuple[bool, ...] | None = None, path_scale: float = 30.0,
+                 compile: bool | None = None) -> None:
+        import casadi as ca
+
+        self.model, self.nodes, self.steps, self.kind = model, nodes, steps, kind
+        S = model.symbolic
+        nx, nu = model.nx, model.nu
+        g = model.description.gravity
+        bw = model.body_weight
+        ik = model.state_index("q/" + model.description.joints["knee"])
+        ih = model.state_index("q/" + model.description.joints["hip"])
+        y = ca.SX.sym("y", nx + 1)
+        u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
+        h = ca.SX.sym("h")
+        x = y[:nx]
+        xn = S.rosenbrock_step(x, u0, u1, h)
+        viol = path_scale ** 2 * (ca.fmax(xn[ik], 0) ** 2 + ca.fmin(xn[ih], 0) ** 2) * h
+        pos, vel = S.com(xn)
+        out = ca.vertcat(S.grf(xn)[1] / bw, pos[1] + vel[1] ** 2 / (2 * g), y[nx] + viol)
+        if compile is None:
+            compile = shutil.which("gcc") is not None or shutil.which("cc") is not None
+        opts = {}
+        if compile:
+            jit = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}}
+            opts = {**jit, "der_options": jit}
+        step = ca.Function("liftoff_step", [y, ca.vertcat(u0, u1, h)],
+                           [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, xn)], opts)
+        acc = step.mapaccum("liftoff_steps", steps)
+        n_ctrl = nu * nodes if kind == "linear" else 2 * nu
+        z = ca.MX.sym("z", n_ctrl + 1)
+        T = z[-1]
+        hh = T / steps
+        if kind == "linear":
+            tau = np.arange(steps + 1) / steps
+            Wm = np.zeros((steps + 1, nodes))
+            for i, t_ in enumerate(tau):
+                s_ = t_ * (nodes - 1)
+                j = min(int(np.floor(s_)), nodes - 2)
+                Wm[i, j], Wm[i, j + 1] = 1 - (s_ - j), s_ - j
+            U = (ca.DM(Wm) @ ca.reshape(z[:n_ctrl], nodes, nu)).T  # (nu, N + 1)
+            Ua, Ub = U[:, :-1], U[:, 1:]
+        elif kind == "switching":
+            first_on = tuple(first_on) if first_on is not None else (False,) * nu
+            k = ca.DM(np.arange(steps)[None, :])
+            rows = []
+            for i in range(nu):
+                s1, s2 = z[2 * i] * steps, z[2 * i + 1] * steps  # in steps
+                inside = ca.fmax(0, ca.fmin(k + 1, s2) - ca.fmax(k, s1))  # fraction of step k
+                rows.append(1 - inside if first_on[i] else inside)
+            Ua = ca.vertcat(*rows)
+            Ub = Ua
+        else:
+            raise ValueError(f"kind must be 'linear' or 'switching', got '{kind}'")
+        x0 = model.standing_state()
+        y0 = ca.DM(np.concatenate([x0, [0.0]]))
+        _, O = acc(y0, ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)))
+        O0 = ca.DM(np.concatenate([[float(S.grf(x0)[1]) / bw,
+                                    float(model.center_of_mass(x0)[0][1]), 0.0], x0]))
+        O = ca.horzcat(O0, O)  # (3 + nx, N + 1): F_v/BW, height, cumulative penalty, states
+        self.F = ca.Function("liftoff_traj", [z], [O[:3, :]])
+        self.states = ca.Function("liftoff_states", [z], [O[3:, :], ca.horzcat(Ua, Ub[:, -1])])
+        seed = ca.MX.sym("seed", 3, steps + 1)
+        self.vjp = ca.Function("liftoff_vjp", [z, seed],
+                               [ca.jtimes(ca.vec(O[:3, :]), z, ca.vec(seed), True)])
+        self.n_ctrl = n_ctrl
+        self.nfev = 0
+        self.ngev = 0
+
+    def _crossing(self, O: np.ndarray):
+        fv = O[0]
+        idx = np.flatnonzero((fv[:-1] > 0) & (fv[1:] <= 0))
+        if len(idx) == 0:
+            return None
+        k = int(idx[0]) + 1
+        s = fv[k - 1] / (fv[k - 1] - fv[k])
+        return k, float(s)
+
+    def evaluate(self, z: np.ndarray):
+        """(J, penalty, lift-off time, O) at z; J = −inf where nothing lifts off."""
+        self.nfev += 1
+        O = np.asarray(self.F(z), float)
+        if not np.all(np.isfinite(O[:, :])):
+            bad = np.flatnonzero(~np.isfinite(O).all(axis=0))
+            O = O[:, : bad[0]] if bad[0] > 1 else O[:, :1]
+        cr = self._crossing(O)
+        if cr is None:
+            return -np.inf, np.inf, np.nan, O
+        k, s = cr
+        J = O[1, k - 1] + s * (O[1, k] - O[1, k - 1])
+        P = O[2, k - 1] + s * (O[2, k] - O[2, k - 1])
+        return float(J), float(P), (k - 1 + s) * float(z[-1]) / self.steps, O
+
+    def gradients(self, z: np.ndarray, O: np.ndarray):
+        """dJ/dz and dP/dz at z (O from :meth:`evaluate`)."""
+        self.ngev += 1
+        k, s = self._crossing(O)
+        f0, f1 = O[0, k - 1], O[0, k]
+        den = (f0 - f1) ** 2
+        out = []
+        for row in (1, 2):
+            d = O[row, k] - O[row, k - 1]
+            seed = np.zeros_like(O)
+            seed[row, k - 1] += 1 - s
+            seed[row, k] += s
+            seed[0, k - 1] += d * (-f1) / den
+            seed[0, k] += d * f0 / den
+            out.append(np.asarray(self.vjp(z, seed), float).ravel())
+        return out[0], out[1]
+
+
+def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
+                  kind: str = "linear", first_on: tuple[bool, ...] | None = None,
+                  horizon_bounds: tuple[float, float] = (0.3, 2.0), max_iter: int = 200,
+                  epsilon: float = 1e-4, verbose: bool = True,
+                  ftol: float = 1e-7) -> tuple[LiftoffResult, LiftoffShooting]:
+    """Maximise the lift-off height (Eq. 33 at the F_v = 0 event) by SLSQP with exact gradients.
+
+    z0 = [controls, T] (see :class:`LiftoffShooting`). Constraints: the scaled hyperextension
+    integral up to lift-off ≤ ``epsilon``; switching times ordered. Bounds: 0 ≤ u ≤ 1 (Eq. 34),
+    T in ``horizon_bounds``. Trial points that do not lift off within T are rejected (a large
+    objective, so the line search shortens the step: Fig. 1 step 6).
+    """
+    from scipy.optimize import minimize
+
+    sh = LiftoffShooting(model, nodes=nodes, steps=steps, kind=kind, first_on=first_on)
+    cache: dict[bytes, tuple] = {}
+    t0 = time.perf_counter()
+    history: list[dict] = []
+
+    def point(z):
+        key = np.asarray(z, float).tobytes()
+        if key not in cache:
+            J, P, tlo, O = sh.evaluate(z)
+            cache.clear()
+            cache[key] = (J, P, tlo, O, None)
+        return cache[key]
+
+    def grads(z):
+        key = np.asarray(z, float).tobytes()
+        J, P, tlo, O, G = point(z)
+        if G is None and np.isfinite(J):
+            G = sh.gradients(z, O)
+            cache[key] = (J, P, tlo, O, G)
+        return G
+
+    def fun(z):
+        J = point(z)[0]
+        return -J if np.isfinite(J) else 1e3
+
+    def jac(z):
+        G = grads(z)
+        return -G[0] if G is not None else np.zeros_like(z)
+
+    cons = [{"type": "ineq",
+             "fun": lambda z: np.array([epsilon - min(point(z)[1], 1e3)]),
+             "jac": lambda z: (-(grads(z)[1]) if grads(z) is not None
+                               else np.zeros_like(z))[None, :]}]
+    nz = sh.n_ctrl + 1
+    if kind == "switching":  # s1 <= s2 for every muscle
+        A = np.zeros((model.nu, nz))
+        for i in range(model.nu):
+            A[i, 2 * i], A[i, 2 * i + 1] = -1.0, 1.0
+        cons.append({"type": "ineq", "fun": lambda z: A @ z, "jac": lambda z: A})
+    it = [0]
+
+    def cb(z):
+        it[0] += 1
+        J, P, tlo, _, _ = point(z)
+        rec = {"iteration": it[0], "J": J, "penalty": P, "liftoff_time": tlo,
+               "horizon": float(z[-1]), "elapsed": time.perf_counter() - t0}
+        history.append(rec)
+        msg = (f"iter {it[0]:4d}  J = {J:.6f} m  hyperextension = {P:.2e}  t_lo = {tlo:.4f} s"
+               f"  T = {z[-1]:.4f} s  elapsed = {rec['elapsed']:7.2f} s")
+        log.info(msg)
+        if verbose:
+            print(msg, flush=True)
+
+    bounds = [(0.0, 1.0)] * sh.n_ctrl + [horizon_bounds]
+    z0 = np.clip(np.asarray(z0, float), [b[0] for b in bounds], [b[1] for b in bounds])
+    res = minimize(fun, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=cons,
+                   callback=cb, options={"maxiter": max_iter, "ftol": ftol})
+    J, P, tlo, _, _ = point(res.x)
+    ok = np.isfinite(J) and P <= epsilon * 1.01
+    result = LiftoffResult(z=res.x, horizon=float(res.x[-1]), nodes=nodes, J=J,
+                           liftoff_time=tlo, penalty=P, success=bool(res.success) and ok,
+                           message=str(res.message), nit=it[0], nfev=sh.nfev, ngev=sh.ngev,
+                           wall_time=time.perf_counter() - t0, history=history)
+    return result, sh
+
+
+def liftoff_trajectory(model, sh: LiftoffShooting, z: np.ndarray):
+    """States and controls from t = 0 to the lift-off event (the crossing state interpolated)."""
+    from ..results.trajectory import Trajectory
+
+    X, U = (np.asarray(v, float) for v in sh.states(z))
+    J, P, tlo, O = sh.evaluate(z)
+    k, s = sh._crossing(O)
+    h = float(z[-1]) / sh.steps
+    t = np.arange(k) * h
+    x_lo = X[:, k - 1] + s * (X[:, k] - X[:, k - 1])
+    u_lo = U[:, k - 1]
+    return Trajectory(np.append(t, tlo), np.column_stack([X[:, :k], x_lo]).T,
+                      np.column_stack([U[:, :k], u_lo]).T, model.state_names,
+                      model.control_names, events={"liftoff": tlo})
+
+
+def to_paper_variables(result: LiftoffResult, nu: int, nodes: int = 21) -> np.ndarray:
+    """z of the paper's formulation (Eq. 24): controls resampled on [0, t_lo], t_f = t_lo."""
+    A = result.z[:-1].reshape(nu, result.nodes)
+    t_nodes = np.linspace(0.0, result.horizon, result.nodes)
+    t_new = np.linspace(0.0, result.liftoff_time, nodes)
+    B = np.array([np.interp(t_new, t_nodes, a) for a in A])
+    return np.concatenate([B.ravel(), [result.liftoff_time]])
