@@ -104,10 +104,9 @@ class CasadiShooting:
 
         u_st = [us[s * m:(s + 1) * m] for s in range(S)]
         y_next = tr.scheme.step(rhs, tau, y, u_st, h, casadi_namespace())
-        opts = {}
-        if tr.method.compile:
-            jit = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}}
-            opts = {**jit, "der_options": jit}
+        from musclesim.ocp.jit import jit_options
+
+        opts = jit_options() if tr.method.compile else {}
         return ca.Function("step", [y, tau, h, tf, us], [y_next], opts)
 
     def _build(self) -> None:

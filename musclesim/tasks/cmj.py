@@ -139,10 +139,10 @@ def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS,
     J in m, F_v in body weights), and the generic row scaling by the gradient norm at z0 shrinks
     the very sensitive F_v(t_f) row ~100-fold, which lets SQP ignore lift-off.
     """
-    import shutil
+    from ..ocp.jit import have_compiler
 
     if compile is None:
-        compile = shutil.which("gcc") is not None or shutil.which("cc") is not None
+        compile = have_compiler()
     return ParameterOptimization(
         nodes=nodes, steps=steps, scheme=rosenbrock_scheme(model), gradient=gradient, nlp=nlp,
         path_constraints="integral", max_iter=max_iter, checkpoint=checkpoint, resume=resume,

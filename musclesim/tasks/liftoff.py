@@ -19,7 +19,6 @@ on [0, t_f]) for checking and polishing with :func:`musclesim.ocp.solve`.
 from __future__ import annotations
 
 import logging
-import shutil
 import time
 from dataclasses import dataclass, field
 
@@ -78,12 +77,9 @@ class LiftoffShooting:
         viol = path_scale ** 2 * (ca.fmax(xn[ik], 0) ** 2 + ca.fmin(xn[ih], 0) ** 2) * h
         pos, vel = S.com(xn)
         out = ca.vertcat(S.grf(xn)[1] / bw, pos[1] + vel[1] ** 2 / (2 * g), y[nx] + viol)
-        if compile is None:
-            compile = shutil.which("gcc") is not None or shutil.which("cc") is not None
-        opts = {}
-        if compile:
-            jit = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}}
-            opts = {**jit, "der_options": jit}
+        from ..ocp.jit import have_compiler, jit_options
+
+        opts = jit_options() if (have_compiler() if compile is None else compile) else {}
         step = ca.Function("liftoff_step", [y, ca.vertcat(u0, u1, h)],
                            [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, xn)], opts)
         acc = step.mapaccum("liftoff_steps", steps)
