@@ -18,6 +18,7 @@ the stiff tendon states, :mod:`musclesim.ocp.rosenbrock`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -307,12 +308,14 @@ def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4)
 
 
 def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="linear",
-                 first_on=None):
+                 first_on=None, checkpoint=None, resume=False):
     from .liftoff import solve_liftoff
 
     T = float(z0[-1])
+    ck = None if checkpoint is None else f"{checkpoint}.{name}.json"
     r, sh = solve_liftoff(model, z0, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
-                          horizon_bounds=(T, T), max_iter=iters, verbose=verbose)
+                          horizon_bounds=(T, T), max_iter=iters, verbose=verbose,
+                          checkpoint=ck, resume=resume and ck is not None and Path(ck).exists())
     sol = _jump_solution(r, kind, nodes, first_on or ())
     rec = {"stage": name, "nodes": nodes if kind == "linear" else 0, "steps": steps,
            "horizon_s": T, "success": sol.success, "message": sol.message, "J_m": r.J,
@@ -331,21 +334,23 @@ def _resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: floa
     return np.concatenate([B.ravel(), [T_to]])
 
 
-def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0):
+def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
+                 checkpoint=None, resume=False):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
     z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, horizon, w)]).T.ravel(),
                          [horizon]])
+    ck = dict(checkpoint=checkpoint, resume=resume)
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
-                                iters=max_iter or (40 if quick else 150), verbose=verbose)
+                                iters=max_iter or (40 if quick else 150), verbose=verbose, **ck)
     stages = [rec]
     if not quick and np.isfinite(sol.tf):
         # second stage: the same number of nodes spread over the contact phase only
         T2 = min(2.0, 1.1 * sol.tf)
         z1 = _resample(sol.z, model.nu, w, sol.horizon, T2, w)
         sol2, sh2, rec2 = _event_stage(model, cmj, "event-2", z1, nodes=w, steps=n_steps,
-                                       iters=max_iter or 150, verbose=verbose)
+                                       iters=max_iter or 150, verbose=verbose, **ck)
         stages.append(rec2)
         if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
             sol, sh = sol2, sh2
@@ -370,7 +375,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     ``bang_bang`` solves the Eq. 31 comparator (two switching times per muscle, started from
     the nodal solution's switches). ``starts`` > 1 repeats the solve from perturbed initial
     guesses (through ``executor`` when given) and keeps the best; every start's J is reported.
-    ``checkpoint``/``resume`` apply to the paper formulation (the ocp's checkpoint cache).
+    ``checkpoint`` (a path prefix) keeps every stage's evaluations; ``resume`` replays them.
     """
     model = load_model() if model is None else model
     cmj = build_problem(model)
@@ -385,8 +390,10 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         runs = [f.result() for f in futures]
     else:
         runs = []
-        for rng in rngs:
-            sol_k, sh_k, st_k = _solve_event(model, cmj, rng=rng, **kw)
+        for k, rng in enumerate(rngs):
+            ck = None if checkpoint is None else f"{checkpoint}.start{k}"
+            sol_k, sh_k, st_k = _solve_event(model, cmj, rng=rng, checkpoint=ck,
+                                             resume=resume, **kw)
             runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k, "sh": sh_k})
     records = []
     for k, r in enumerate(runs):
@@ -411,7 +418,8 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     result = CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj, stages=stages,
                        starts=records if starts > 1 else [], parameterization="linear")
     if bang_bang:
-        return solve_bang_bang_event(model, result, verbose=verbose, steps=steps)
+        return solve_bang_bang_event(model, result, verbose=verbose, steps=steps,
+                                     checkpoint=checkpoint, resume=resume)
     return result
 
 
@@ -425,7 +433,8 @@ def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
 
 
 def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = True,
-                          steps: int | None = None, max_iter: int = 150) -> CMJResult:
+                          steps: int | None = None, max_iter: int = 150,
+                          checkpoint: str | None = None, resume: bool = False) -> CMJResult:
     """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
 
     Started from the nodal (Eq. 32) solution's switches (excitation crossing 0.5), on the same
@@ -451,7 +460,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     n_steps = steps or DEFAULT_STEPS
     sol31, sh, rec = _event_stage(model31, cmj31, "bang-bang", z0, nodes=0, steps=n_steps,
                                   iters=max_iter, verbose=verbose, kind="switching",
-                                  first_on=tuple(first_on))
+                                  first_on=tuple(first_on), checkpoint=checkpoint,
+                                  resume=resume)
     traj = liftoff_trajectory(model31, sh, sol31.z)
     return CMJResult(model=model31, cmj=cmj31, solution=sol31, trajectory=traj,
                      stages=[rec], starts=[], parameterization="switching")

@@ -168,26 +168,54 @@ class LiftoffShooting:
 def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
                   kind: str = "linear", first_on: tuple[bool, ...] | None = None,
                   horizon_bounds: tuple[float, float] = (0.3, 2.0), max_iter: int = 200,
-                  epsilon: float = 1e-4, verbose: bool = True,
-                  ftol: float = 1e-7) -> tuple[LiftoffResult, LiftoffShooting]:
+                  epsilon: float = 1e-4, verbose: bool = True, ftol: float = 1e-7,
+                  checkpoint: str | None = None,
+                  resume: bool = False) -> tuple[LiftoffResult, LiftoffShooting]:
     """Maximise the lift-off height (Eq. 33 at the F_v = 0 event) by SLSQP with exact gradients.
 
     z0 = [controls, T] (see :class:`LiftoffShooting`). Constraints: the scaled hyperextension
     integral up to lift-off ≤ ``epsilon``; switching times ordered. Bounds: 0 ≤ u ≤ 1 (Eq. 34),
     T in ``horizon_bounds``. Trial points that do not lift off within T are rejected (a large
     objective, so the line search shortens the step: Fig. 1 step 6).
+
+    ``checkpoint``: every evaluation and gradient is appended (fsync'ed) to a cache and every
+    iteration to a JSON file (:class:`musclesim.ocp.checkpoint.Checkpoint`); ``resume`` replays
+    the cache, so the deterministic SLSQP retraces the interrupted run without integrating and
+    continues where it stopped.
     """
     from scipy.optimize import minimize
+
+    from ..ocp.checkpoint import Checkpoint, zkey
 
     sh = LiftoffShooting(model, nodes=nodes, steps=steps, kind=kind, first_on=first_on)
     cache: dict[bytes, tuple] = {}
     t0 = time.perf_counter()
     history: list[dict] = []
+    ck = None
+    if checkpoint is not None:
+        import hashlib
+
+        files = [model.description.file, model.description.urdf,
+                 model.description.muscles_file, model.description.path_points_file]
+        digest = hashlib.sha256(b"".join(open(f, "rb").read() for f in files)).hexdigest()
+        header = {"problem": {"model_sha256": digest, "kind": kind, "nodes": nodes,
+                              "first_on": list(first_on or ())},
+                  "settings": {"steps": steps, "horizon_bounds": list(horizon_bounds),
+                               "epsilon": epsilon, "ftol": ftol, "max_iter": max_iter},
+                  "nz": int(np.size(z0)), "z0hat": np.asarray(z0, float).tolist()}
+        ck = Checkpoint(checkpoint, header)
+        ck.start(resume=resume)
 
     def point(z):
         key = np.asarray(z, float).tobytes()
         if key not in cache:
-            J, P, tlo, O = sh.evaluate(z)
+            rec = ck.evaluations.get(zkey(z)) if ck is not None else None
+            if rec is not None:
+                J, P, tlo, O = rec["J"], rec["P"], rec["tlo"], None
+            else:
+                J, P, tlo, O = sh.evaluate(z)
+                if ck is not None:
+                    ck.add_evaluation(zkey(z), {"J": J, "P": P, "tlo": tlo})
             cache.clear()
             cache[key] = (J, P, tlo, O, None)
         return cache[key]
@@ -196,7 +224,15 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
         key = np.asarray(z, float).tobytes()
         J, P, tlo, O, G = point(z)
         if G is None and np.isfinite(J):
-            G = sh.gradients(z, O)
+            rec = ck.gradients.get(zkey(z)) if ck is not None else None
+            if rec is not None:
+                G = (np.asarray(rec["gJ"]), np.asarray(rec["gP"]))
+            else:
+                if O is None:
+                    O = sh.evaluate(z)[3]
+                G = sh.gradients(z, O)
+                if ck is not None:
+                    ck.add_gradient(zkey(z), {"gJ": G[0].tolist(), "gP": G[1].tolist()})
             cache[key] = (J, P, tlo, O, G)
         return G
 
@@ -226,6 +262,8 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
         rec = {"iteration": it[0], "J": J, "penalty": P, "liftoff_time": tlo,
                "horizon": float(z[-1]), "elapsed": time.perf_counter() - t0}
         history.append(rec)
+        if ck is not None:
+            ck.add_iteration({**rec, "z": np.asarray(z, float).tolist()})
         msg = (f"iter {it[0]:4d}  J = {J:.6f} m  hyperextension = {P:.2e}  t_lo = {tlo:.4f} s"
                f"  T = {z[-1]:.4f} s  elapsed = {rec['elapsed']:7.2f} s")
         log.info(msg)
@@ -234,8 +272,12 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
 
     bounds = [(0.0, 1.0)] * sh.n_ctrl + [horizon_bounds]
     z0 = np.clip(np.asarray(z0, float), [b[0] for b in bounds], [b[1] for b in bounds])
-    res = minimize(fun, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=cons,
-                   callback=cb, options={"maxiter": max_iter, "ftol": ftol})
+    try:
+        res = minimize(fun, z0, jac=jac, method="SLSQP", bounds=bounds, constraints=cons,
+                       callback=cb, options={"maxiter": max_iter, "ftol": ftol})
+    finally:
+        if ck is not None:
+            ck.close()
     J, P, tlo, _, _ = point(res.x)
     ok = np.isfinite(J) and P <= epsilon * 1.01
     result = LiftoffResult(z=res.x, horizon=float(res.x[-1]), nodes=nodes, J=J,
