@@ -26,9 +26,45 @@ is smooth wherever f is, and fixed-step, as finite differences need.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from .ocp.rosenbrock import GAMMA
+
+
+def structured_solver(J: Any, model, c: Any) -> Callable[[Any], Any]:
+    """``b -> W⁻¹ b`` for W = I − c J, J = ∂f/∂y (SX) of the model's states y[:nx] followed by
+    any number of appended states that nothing depends on (cost or path integrals, Eqs. 7, 13).
+    """
+    import casadi as ca
+
+    s = model.slices
+    sq, sv, sa, sF = s["q"], s["qdot"], s["activation"], s["tendon_force"]
+    nq, nx = model.nq, model.nx
+    Jvq, Jvv, JvF = J[sv, sq], J[sv, sv], J[sv, sF]
+    JFq, JFv = J[sF, sq], J[sF, sv]
+    JFa, DF, Da = ca.diag(J[sF, sa]), ca.diag(J[sF, sF]), ca.diag(J[sa, sa])
+    Jex = J[nx:, :nx]  # appended states: their rows (their own columns are structurally zero)
+    dF = 1.0 - c * DF
+    da = 1.0 - c * Da
+    Mv = c * JFq + JFv
+    A = ca.SX.eye(nq) - c ** 2 * Jvq - c * Jvv - c ** 2 * (JvF @ (Mv / ca.repmat(dF, 1, nq)))
+    A_inv = ca.solve(A, ca.SX.eye(nq))
+
+    def solve_w(b: Any) -> Any:
+        bq, bv, ba, bF = b[sq], b[sv], b[sa], b[sF]
+        ka = ba / da
+        r = bF + c * (JFa * ka) + c * (JFq @ bq)
+        kv = A_inv @ (bv + c * (Jvq @ bq) + c * (JvF @ (r / dF)))
+        kq = bq + c * kv
+        kF = (r + c * (Mv @ kv)) / dF
+        kx = ca.vertcat(kq, kv, ka, kF)
+        if b.shape[0] == nx:
+            return kx
+        return ca.vertcat(kx, b[nx:] + c * (Jex @ kx))
+
+    return solve_w
 
 
 def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
@@ -39,33 +75,12 @@ def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
     import casadi as ca
 
     S = model.symbolic
-    s = model.slices
-    sq, sv, sa, sF = s["q"], s["qdot"], s["activation"], s["tendon_force"]
-    nq = model.nq
+    sF = model.slices["tendon_force"]
     x = ca.SX.sym("x", model.nx)
     u0, u1 = ca.SX.sym("u0", model.nu), ca.SX.sym("u1", model.nu)
     h = ca.SX.sym("h")
     f0 = S.rhs(x, u0)
-    J = ca.jacobian(f0, x)
-    c = GAMMA * h
-    Jvq, Jvv, JvF = J[sv, sq], J[sv, sv], J[sv, sF]
-    JFq, JFv = J[sF, sq], J[sF, sv]
-    JFa, DF, Da = ca.diag(J[sF, sa]), ca.diag(J[sF, sF]), ca.diag(J[sa, sa])
-    dF = 1.0 - c * DF
-    da = 1.0 - c * Da
-    Mv = c * JFq + JFv
-    A = ca.SX.eye(nq) - c ** 2 * Jvq - c * Jvv - c ** 2 * (JvF @ (Mv / ca.repmat(dF, 1, nq)))
-    A_inv = ca.solve(A, ca.SX.eye(nq))
-
-    def solve_w(b):
-        bq, bv, ba, bF = b[sq], b[sv], b[sa], b[sF]
-        ka = ba / da
-        r = bF + c * (JFa * ka) + c * (JFq @ bq)
-        kv = A_inv @ (bv + c * (Jvq @ bq) + c * (JvF @ (r / dF)))
-        kq = bq + c * kv
-        kF = (r + c * (Mv @ kv)) / dF
-        return ca.vertcat(kq, kv, ka, kF)
-
+    solve_w = structured_solver(ca.jacobian(f0, x), model, GAMMA * h)
     k1 = solve_w(f0)
     k2 = solve_w(S.rhs(x + h * k1, u1) - 2.0 * k1)
     xn = x + (1.5 * h) * k1 + (0.5 * h) * k2
@@ -73,3 +88,31 @@ def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
         xn = ca.vertcat(xn[: sF.start], ca.fmax(xn[sF], 0.0), xn[sF.stop:])
     return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn], ["x", "u0", "u1", "h"],
                        ["x_next"])
+
+
+@dataclass(frozen=True)
+class ExactRosenbrockW2:
+    """The exact-Jacobian ROS2 as a :class:`~musclesim.ocp.schemes.FixedStepScheme` (casadi
+    backend): ``ParameterOptimization(scheme=ExactRosenbrockW2(model), ...)``.
+
+    The shooting's augmented right-hand side (t_f f, then cost/path integrals) is differentiated
+    symbolically inside the step, so the state passed in must be a casadi SX symbol, as in
+    :class:`~musclesim.ocp.casadi_shooting.CasadiShooting`. No slack hold (the shooting map
+    stays smooth).
+    """
+
+    model: Any
+    name: str = "rosenbrock-exact-w2"
+    stage_fractions: tuple[float, ...] = (0.0, 1.0)
+
+    def step(self, f: Callable, t: Any, x: Any, u_stages: Sequence[Any], h: Any, xp: Any) -> Any:
+        import casadi as ca
+
+        if xp.name != "casadi" or not isinstance(x, ca.SX) or not x.is_symbolic():
+            raise TypeError("ExactRosenbrockW2 needs the casadi backend (x an SX symbol)")
+        u0, u1 = u_stages
+        f0 = f(t, x, u0)
+        solve_w = structured_solver(ca.jacobian(f0, x), self.model, GAMMA * h)
+        k1 = solve_w(f0)
+        k2 = solve_w(f(t + h, x + h * k1, u1) - 2.0 * k1)
+        return x + (1.5 * h) * k1 + (0.5 * h) * k2
