@@ -440,7 +440,9 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     Started from the nodal (Eq. 32) solution's switches (excitation crossing 0.5), on the same
     horizon; solved in the lift-off formulation with the step-averaged bang-bang control.
     """
-    from .liftoff import liftoff_trajectory
+    import itertools
+
+    from .liftoff import LiftoffShooting, liftoff_trajectory
 
     model31 = model.with_activation("eq31")
     cmj31 = build_problem(model31)
@@ -448,16 +450,35 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     T = float(sol.horizon)
     tau = np.linspace(0.0, 1.0, 801)
     U = sol.controls(tau * T)
-    z, first_on = [], []
+    sw, first_on = [], []
     for i in range(model.nu):
         on = U[:, i] > 0.5
         first_on.append(bool(on[0]))
         change = np.flatnonzero(on[1:] != on[:-1])
         s1 = tau[change[0] + 1] if len(change) else 1.0
         s2 = tau[change[1] + 1] if len(change) > 1 else 1.0
-        z += [s1, max(s1, s2)]
-    z0 = np.array(z + [T])
+        sw.append([s1, max(s1, s2)])
     n_steps = steps or DEFAULT_STEPS
+    # Thresholding turns the nodal solution's partial excitations of the biarticular muscles and
+    # TA into full ones, which can collapse the jump; try each of them left off (the whole
+    # horizon inside [s1, s2] when it starts on, an empty interval when it starts off) and keep
+    # the best-jumping candidate as the start of the optimisation (one compiled shooting).
+    sh0 = LiftoffShooting(model31, nodes=0, steps=n_steps, kind="switching",
+                          first_on=tuple(first_on))
+    names = model.muscle_names
+    optional = [n for n in ("GAS", "RF", "HAMS", "TA") if n in names]
+    best = None
+    for mask in itertools.product((False, True), repeat=len(optional)):
+        zc = [list(v) for v in sw]
+        for off, n in zip(mask, optional, strict=True):
+            if off:
+                i = names.index(n)
+                zc[i] = [0.0, 1.0] if first_on[i] else [1.0, 1.0]
+        z_c = np.array([v for pair in zc for v in pair] + [T])
+        J, P, _, _ = sh0.evaluate(z_c)
+        if np.isfinite(J) and P <= 1e-4 and (best is None or J > best[0]):
+            best = (J, z_c)
+    z0 = best[1] if best is not None else np.array([v for pair in sw for v in pair] + [T])
     sol31, sh, rec = _event_stage(model31, cmj31, "bang-bang", z0, nodes=0, steps=n_steps,
                                   iters=max_iter, verbose=verbose, kind="switching",
                                   first_on=tuple(first_on), checkpoint=checkpoint,
