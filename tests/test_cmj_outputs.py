@@ -277,3 +277,35 @@ def test_quick_solve_converges_and_writes(tmp_path):
     assert s["liftoff_time_s"] == pytest.approx(result.solution.tf)
     for name in FIGURES:
         assert (tmp_path / name).read_bytes()[:8] == PNG_SIGNATURE
+
+
+def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, monkeypatch):
+    """``--bang-bang``: solve_cmj(bang_bang=True) first, then the nodal one resumed from the
+    same checkpoints; both written (bang-bang in DIR/bang_bang), the table shows the original
+    nodal wall time."""
+    from musclesim.tasks import cmj as task
+
+    calls = []
+    other = types.SimpleNamespace(**vars(jump.other))
+    other.stages = [{"stage": "final", "wall_time_s": 123.0}, {"stage": "bang-bang",
+                                                                "wall_time_s": 7.0}]
+
+    def fake_solve_cmj(model=None, *, bang_bang=False, resume=False, checkpoint=None, **kw):
+        calls.append((bang_bang, resume, checkpoint))
+        return other if bang_bang else jump.result
+
+    monkeypatch.setattr(task, "solve_cmj", fake_solve_cmj, raising=False)
+    p = argparse.ArgumentParser()
+    cmj_run.add_arguments(p)
+    args = p.parse_args(["--out", str(tmp_path), "--quick", "--bang-bang"])
+    solved = cmj_run.solve(args, jump.model)
+    assert [c[:2] for c in calls] == [(True, False), (False, True)]
+    assert calls[0][2] == calls[1][2] == str(tmp_path / "checkpoints" / "cmj")
+    assert solved.nodal_replayed
+    paths = cmj_run.write(args, solved)
+    bb = json.loads((tmp_path / "bang_bang" / "summary.json").read_text())
+    main = json.loads((tmp_path / "summary.json").read_text())
+    assert bb["kind"] == "bang_bang" and main["kind"] == "nodal"
+    assert main["notes"]["original_wall_time_s"] == 123.0
+    table = cmj_run.table(paths)
+    assert "123" in table and "bang-bang, Eq. 31" in table

@@ -143,8 +143,10 @@ def comparison_table(columns: Sequence[tuple[str, Mapping[str, Any]]]) -> str:
                              ("max constraint violation", "max_constraint_violation", ".1e")):
         row = [label]
         for _, s in columns:
-            solver = s.get("solver") or {}
-            row.append(_fmt(solver.get(key), spec))
+            v = (s.get("solver") or {}).get(key)
+            if key == "wall_time_s" and (s.get("notes") or {}).get("original_wall_time_s"):
+                v = s["notes"]["original_wall_time_s"]  # a replayed solve: the original time
+            row.append(_fmt(v, spec))
         body.append(row + ["", "", ""])
     widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
     lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w)
@@ -174,14 +176,16 @@ def result_kind(result_like) -> str:
 def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
                       kind: str | None = None, comparison_kind: str | None = None,
                       label: str | None = None,
-                      comparison_label: str | None = None,
-                      replay_html: bool = True) -> dict[str, Path]:
+                      comparison_label: str | None = None, replay_html: bool = True,
+                      notes: Mapping[str, Any] | None = None) -> dict[str, Path]:
     """Write the jump's files into ``out_dir`` (see the module doc); return their paths by name.
 
     ``kind`` names which of the paper's solutions ``result_like`` is compared with ("nodal",
     Eq. 32, or "bang_bang", Eq. 31; default from its ``parameterization``, see
     :func:`result_kind`); ``comparison`` (a second result, of ``comparison_kind``) is drawn in
-    the figures in a lighter line and tabulated in ``comparison.json``/``.txt``.
+    the figures in a lighter line and tabulated in ``comparison.json``/``.txt``. ``notes`` are
+    stored as ``summary["notes"]`` (how the run was made, e.g. a solution replayed from a
+    checkpoint).
     """
     kind = kind or result_kind(result_like)
     out = Path(out_dir)
@@ -189,6 +193,8 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
     model, traj = result_like.model, result_like.trajectory
     label = label or LABELS.get(kind, kind)
     summary = summarize_result(result_like, kind=kind)
+    if notes:
+        summary["notes"] = dict(notes)
     paths: dict[str, Path] = {}
 
     full = traj.with_extra(**derived_signals(model, traj))

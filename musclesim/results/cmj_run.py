@@ -54,6 +54,7 @@ class Solved:
 
     nodal: object
     bang_bang: object | None = None
+    nodal_replayed: bool = False
 
 
 def _executor(args: argparse.Namespace) -> Executor | None:
@@ -84,11 +85,10 @@ def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solv
             return Solved(task.solve_cmj(model, resume=args.resume, **kw))
         bang = task.solve_cmj(model, bang_bang=True, resume=args.resume, **kw)
         try:  # the nodal stages are in the checkpoints now: replay them
-            nodal = task.solve_cmj(model, resume=True, **kw)
+            return Solved(task.solve_cmj(model, resume=True, **kw), bang, nodal_replayed=True)
         except MusclesimError as exc:
             log.warning("could not resume the nodal solution (%s); solving it again", exc)
-            nodal = task.solve_cmj(model, resume=False, **kw)
-        return Solved(nodal, bang)
+            return Solved(task.solve_cmj(model, resume=False, **kw), bang)
     finally:
         if executor is not None:
             executor.shutdown()
@@ -97,7 +97,18 @@ def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solv
 def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
     """Write the outputs (bang-bang ones in DIR/bang_bang); return the paths by name."""
     out = Path(args.out)
-    paths = cmj_report.write_cmj_outputs(out, solved.nodal, comparison=solved.bang_bang)
+    notes = None
+    if solved.nodal_replayed:
+        stages = [st for st in (getattr(solved.bang_bang, "stages", None) or [])
+                  if isinstance(st, dict) and st.get("stage") != "bang-bang"]
+        notes = {"nodal_solution": "replayed from the checkpoints of the bang-bang run (cached "
+                                   "evaluations, no new integrations): solver.wall_time_s is "
+                                   "the replay's; the original solve is in original_stages",
+                 "original_stages": stages,
+                 "original_wall_time_s": sum(float(st.get("wall_time_s") or 0.0)
+                                             for st in stages)}
+    paths = cmj_report.write_cmj_outputs(out, solved.nodal, comparison=solved.bang_bang,
+                                         notes=notes)
     if solved.bang_bang is not None:
         bb = cmj_report.write_cmj_outputs(out / "bang_bang", solved.bang_bang,
                                           comparison=solved.nodal)
