@@ -437,8 +437,10 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
                           checkpoint: str | None = None, resume: bool = False) -> CMJResult:
     """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
 
-    Started from the nodal (Eq. 32) solution's switches (excitation crossing 0.5), on the same
-    horizon; solved in the lift-off formulation with the step-averaged bang-bang control.
+    Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
+    variants with the biarticulars/TA left off, and 200 seeded random switch patterns; on a
+    horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the step-averaged
+    bang-bang control.
     """
     import itertools
 
@@ -447,7 +449,7 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     model31 = model.with_activation("eq31")
     cmj31 = build_problem(model31)
     sol = nodal.solution
-    T = float(sol.horizon)
+    T = min(2.0, 1.3 * float(sol.tf))  # room past the nodal lift-off: t_lo < T, not at T
     tau = np.linspace(0.0, 1.0, 801)
     U = sol.controls(tau * T)
     sw, first_on = [], []
@@ -475,6 +477,19 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
                 i = names.index(n)
                 zc[i] = [0.0, 1.0] if first_on[i] else [1.0, 1.0]
         z_c = np.array([v for pair in zc for v in pair] + [T])
+        J, P, _, _ = sh0.evaluate(z_c)
+        if np.isfinite(J) and P <= 1e-4 and (best is None or J > best[0]):
+            best = (J, z_c)
+    # ... and a seeded random search over onsets and durations (200 candidates, ~20 ms each):
+    # the thresholded nodal switches alone often start the bang-bang solve from a collapse.
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        on = rng.uniform(0.3, 0.85, model.nu)
+        zc = np.column_stack([on, np.minimum(on + rng.uniform(0.05, 1.0, model.nu), 1.0)])
+        for i in range(model.nu):
+            if first_on[i]:  # on at the start: switch off early, maybe on again late
+                zc[i] = [rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)]
+        z_c = np.concatenate([zc.ravel(), [T]])
         J, P, _, _ = sh0.evaluate(z_c)
         if np.isfinite(J) and P <= 1e-4 and (best is None or J > best[0]):
             best = (J, z_c)
