@@ -1,0 +1,409 @@
+"""The performance benchmark of issue 5: one run, one machine, one table.
+
+    python benchmarks/run.py                        # everything (several minutes)
+    python benchmarks/run.py --quick                # 1 repeat, no Radau at 0.125 ms
+    python benchmarks/run.py --skip-cmj-solve --json results/bench.json
+
+1. time per ẋ = f(x, u): Pinocchio ``Model.rhs``, the casadi twin per Python call, the twin inside
+   casadi (``rhs.map``: no Python), and compiled to C;
+2. a 1.2 s countermovement-jump forward simulation (countermovement excitation, 0.5 ms steps
+   unless stated): ``musclesim.simulate`` (Python loop over the compiled step),
+   :class:`musclesim.fastsim.FastSimulator` in the casadi VM and with the C-compiled step, for
+   the diagonal-W ROS2 and the exact-Jacobian ROS2; each with its error against Radau
+   (rtol 1e-9, exact Jacobian) up to lift-off: COM height (max over the contact phase), jump
+   height J = y + ẏ²/2g at lift-off, lift-off time;
+3. one full gradient of the jump's shooting map (169 variables, at the lift-off guess) by serial
+   forward differences, batched differences (casadi map, threaded map, prefix sharing) and
+   exact AD; in units of one evaluation of the same map;
+4. the Leondes–Wu solve (examples/leondes_wu.py), numpy and casadi backends;
+5. the full CMJ solve (``musclesim.tasks.cmj.solve_cmj``) unless ``--skip-cmj-solve``;
+6. the ratios between them.
+
+Times are medians of ``--repeat`` runs after a warm-up; the core count and the load average
+(before and after every section) are printed, since the machine may be shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from bench_model import holding_excitation, table, time_per_call
+from bench_ocp import _leondes_wu
+
+import musclesim as ms
+from musclesim.batched_fd import PrefixShooting, SerialShooting, ThreadedShooting
+from musclesim.compiled import compilation_enabled, compile_function
+from musclesim.exact_rosenbrock import ExactRosenbrockW2
+from musclesim.fastsim import FastSimulator, sample_excitation
+from musclesim.ocp import ParameterOptimization, solve
+from musclesim.ocp.evaluation import Evaluator
+from musclesim.ocp.gradients import BatchRunner
+from musclesim.ocp.scaling import Scaling
+from musclesim.ocp.solve import _build
+from musclesim.reference import radau_reference
+from musclesim.tasks import cmj as C
+
+T_SIM = 1.2
+RESULTS: dict[str, Any] = {}
+
+
+def median_time(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time of ``repeat`` calls after one warm-up call, s."""
+    fn()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out)
+
+
+def load() -> str:
+    a, b, c = os.getloadavg()
+    return f"{a:.2f} {b:.2f} {c:.2f}"
+
+
+def section(title: str) -> None:
+    print(f"\n=== {title}   [load {load()}]", flush=True)
+
+
+# ------------------------------------------------------------------ 1. rhs
+def bench_rhs(model, repeat: int) -> None:
+    section("1. time per rhs evaluation (standing state, u holding a = 0.05)")
+    S = model.symbolic
+    x0 = model.standing_state()
+    u = np.full(model.nu, holding_excitation(model))
+    number = 300
+    t_pin = time_per_call(lambda: model.rhs(0.0, x0, u), repeat=repeat, number=number)
+    t_call = time_per_call(lambda: S.rhs_numpy(0.0, x0, u), repeat=repeat, number=number)
+    B = 2000
+    Xb, Ub = np.repeat(x0[:, None], B, axis=1), np.repeat(u[:, None], B, axis=1)
+    vm = S.rhs.map(B)
+    t_vm = median_time(lambda: vm(Xb, Ub), repeat) / B
+    rows = [["Model.rhs (Pinocchio ABA + numpy muscles), per Python call", f"{t_pin * 1e6:.2f}"],
+            ["twin rhs_numpy (casadi SX Function), per Python call", f"{t_call * 1e6:.2f}"],
+            ["twin rhs inside casadi (rhs.map(2000) / 2000), VM", f"{t_vm * 1e6:.2f}"]]
+    RESULTS["rhs_us"] = {"pinocchio": 1e6 * t_pin, "twin_call": 1e6 * t_call,
+                         "twin_vm": 1e6 * t_vm}
+    if compilation_enabled():
+        cm = compile_function(S.rhs).map(B)
+        t_c = median_time(lambda: cm(Xb, Ub), repeat) / B
+        rows.append(["twin rhs compiled to C (gcc -O2), inside casadi", f"{t_c * 1e6:.2f}"])
+        RESULTS["rhs_us"]["twin_c"] = 1e6 * t_c
+    table("time per rhs", ["rhs", "µs"], rows)
+
+
+# ------------------------------------------------------------------ 2. forward simulation
+def _com_metrics(model, traj, ref, ref_com) -> dict[str, float]:
+    S = model.symbolic
+    g = model.description.gravity
+    k = len(traj.t) - 1  # last point is lift-off
+    pos, vel = S.com.map(len(traj.t))(traj.x.T)
+    pos, vel = np.asarray(pos), np.asarray(vel)
+    com = pos[1, :k]
+    err = np.abs(com - np.interp(traj.t[:k], ref.t[:-1], ref_com[:-1]))
+    jump = pos[1, k] + vel[1, k] ** 2 / (2 * g)
+    pr, vr = (np.asarray(v).ravel() for v in S.com(ref.x[-1]))
+    jump_ref = pr[1] + vr[1] ** 2 / (2 * g)
+    return {"com_mm": 1e3 * float(err.max()), "jump_mm": 1e3 * float(jump - jump_ref),
+            "liftoff_ms": 1e3 * (traj.events["liftoff"] - ref.events["liftoff"]),
+            "jump_height_m": float(jump)}
+
+
+def bench_simulation(model, repeat: int, quick: bool) -> None:
+    section(f"2. {T_SIM} s countermovement-jump forward simulation")
+    x0 = model.standing_state()
+    prof = C.countermovement_profile(model)
+    t0 = time.perf_counter()
+    ref = radau_reference(model, x0, prof, T_SIM, t_eval=np.linspace(0, T_SIM, 9601),
+                          rtol=1e-9, breakpoints=(0.30, 0.34, 0.35, 0.39))
+    t_radau = time.perf_counter() - t0
+    ref_com = np.asarray(model.symbolic.com.map(len(ref.t))(ref.x.T)[0])[1]
+    print(f"   reference: Radau rtol 1e-9, exact Jacobian: {t_radau:.1f} s, "
+          f"{int(ref.extra['nfev'][0])} rhs + {int(ref.extra['njev'][0])} Jacobians, lift-off "
+          f"at {ref.events['liftoff']:.5f} s; grid steps past lift-off are computed but "
+          f"discarded (no flight phase)")
+    rows, out = [], []
+    N05 = int(round(T_SIM / 5e-4))
+    grid = np.arange(N05 + 1) * (T_SIM / N05)
+    U05 = sample_excitation(prof, grid, model.nu)
+    t_sample = median_time(lambda: sample_excitation(prof, grid, model.nu), repeat)
+
+    def add(name: str, dt: float, wall: float, traj) -> None:
+        m = _com_metrics(model, traj, ref, ref_com)
+        rec = {"name": name, "dt_ms": 1e3 * dt, "wall_ms": 1e3 * wall, **m}
+        out.append(rec)
+        rows.append([name, f"{dt * 1e3:.3f}", f"{wall * 1e3:.1f}", f"{m['com_mm']:.3f}",
+                     f"{m['jump_mm']:+.3f}", f"{m['liftoff_ms']:+.3f}"])
+
+    t_py = median_time(lambda: ms.simulate(model, x0, prof, T_SIM, dt=5e-4,
+                                           stop_at_liftoff=False), max(1, repeat // 2))
+    add("ms.simulate, Python loop (rosenbrock)", 5e-4, t_py,
+        ms.simulate(model, x0, prof, T_SIM, dt=5e-4))
+    cases = [("FastSimulator, casadi VM (rosenbrock)", "rosenbrock", 5e-4, False),
+             ("FastSimulator, C step (rosenbrock)", "rosenbrock", 5e-4, True),
+             ("FastSimulator, C step (rosenbrock)", "rosenbrock", 2.5e-4, True),
+             ("FastSimulator, C step (rosenbrock)", "rosenbrock", 1.25e-4, True),
+             ("FastSimulator, C step (rosenbrock-exact)", "rosenbrock-exact", 1e-3, True),
+             ("FastSimulator, C step (rosenbrock-exact)", "rosenbrock-exact", 5e-4, True),
+             ("FastSimulator, C step (rosenbrock-exact)", "rosenbrock-exact", 2.5e-4, True)]
+    if quick:
+        cases = [c for c in cases if c[2] != 1.25e-4]
+    for name, scheme, dt, comp in cases:
+        if comp and not compilation_enabled():
+            continue
+        sim = FastSimulator.for_step(model, T_SIM, dt, scheme=scheme, compile=comp)
+        N = sim.steps
+        U = U05 if N == N05 else sample_excitation(prof, np.arange(N + 1) * (T_SIM / N),
+                                                   model.nu)
+        wall = median_time(lambda sim=sim, U=U: sim(x0, U, T_SIM), repeat)
+        add(name, dt, wall, sim.simulate(x0, U, T_SIM))
+    table(f"{T_SIM} s of motion (the full grid; errors up to lift-off vs Radau), median of "
+          f"{repeat}", ["simulation", "dt ms", "wall ms", "COM err mm", "jump err mm",
+                        "lift-off err ms"], rows)
+    print(f"   FastSimulator takes grid controls (nu, N+1); sampling the Python excitation "
+          f"callable at the {N05 + 1} grid points costs another {t_sample * 1e3:.1f} ms "
+          f"(ms.simulate's wall includes its per-step calls).")
+    RESULTS["simulation"] = {"radau_s": t_radau, "liftoff_s": ref.events["liftoff"],
+                             "excitation_sampling_ms": 1e3 * t_sample, "runs": out}
+
+
+# ------------------------------------------------------------------ 3. gradients
+def _method(model, steps: int, gradient: str, compile_: bool | None, **kw):
+    extra = {}
+    if compile_ is not None and "compile" in inspect.signature(C.method).parameters:
+        extra["compile"] = compile_
+    m = C.method(model, steps=steps, gradient=gradient, verbose=False, **extra)
+    return dataclasses.replace(m, **kw) if kw else m
+
+
+def _gradient_row(problem, method, z, wrap, repeat: int) -> dict[str, float]:
+    t0 = time.perf_counter()
+    tr, sh = _build(problem, method)
+    ev_sh = wrap(sh)
+    D = Scaling.variables(tr.lb, tr.ub, z, method.scaling)
+    zh = z / D
+
+    def gradient() -> int:
+        ev = Evaluator(tr, ev_sh, BatchRunner(ev_sh, None), D)  # fresh cache
+        ev.point(zh)
+        ev.gradient(zh)
+        return ev.integrations
+
+    n_int = gradient()  # warm-up (builds/compiles the derivative graph for "exact")
+    t_build = time.perf_counter() - t0
+    t_grad = median_time(gradient, repeat)
+    t_eval = median_time(lambda: sh.evaluate(z[None, :]), max(3, repeat))
+    J = float(sh.evaluate(z[None, :]).J[0])
+    return {"build_s": t_build, "gradient_s": t_grad, "eval_ms": 1e3 * t_eval,
+            "ratio": t_grad / t_eval, "integrations": n_int, "J": J}
+
+
+def _shooting_reference(model, z: np.ndarray) -> float:
+    """J of the jump at z by Radau (rtol 1e-9) with the same nodal controls (no lift-off stop)."""
+    tf = z[-1]
+    A = z[:-1].reshape(model.nu, -1)
+    tau = np.linspace(0.0, 1.0, A.shape[1])
+
+    def u(t: float) -> np.ndarray:
+        return np.array([np.interp(t / tf, tau, a) for a in A])
+
+    ref = radau_reference(model, model.standing_state(), u, tf, breakpoints=tau * tf,
+                          stop_at_liftoff=False)
+    pos, vel = (np.asarray(v).ravel() for v in model.symbolic.com(ref.x[-1]))
+    return -(pos[1] + vel[1] ** 2 / (2 * model.description.gravity))
+
+
+def bench_gradients(model, repeat: int, steps: int, compile_: bool | None) -> None:
+    section(f"3. one gradient of the jump's shooting map (169 variables, {steps} steps)")
+    task = C.build_problem(model)
+    z = C.liftoff_guess(model, C.countermovement_profile(model))
+    J_ref = _shooting_reference(model, z)
+    m_fd = _method(model, steps, "forward", compile_)
+    m_ex = _method(model, steps, "exact", compile_)
+    print(f"   scheme {m_fd.settings()['scheme']}, compile={getattr(m_fd, 'compile', False)}, "
+          f"threads {os.cpu_count()}; J at z by Radau: {J_ref:.6f} m")
+    cases = [("serial forward differences (one call per z)", m_fd, SerialShooting),
+             ("batched FD: casadi Function.map (as solve)", m_fd, lambda s: s),
+             ("batched FD: Function.map(B, 'thread')", m_fd, ThreadedShooting),
+             ("batched FD: prefix sharing + threads", m_fd, PrefixShooting),
+             ("exact (AD of the shooting graph)", m_ex, lambda s: s)]
+    n_exact = max(400, steps // 4)
+    m_exj = _method(model, n_exact, "exact", compile_, scheme=ExactRosenbrockW2(model))
+    cases.append((f"exact AD, exact-Jacobian ROS2, {n_exact} steps", m_exj, lambda s: s))
+    rows, out = [], {}
+    for name, meth, wrap in cases:
+        rep = 1 if "serial" in name or "Function.map" in name else repeat
+        r = _gradient_row(task.problem, meth, z, wrap, rep)
+        out[name] = r
+        rows.append([name, f"{r['build_s']:.1f}", f"{r['eval_ms']:.1f}",
+                     f"{r['gradient_s']:.3f}", f"{r['ratio']:.1f}", r["integrations"],
+                     f"{1e3 * (r['J'] - J_ref):+.3f}"])
+        print(f"   {name}: {r['gradient_s']:.3f} s", flush=True)
+    table("gradient cost (median; 'ratio' = gradient / one evaluation of the same map; "
+          "J err = J(z) of the map vs Radau)",
+          ["gradient", "build s", "1 eval ms", "gradient s", "ratio", "integrations",
+           "J err mm"], rows)
+    RESULTS["gradients"] = {"steps": steps, "J_radau": J_ref, "runs": out}
+
+
+# ------------------------------------------------------------------ 4. Leondes-Wu
+def bench_leondes_wu(repeat: int) -> None:
+    section("4. Leondes-Wu, 21 linear nodes (examples/leondes_wu.py)")
+    lw = _leondes_wu()
+    rows, out = [], {}
+    for name, prob, kw in (("numpy, SLSQP, batched forward FD", lw.build_problem(), {}),
+                           ("casadi, SLSQP, exact gradient", lw.build_problem(backend="casadi"),
+                            {"gradient": "exact"})):
+        method = ParameterOptimization(nodes=21, tol=1e-10, verbose=False, **kw)
+        sol = solve(prob, method)
+        wall = median_time(lambda prob=prob, method=method: solve(prob, method), repeat)
+        out[name] = {"J": sol.J, "nit": sol.nit, "nfev": sol.nfev, "ngev": sol.ngev,
+                     "wall_s": wall}
+        rows.append([name, f"{sol.J:.6f}", sol.nit, sol.nfev, sol.ngev, f"{wall:.3f}"])
+    table("Leondes-Wu solve (median wall)", ["configuration", "J", "nit", "nfev", "ngev",
+                                             "wall s"], rows)
+    RESULTS["leondes_wu"] = out
+
+
+# ------------------------------------------------------------------ 5. CMJ solve
+def bench_cmj_solve(model, skip: bool) -> None:
+    section("5. full CMJ solve (musclesim.tasks.cmj.solve_cmj)")
+    if skip:
+        print("   skipped (--skip-cmj-solve)")
+        RESULTS["cmj_solve"] = {"skipped": True}
+        return
+    if not hasattr(C, "solve_cmj"):
+        print("   musclesim.tasks.cmj.solve_cmj does not exist yet: not measured")
+        RESULTS["cmj_solve"] = {"available": False}
+        return
+    t0 = time.perf_counter()
+    res = C.solve_cmj(model, verbose=False)
+    wall = time.perf_counter() - t0
+    sol = res.solution
+    stages = getattr(res, "stages", [])
+    nit = sum(int(s.get("iterations", 0)) for s in stages) or int(sol.nit)
+    nfev = sum(int(s.get("function_evaluations", 0)) for s in stages) or int(sol.nfev)
+    ngev = sum(int(s.get("gradient_evaluations", 0)) for s in stages) or int(sol.ngev)
+    rec = {"wall_s": wall, "success": bool(sol.success), "J_m": -float(sol.J),
+           "tf_s": float(sol.tf), "iterations": nit, "function_evaluations": nfev,
+           "gradient_evaluations": ngev, "max_violation": float(sol.max_violation),
+           "stages": stages}
+    table("CMJ solve", ["wall s", "success", "COM height reached m", "t_f s", "iterations",
+                        "evaluations", "gradients", "max violation"],
+          [[f"{wall:.1f}", rec["success"], f"{rec['J_m']:.4f}", f"{rec['tf_s']:.4f}", nit,
+            nfev, ngev, f"{rec['max_violation']:.2e}"]])
+    for s in stages:
+        print(f"   stage {s.get('stage')}: {s.get('nodes')} nodes, {s.get('steps')} steps, "
+              f"{s.get('iterations')} it, {s.get('wall_time_s', 0):.1f} s, "
+              f"J = {s.get('J_m', float('nan')):.4f} m")
+    RESULTS["cmj_solve"] = rec
+
+
+# ------------------------------------------------------------------ 6. ratios
+def ratios() -> None:
+    section("6. ratios")
+    rows = []
+    r = RESULTS
+    if "rhs_us" in r:
+        rows.append(["Pinocchio rhs call / twin rhs inside casadi",
+                     r["rhs_us"]["pinocchio"] / r["rhs_us"]["twin_vm"]])
+        if "twin_c" in r["rhs_us"]:
+            rows.append(["twin rhs VM / compiled C",
+                         r["rhs_us"]["twin_vm"] / r["rhs_us"]["twin_c"]])
+    if "simulation" in r:
+        runs = {(x["name"], round(x["dt_ms"], 4)): x for x in r["simulation"]["runs"]}
+        py = runs.get(("ms.simulate, Python loop (rosenbrock)", 0.5))
+        vm = runs.get(("FastSimulator, casadi VM (rosenbrock)", 0.5))
+        c = runs.get(("FastSimulator, C step (rosenbrock)", 0.5))
+        ce = runs.get(("FastSimulator, C step (rosenbrock-exact)", 0.5))
+        if py and c:
+            rows.append(["1.2 s simulation: ms.simulate / FastSimulator C",
+                         py["wall_ms"] / c["wall_ms"]])
+        if vm and c:
+            rows.append(["1.2 s simulation: FastSimulator VM / C", vm["wall_ms"] / c["wall_ms"]])
+        if c and ce:
+            rows.append(["jump-height error at 0.5 ms: diagonal W / exact Jacobian",
+                         abs(c["jump_mm"]) / max(abs(ce["jump_mm"]), 1e-12)])
+    if "gradients" in r:
+        g = r["gradients"]["runs"]
+        names = list(g)
+        serial, exact = g[names[0]], g[names[4]]
+        for n in names[1:]:
+            rows.append([f"gradient: serial FD / {n}", serial["gradient_s"] / g[n]["gradient_s"]])
+        if "simulation" in r:
+            c = [x for x in r["simulation"]["runs"]
+                 if x["name"] == "FastSimulator, C step (rosenbrock)" and x["dt_ms"] == 0.5]
+            if c:
+                rows.append(["exact gradient / one 1.2 s FastSimulator C run",
+                             exact["gradient_s"] / (c[0]["wall_ms"] / 1e3)])
+    if "leondes_wu" in r and "cmj_solve" in r and "wall_s" in r["cmj_solve"]:
+        lw = r["leondes_wu"]["numpy, SLSQP, batched forward FD"]["wall_s"]
+        rows.append(["CMJ solve / Leondes-Wu solve (numpy)", r["cmj_solve"]["wall_s"] / lw])
+    table("ratios", ["ratio", "value"], [[a, f"{b:.2f}"] for a, b in rows])
+    RESULTS["ratios"] = {a: float(b) for a, b in rows}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, help="write all figures to this JSON file")
+    ap.add_argument("--quick", action="store_true", help="1 repeat, fewer cases")
+    ap.add_argument("--repeat", type=int, default=None, help="repeats per timing (default 5)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="shooting steps for the gradients (default: the CMJ method's)")
+    ap.add_argument("--skip-cmj-solve", action="store_true")
+    ap.add_argument("--no-compile", action="store_true",
+                    help="shooting in the casadi VM (default: the CMJ method's own setting)")
+    ap.add_argument("--only", default="123456", help="sections to run, e.g. 23")
+    args = ap.parse_args(argv)
+    repeat = args.repeat or (1 if args.quick else 5)
+    steps = args.steps or getattr(C, "DEFAULT_STEPS", 2000)
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except AttributeError:
+        affinity = os.cpu_count()
+    print(f"musclesim benchmark: {platform.node()}, {os.cpu_count()} cores ({affinity} usable), "
+          f"load {load()}, Python {platform.python_version()}, casadi "
+          f"{__import__('casadi').__version__}, C compilation "
+          f"{'on' if compilation_enabled() else 'off'}")
+    RESULTS["machine"] = {"cpu_count": os.cpu_count(), "usable_cpus": affinity,
+                          "load_start": os.getloadavg(), "python": platform.python_version(),
+                          "argv": sys.argv[1:], "repeat": repeat}
+    model = ms.load_model()
+    t0 = time.perf_counter()
+    if "1" in args.only:
+        bench_rhs(model, repeat)
+    if "2" in args.only:
+        bench_simulation(model, repeat, args.quick)
+    if "3" in args.only:
+        bench_gradients(model, repeat, steps, False if args.no_compile else None)
+    if "4" in args.only:
+        bench_leondes_wu(repeat)
+    if "5" in args.only:
+        bench_cmj_solve(model, args.skip_cmj_solve)
+    if "6" in args.only:
+        ratios()
+    RESULTS["machine"]["load_end"] = os.getloadavg()
+    RESULTS["machine"]["total_s"] = time.perf_counter() - t0
+    print(f"\ntotal {RESULTS['machine']['total_s']:.0f} s, load {load()}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(RESULTS, indent=1, default=float))
+        print(f"wrote {args.json}")
+    return RESULTS
+
+
+if __name__ == "__main__":
+    main()
