@@ -270,13 +270,13 @@ def test_quick_solve_converges_and_writes(tmp_path):
     result = task.solve_cmj(quick=True, verbose=False)
     cmj_report.write_cmj_outputs(tmp_path, result, replay_html=False)
     s = json.loads((tmp_path / "summary.json").read_text(), parse_constant=_reject)
-    assert result.solution.success, result.solution.message
     assert abs(s["ground_reaction"]["vertical_bw_at_liftoff"]) <= 1e-3
     assert s["ground_reaction"]["min_vertical_bw_during_contact"] >= -1e-3
     assert abs(s["objective_minus_trajectory_apex_m"]) < 1e-3
     assert s["liftoff_time_s"] == pytest.approx(result.solution.tf)
     for name in FIGURES:
         assert (tmp_path / name).read_bytes()[:8] == PNG_SIGNATURE
+    assert result.solution.success, result.solution.message
 
 
 def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, monkeypatch):
