@@ -287,8 +287,7 @@ def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, mo
 
     calls = []
     other = types.SimpleNamespace(**vars(jump.other))
-    other.stages = [{"stage": "final", "wall_time_s": 123.0}, {"stage": "bang-bang",
-                                                                "wall_time_s": 7.0}]
+    other.solution = types.SimpleNamespace(**{**vars(jump.other.solution), "wall_time": 7.0})
 
     def fake_solve_cmj(model=None, *, bang_bang=False, resume=False, checkpoint=None, **kw):
         calls.append((bang_bang, resume, checkpoint))
@@ -301,11 +300,13 @@ def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, mo
     solved = cmj_run.solve(args, jump.model)
     assert [c[:2] for c in calls] == [(True, False), (False, True)]
     assert calls[0][2] == calls[1][2] == str(tmp_path / "checkpoints" / "cmj")
-    assert solved.nodal_replayed
+    assert solved.nodal_replayed and set(solved.wall_times_s) == {"nodal", "bang_bang"}
+    solved.wall_times_s["bang_bang"] = 130.0  # as if the bang-bang call had taken 130 s
     paths = cmj_run.write(args, solved)
     bb = json.loads((tmp_path / "bang_bang" / "summary.json").read_text())
     main = json.loads((tmp_path / "summary.json").read_text())
     assert bb["kind"] == "bang_bang" and main["kind"] == "nodal"
-    assert main["notes"]["original_wall_time_s"] == 123.0
+    assert main["notes"]["original_wall_time_s"] == pytest.approx(123.0)
+    assert "replayed" in main["notes"]["nodal_solution"]
     table = cmj_run.table(paths)
     assert "123" in table and "bang-bang, Eq. 31" in table

@@ -8,7 +8,8 @@
 With ``--bang-bang`` both solutions are computed: ``solve_cmj(bang_bang=True)`` solves the nodal
 problem first and starts the Eq. 31 comparator from it, so it runs first, and the nodal result
 is then recovered by resuming the same checkpoints (its evaluations replay from the cache
-without integrating). The nodal outputs go to DIR, the bang-bang ones to DIR/bang_bang, and the
+without integrating; with a multi-start executor, whose workers keep no checkpoints, it is
+solved again). The nodal outputs go to DIR, the bang-bang ones to DIR/bang_bang, and the
 table of both to DIR/comparison.txt (and .json).
 """
 
@@ -18,8 +19,9 @@ import argparse
 import logging
 import multiprocessing
 import os
+import time
 from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import MusclesimError
@@ -50,11 +52,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 @dataclass
 class Solved:
-    """The nodal result and, with ``--bang-bang``, the bang-bang one."""
+    """The nodal result and, with ``--bang-bang``, the bang-bang one, with the calls' times.
+
+    ``nodal_replayed``: the nodal result came from resuming the bang-bang call's checkpoints;
+    ``wall_times_s``: wall time of each ``solve_cmj`` call ("nodal", "bang_bang", the latter
+    including its own nodal solve).
+    """
 
     nodal: object
     bang_bang: object | None = None
     nodal_replayed: bool = False
+    wall_times_s: dict[str, float] = field(default_factory=dict)
 
 
 def _executor(args: argparse.Namespace) -> Executor | None:
@@ -80,15 +88,26 @@ def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solv
     executor = _executor(args)
     kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
               checkpoint=checkpoint, verbose=verbose, executor=executor)
+    times: dict[str, float] = {}
+
+    def timed(name: str, **more):
+        t0 = time.perf_counter()
+        result = task.solve_cmj(model, **kw, **more)
+        times[name] = time.perf_counter() - t0
+        return result
+
     try:
         if not args.bang_bang:
-            return Solved(task.solve_cmj(model, resume=args.resume, **kw))
-        bang = task.solve_cmj(model, bang_bang=True, resume=args.resume, **kw)
+            return Solved(timed("nodal", resume=args.resume), wall_times_s=times)
+        bang = timed("bang_bang", bang_bang=True, resume=args.resume)
+        if executor is not None:  # multi-start workers keep no checkpoints: nothing to replay
+            return Solved(timed("nodal", resume=False), bang, wall_times_s=times)
         try:  # the nodal stages are in the checkpoints now: replay them
-            return Solved(task.solve_cmj(model, resume=True, **kw), bang, nodal_replayed=True)
+            return Solved(timed("nodal", resume=True), bang, nodal_replayed=True,
+                          wall_times_s=times)
         except MusclesimError as exc:
             log.warning("could not resume the nodal solution (%s); solving it again", exc)
-            return Solved(task.solve_cmj(model, resume=False, **kw), bang)
+            return Solved(timed("nodal", resume=False), bang, wall_times_s=times)
     finally:
         if executor is not None:
             executor.shutdown()
@@ -97,16 +116,18 @@ def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solv
 def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
     """Write the outputs (bang-bang ones in DIR/bang_bang); return the paths by name."""
     out = Path(args.out)
-    notes = None
+    notes: dict | None = {"solve_cmj_wall_times_s": solved.wall_times_s} \
+        if solved.wall_times_s else None
     if solved.nodal_replayed:
-        stages = [st for st in (getattr(solved.bang_bang, "stages", None) or [])
-                  if isinstance(st, dict) and st.get("stage") != "bang-bang"]
-        notes = {"nodal_solution": "replayed from the checkpoints of the bang-bang run (cached "
-                                   "evaluations, no new integrations): solver.wall_time_s is "
-                                   "the replay's; the original solve is in original_stages",
-                 "original_stages": stages,
-                 "original_wall_time_s": sum(float(st.get("wall_time_s") or 0.0)
-                                             for st in stages)}
+        bb_opt = getattr(getattr(solved.bang_bang, "solution", None), "wall_time", None)
+        total = solved.wall_times_s.get("bang_bang")
+        notes = {**(notes or {}), "nodal_solution": (
+            "replayed from the checkpoints of the bang-bang call, which solved it first "
+            "(cached evaluations, no new integrations): solver.wall_time_s is the replay's; "
+            "original_wall_time_s estimates the original nodal solve as the bang-bang call's "
+            "wall time minus its own optimiser's wall time")}
+        if total is not None and bb_opt is not None:
+            notes["original_wall_time_s"] = max(total - float(bb_opt), 0.0)
     paths = cmj_report.write_cmj_outputs(out, solved.nodal, comparison=solved.bang_bang,
                                          notes=notes)
     if solved.bang_bang is not None:
