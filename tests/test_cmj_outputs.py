@@ -159,7 +159,10 @@ def test_muscle_onsets_of_the_stand_in_profile(outputs):
     assert ex["VAS"]["onset_s"] == pytest.approx(0.32, abs=1e-6)
     assert ex["SOL"]["onset_s"] == pytest.approx(0.37, abs=1e-6)
     assert ex["TA"]["onset_s"] is None and "TA" in on["excitation"]["never_above_threshold"]
-    assert on["excitation"]["uniaxial_extensors"]["proximal_to_distal"] is True
+    ext = on["excitation"]["uniaxial_extensors"]
+    assert ext["proximal_to_distal"] is True
+    assert ext["order_resolved"] is False  # GMAX and VAS start together
+    assert ext["onset_differences_s"] == pytest.approx([0.0, 0.05], abs=1e-6)
     assert on["excitation"]["order"][-1] == "GAS"  # 0.8 level: crosses 0.5 last
     act = on["activation"]["muscles"]
     for m in ("GMAX", "VAS", "SOL"):  # activation lags excitation (τ_rise = 20 ms)

@@ -47,6 +47,8 @@ log = logging.getLogger("musclesim.results.summary")
 ONSET_THRESHOLD = 0.5
 #: The paper's 0 % of ground contact time for its subjects: F_v falls to this fraction of BW.
 PAPER_ZERO_PERCENT_BW = 0.95
+#: Onsets closer than this (s) count as simultaneous in the proximal-to-distal check.
+ORDER_TOLERANCE_S = 0.005
 #: Uniaxial extensors from hip to ankle: the paper's proximal-to-distal order (GMAX, VAS, SOL).
 UNIAXIAL_EXTENSORS_PROXIMAL_TO_DISTAL = ("GMAX", "VAS", "SOL")
 JOINTS = ("ankle", "knee", "hip")
@@ -204,7 +206,9 @@ def muscle_onsets(model, traj: Trajectory, *, threshold: float = ONSET_THRESHOLD
 
     See the module doc for the definition. ``t_bottom`` (the lowest COM instant) adds each
     onset relative to it. ``uniaxial_extensors.proximal_to_distal`` is True when the onsets of
-    GMAX ≤ VAS ≤ SOL (hip, knee, ankle), as the paper reports, for the signal named.
+    GMAX ≤ VAS ≤ SOL (hip, knee, ankle), as the paper reports, each to within
+    ``ORDER_TOLERANCE_S``; ``order_resolved`` is True when consecutive onsets are more than that
+    apart (otherwise some of them are simultaneous and the order says little).
     """
     t = np.asarray(traj.t, float)
     out: dict[str, Any] = {"threshold": threshold,
@@ -228,12 +232,18 @@ def muscle_onsets(model, traj: Trajectory, *, threshold: float = ONSET_THRESHOLD
         order = [m for _, m in sorted(timed, key=lambda p: p[0])]
         ext = [m for m in UNIAXIAL_EXTENSORS_PROXIMAL_TO_DISTAL if m in per]
         ons = [per[m]["onset_s"] for m in ext]
-        p2d = None if any(o is None for o in ons) else bool(np.all(np.diff(ons) >= 0))
+        ext_out: dict[str, Any] = {"proximal_to_distal_names": ext, "onsets_s": ons,
+                                   "tolerance_s": ORDER_TOLERANCE_S, "proximal_to_distal": None,
+                                   "order_resolved": None}
+        if ons and all(o is not None for o in ons):
+            d = np.diff(ons)
+            ext_out.update({"onset_differences_s": d.tolist(),
+                            "proximal_to_distal": bool(np.all(d >= -ORDER_TOLERANCE_S)),
+                            "order_resolved": bool(np.all(np.abs(d) > ORDER_TOLERANCE_S))})
         out[signal] = {"muscles": per, "order": order,
                        "never_above_threshold": [m for m, v in per.items()
                                                  if v["onset_s"] is None],
-                       "uniaxial_extensors": {"proximal_to_distal_names": ext,
-                                              "onsets_s": ons, "proximal_to_distal": p2d}}
+                       "uniaxial_extensors": ext_out}
     return out
 
 
