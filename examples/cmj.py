@@ -53,6 +53,14 @@ def main(argv: list[str] | None = None) -> int:
     # %% 4. Print the summary table (next to the paper's and the subjects' values) and files -
     print()
     print(cmj_run.table(paths))
+    import json
+
+    check = json.loads(paths["summary_json"].read_text())["validation_radau"]
+    if "difference_at_tf_m" in check:
+        print(f"Radau re-simulation (rtol {check['rtol']:g}) of the optimal excitations: jump "
+              f"height {100 * check['jump_height_radau_at_tf_m']:.2f} cm vs "
+              f"{100 * check['jump_height_optimizer_m']:.2f} cm "
+              f"({1e3 * check['difference_at_tf_m']:+.2f} mm)")
     print()
     for name, path in paths.items():
         print(f"  {name:28s} {path}")

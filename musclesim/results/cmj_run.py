@@ -134,7 +134,36 @@ def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
         bb = cmj_report.write_cmj_outputs(out / "bang_bang", solved.bang_bang,
                                           comparison=solved.nodal)
         paths.update({f"bang_bang/{k}": v for k, v in bb.items() if not k.startswith("comp")})
+    _add_validation(paths["summary_json"], solved.nodal)
+    if solved.bang_bang is not None:
+        _add_validation(paths["bang_bang/summary_json"], solved.bang_bang)
     return paths
+
+
+def _add_validation(summary_path: Path, result) -> None:
+    """Re-simulate the optimal controls with scipy Radau and store the check in the summary.
+
+    Issue 6 acceptance: the jump height from a fine stiff reference integration of the same
+    excitations must match the optimiser's within 5 mm.
+    """
+    import json
+
+    from ..tasks.cmj import verify_with_radau
+    from .io import write_json
+
+    try:
+        check = verify_with_radau(result)
+    except Exception as exc:  # noqa: BLE001 - a failed check is reported, not fatal
+        check = {"error": f"{type(exc).__name__}: {exc}"}
+    else:
+        check["within_5mm"] = abs(check["difference_at_tf_m"]) <= 0.005
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    summary["validation_radau"] = check
+    write_json(summary, summary_path)
+    if "difference_at_tf_m" in check:
+        log.info("Radau re-simulation: jump height %.4f m vs %.4f m (difference %.2f mm)",
+                 check["jump_height_radau_at_tf_m"], check["jump_height_optimizer_m"],
+                 1e3 * check["difference_at_tf_m"])
 
 
 def table(paths: dict[str, Path]) -> str:

@@ -344,7 +344,7 @@ def jump_summary(model, traj: Trajectory, *, solver: dict | None = None,
     g = model.description.gravity
     z, vz = sig["com/z_m"], sig["com/vz_ms"]
     z0 = float(z[0]) if standing_com_height is None else float(standing_com_height)
-    apex = float(z[-1] + vz[-1] ** 2 / (2.0 * g))
+    apex = float(z[-1] + max(vz[-1], 0.0) ** 2 / (2.0 * g))  # no rise when falling
     i_bottom = int(np.argmin(z))
     t_bottom = float(t[i_bottom])
     fv, fh = sig["grf/vertical_bw"], sig["grf/fore_aft_bw"]
@@ -372,7 +372,7 @@ def jump_summary(model, traj: Trajectory, *, solver: dict | None = None,
         },
         "com": {"standing_height_m": z0, "liftoff_height_m": float(z[-1]),
                 "liftoff_vertical_velocity_ms": float(vz[-1]), "apex_height_m": apex,
-                "rise_during_flight_m": float(vz[-1] ** 2 / (2.0 * g)),
+                "rise_during_flight_m": float(max(vz[-1], 0.0) ** 2 / (2.0 * g)),
                 "lowest_height_m": float(z[i_bottom]), "time_of_lowest_s": t_bottom,
                 "lowest_at_percent_contact": float(sig["percent_contact"][i_bottom]),
                 "peak_vertical_velocity_ms": float(vz.max()),

@@ -17,7 +17,7 @@ the stiff tendon states, :mod:`musclesim.ocp.rosenbrock`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -76,9 +76,9 @@ def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] 
     def dynamics(t, x, u):
         return S.rhs(x, ca.vertcat(*[u[j] for j in perm]) if control_order else u)
 
-    def terminal_cost(tf, xf):  # −J of Eq. 33 (m)
+    def terminal_cost(tf, xf):  # −J of Eq. 33 (m); the rise counts upward velocity only
         pos, vel = S.com(xf)
-        return -(pos[1] + vel[1] ** 2 / (2.0 * g))
+        return -(pos[1] + ca.fmax(vel[1], 0) ** 2 / (2.0 * g))
 
     def terminal_equality(tf, xf):  # Eq. 35: F_v(t_f) = 0, in body weights
         return S.grf(xf)[1] / bw
@@ -350,7 +350,7 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
         T2 = min(2.0, 1.1 * sol.tf)
         z1 = _resample(sol.z, model.nu, w, sol.horizon, T2, w)
         sol2, sh2, rec2 = _event_stage(model, cmj, "event-2", z1, nodes=w, steps=n_steps,
-                                       iters=max_iter or 150, verbose=verbose, **ck)
+                                       iters=max_iter or 400, verbose=verbose, **ck)
         stages.append(rec2)
         if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
             sol, sh = sol2, sh2
@@ -367,10 +367,10 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
     (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
     the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
-    integral constraint (Eqs. 12–15), in two stages (T = 1 s, then T = 1.1 t_lo with the nodes
-    resampled over the contact phase). ``quick``: one stage, 11 nodes, 2100 steps, 40
-    iterations. ``formulation="paper"``: the literal free-t_f problem through
-    :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
+    integral constraint (Eqs. 12–15), in two stages (T = 1 s, ≤ 150 iterations, then
+    T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations).
+    ``quick``: one stage, 11 nodes, 2100 steps, 40 iterations. ``formulation="paper"``: the
+    literal free-t_f problem through :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
 
     ``bang_bang`` solves the Eq. 31 comparator (two switching times per muscle, started from
     the nodal solution's switches). ``starts`` > 1 repeats the solve from perturbed initial
@@ -410,6 +410,11 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         sol, sh, rec = _event_stage(model, cmj, "rebuild", np.asarray(best["z"]),
                                     nodes=(len(best["z"]) - 1) // model.nu,
                                     steps=best["stages"][-1]["steps"], iters=1, verbose=False)
+        last = best["stages"][-1]  # report the worker's solve, not this one-iteration rebuild
+        sol = replace(sol, success=bool(last["success"]), message=last["message"],
+                      nit=int(last["iterations"]), nfev=int(last["function_evaluations"]),
+                      ngev=int(last["gradient_evaluations"]),
+                      wall_time=float(sum(st["wall_time_s"] for st in best["stages"])))
         best = {**best, "sol": sol, "sh": sh}
     sol, sh, stages = best["sol"], best["sh"], best["stages"]
     from .liftoff import liftoff_trajectory
@@ -439,8 +444,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
 
     Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
     variants with the biarticulars/TA left off, and 200 seeded random switch patterns; on a
-    horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the step-averaged
-    bang-bang control.
+    horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the
+    step-averaged bang-bang control.
     """
     import itertools
 

@@ -76,7 +76,10 @@ class LiftoffShooting:
         xn = S.rosenbrock_step(x, u0, u1, h)
         viol = path_scale ** 2 * (ca.fmax(xn[ik], 0) ** 2 + ca.fmin(xn[ih], 0) ** 2) * h
         pos, vel = S.com(xn)
-        out = ca.vertcat(S.grf(xn)[1] / bw, pos[1] + vel[1] ** 2 / (2 * g), y[nx] + viol)
+        # Eq. 33 with the rise counted only for upward velocity: a 'lift-off' while falling (F_v
+        # can reach 0 in a collapse) must not score the ż² of the fall as height.
+        rise = ca.fmax(vel[1], 0) ** 2 / (2 * g)
+        out = ca.vertcat(S.grf(xn)[1] / bw, pos[1] + rise, y[nx] + viol)
         from ..ocp.jit import have_compiler, jit_options
 
         opts = jit_options() if (have_compiler() if compile is None else compile) else {}
