@@ -211,16 +211,6 @@ class CMJResult:
     parameterization: str = "linear"
 
 
-def refine_nodes(z: np.ndarray, nu: int, nodes_to: int) -> np.ndarray:
-    """Resample linearly interpolated nodal controls (Eq. 23) onto ``nodes_to`` nodes; keep t_f."""
-    A = np.asarray(z[:-1], float).reshape(nu, -1)
-    w = A.shape[1]
-    tau_from = np.linspace(0.0, 1.0, w)
-    tau_to = np.linspace(0.0, 1.0, nodes_to)
-    B = np.array([np.interp(tau_to, tau_from, a) for a in A])
-    return np.concatenate([B.ravel(), [z[-1]]])
-
-
 def _to_trajectory(model: Model, sol, order: tuple[str, ...]):
     """The optimiser's trajectory as a results Trajectory in the model's control order."""
     from ..results.trajectory import Trajectory

@@ -12,8 +12,8 @@ hyperextension integral up to it are smooth functions of z as long as the crossi
 same step and moves continuously between steps; their exact gradients come from one reverse
 sweep each, seeded at the two grid points around the crossing.
 
-The result converts exactly to the paper's variables (t_f = crossing time; the nodes resampled
-on [0, t_f]) for checking and polishing with :func:`musclesim.ocp.solve`.
+The paper's final time t_f is the crossing time t_lo ≤ T; the horizon T plays the part of t_f in
+the normalised time of the control nodes (Eq. 21).
 """
 
 from __future__ import annotations
@@ -304,12 +304,3 @@ def liftoff_trajectory(model, sh: LiftoffShooting, z: np.ndarray):
     return Trajectory(np.append(t, tlo), np.column_stack([X[:, :k], x_lo]).T,
                       np.column_stack([U[:, :k], u_lo]).T, model.state_names,
                       model.control_names, events={"liftoff": tlo})
-
-
-def to_paper_variables(result: LiftoffResult, nu: int, nodes: int = 21) -> np.ndarray:
-    """z of the paper's formulation (Eq. 24): controls resampled on [0, t_lo], t_f = t_lo."""
-    A = result.z[:-1].reshape(nu, result.nodes)
-    t_nodes = np.linspace(0.0, result.horizon, result.nodes)
-    t_new = np.linspace(0.0, result.liftoff_time, nodes)
-    B = np.array([np.interp(t_new, t_nodes, a) for a in A])
-    return np.concatenate([B.ravel(), [result.liftoff_time]])
