@@ -66,4 +66,5 @@ def test_trajectory_and_controls_by_name(tmp_path) -> None:
     np.testing.assert_allclose(sol.controls(0.0), sol.z[:1])
     assert traj["running_cost"][-1] == pytest.approx(sol.J, rel=1e-12)
     traj.to_csv(tmp_path / "t.csv")
-    assert (tmp_path / "t.csv").read_text().splitlines()[0] == "t,x1,x2,u"
+    # one CSV convention for every trajectory (musclesim.results.io): time first, extras last
+    assert (tmp_path / "t.csv").read_text().splitlines()[0] == "time,x1,x2,u,running_cost"

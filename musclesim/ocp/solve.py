@@ -102,9 +102,8 @@ def _trajectory(tr: Transcription, shooting, z: np.ndarray) -> Trajectory:
         col += 1
     for i in range(col, tr.n_aug):
         extra[f"path_integral_{i - col}"] = y[:, i]
-    return Trajectory(t=data["t"], states=y[:, : p.n], controls=data["u"],
-                      state_names=p.state_names, control_names=p.control_names,
-                      tf=float(data["tf"]), extra=extra)
+    return Trajectory(t=data["t"], x=y[:, : p.n], u=data["u"], state_names=p.state_names,
+                      control_names=p.control_names, extra=extra)
 
 
 def _message(tr: Transcription, out: NLPOutcome, c: np.ndarray, sc: np.ndarray,

@@ -11,7 +11,10 @@ import numpy as np
 class Trajectory:
     """States (N, nx) and controls (N, nu) on the time grid t (N,), with their names.
 
-    ``traj["q/knee"]`` gives one column; ``extra`` holds derived signals (GRF, COM, ...) by name.
+    ``traj["q/knee"]`` gives one column; ``extra`` holds derived signals (GRF, COM, ...) by name
+    (for an optimiser's trajectory also the augmented states: ``"running_cost"``, the integral of
+    L (Eq. 10), and ``"path_integral_i"`` (Eq. 13)). The simulators, the optimiser and the file
+    readers all return this one class.
     """
 
     t: np.ndarray
@@ -29,7 +32,7 @@ class Trajectory:
             return self.u[:, self.control_names.index(name)]
         if name in self.extra:
             return self.extra[name]
-        if name == "time":
+        if name in ("time", "t"):
             return self.t
         from ..errors import closest
 
@@ -38,6 +41,27 @@ class Trajectory:
     @property
     def names(self) -> tuple[str, ...]:
         return ("time", *self.state_names, *self.control_names, *self.extra)
+
+    @property
+    def states(self) -> np.ndarray:
+        """States (N, nx) (alias of ``x``)."""
+        return self.x
+
+    @property
+    def controls(self) -> np.ndarray:
+        """Controls (N, nu) (alias of ``u``)."""
+        return self.u
+
+    @property
+    def tf(self) -> float:
+        """The final time, t[-1]."""
+        return float(self.t[-1])
+
+    def to_csv(self, path) -> None:
+        """Write every signal as a CSV column (:func:`musclesim.results.io.write_csv`)."""
+        from .io import write_csv
+
+        write_csv(self, path)
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every signal as a column, in a stable order (time first)."""
