@@ -340,15 +340,10 @@ def ratios() -> None:
     if "gradients" in r:
         g = r["gradients"]["runs"]
         names = list(g)
-        serial, exact = g[names[0]], g[names[4]]
+        serial, prefix, exact = g[names[0]], g[names[3]], g[names[4]]
         for n in names[1:]:
             rows.append([f"gradient: serial FD / {n}", serial["gradient_s"] / g[n]["gradient_s"]])
-        if "simulation" in r:
-            c = [x for x in r["simulation"]["runs"]
-                 if x["name"] == "FastSimulator, C step (rosenbrock)" and x["dt_ms"] == 0.5]
-            if c:
-                rows.append(["exact gradient / one 1.2 s FastSimulator C run",
-                             exact["gradient_s"] / (c[0]["wall_ms"] / 1e3)])
+        rows.append(["gradient: prefix FD / exact AD", prefix["gradient_s"] / exact["gradient_s"]])
     if "leondes_wu" in r and "cmj_solve" in r and "wall_s" in r["cmj_solve"]:
         lw = r["leondes_wu"]["numpy, SLSQP, batched forward FD"]["wall_s"]
         rows.append(["CMJ solve / Leondes-Wu solve (numpy)", r["cmj_solve"]["wall_s"] / lw])

@@ -14,7 +14,8 @@ URDF / CSV / TOML. For each model:
   one exact (AD) gradient, from the initial state a = a_min, isometric tendon forces.
 
 Timings are medians of repeats; the machine's load average is printed with them. The slope of
-log(time) against log(muscles) at fixed links is the growth exponent (1 = linear).
+log(time) against log(muscles) at fixed links is the growth exponent (1 = proportional); the
+affine fit time = a + b · muscles separates the skeleton's fixed cost a from the cost b per muscle.
 """
 
 from __future__ import annotations
@@ -95,6 +96,21 @@ def slopes(rows: list[dict], key: str) -> dict[int, float]:
     return out
 
 
+def affine(rows: list[dict], key: str) -> dict[int, dict[str, float]]:
+    """time = a + b · muscles at fixed links (least squares): intercept a, cost b per muscle and
+    the largest relative residual (small = linear in the number of muscles)."""
+    out = {}
+    for n in sorted({r["links"] for r in rows}):
+        sub = [r for r in rows if r["links"] == n]
+        if len(sub) > 1:
+            m = np.array([r["muscles"] for r in sub], float)
+            t = np.array([r[key] for r in sub])
+            b, a = np.polyfit(m, t, 1)
+            out[n] = {"intercept": float(a), "per_muscle": float(b),
+                      "max_rel_residual": float(np.max(np.abs(a + b * m - t) / t))}
+    return out
+
+
 def figure(rows: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -155,7 +171,14 @@ def main(argv: list[str] | None = None) -> dict:
     print("\ngrowth exponent p (time ∝ muscles^p) at fixed links:")
     for key, d in exps.items():
         print(f"  {key:<20} " + ", ".join(f"{n} links: {p:.2f}" for n, p in d.items()))
-    out = {"rows": rows, "exponents_vs_muscles": exps, "cpu_count": os.cpu_count(),
+    fits = {key: affine(rows, key) for key in ("rhs_twin_vm_us", "exact_gradient_ms")}
+    print("affine fit time = a + b · muscles at fixed links (max relative residual):")
+    for key, d in fits.items():
+        print(f"  {key:<20} " + "; ".join(
+            f"{n} links: a = {f['intercept']:.3g}, b = {f['per_muscle']:.3g}/muscle "
+            f"({100 * f['max_rel_residual']:.0f} %)" for n, f in d.items()))
+    out = {"rows": rows, "exponents_vs_muscles": exps, "affine_vs_muscles": fits,
+           "cpu_count": os.cpu_count(),
            "load": [load0, os.getloadavg()]}
     (args.out / "scaling.json").write_text(json.dumps(out, indent=1))
     figure(rows, args.out / "scaling.png")
