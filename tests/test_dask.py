@@ -3,6 +3,8 @@
 (a) the finite-difference gradient of a numpy-backend problem, its perturbed integrations split
 over the workers, equals the in-process one; (b) a multi-start, one ``solve`` per initial guess
 submitted to the workers, returns the same solutions as solving them one after another here.
+"Equal" is to round-off (1e-12): a fresh worker process and this one (after other tests loaded
+casadi, Pinocchio, ...) have been seen to differ in the last bit of an SLSQP iterate.
 Skips only when the optional ``dask`` extra (dask[distributed]) is not installed.
 """
 
@@ -62,8 +64,8 @@ def test_gradient_on_workers_equals_serial(executor) -> None:
     remote = evaluate_gradient(problem(), ParameterOptimization(
         nodes=9, steps=120, executor=executor, verbose=False), z)
     assert remote["integrations"] == serial["integrations"] == 10
-    np.testing.assert_array_equal(remote["dJ"], serial["dJ"])
-    assert remote["J"] == serial["J"]
+    np.testing.assert_allclose(remote["dJ"], serial["dJ"], rtol=1e-12, atol=0)
+    assert remote["J"] == pytest.approx(serial["J"], rel=1e-14)
 
 
 def test_multistart_on_workers_equals_serial(executor) -> None:
@@ -74,7 +76,7 @@ def test_multistart_on_workers_equals_serial(executor) -> None:
     here = [solve(problem(), method, z0) for z0 in starts]
     for r, s in zip(remote, here, strict=True):
         assert r.success == s.success
-        assert r.J == s.J
-        np.testing.assert_array_equal(r.z, s.z)
+        assert r.J == pytest.approx(s.J, rel=1e-12)
+        np.testing.assert_allclose(r.z, s.z, rtol=1e-12, atol=1e-15)
         assert r.nit == s.nit
     assert all(s.success for s in here)
