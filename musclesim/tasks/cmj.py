@@ -433,7 +433,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
 
     Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
-    variants with the biarticulars/TA left off, and 200 seeded random switch patterns; on a
+    variants with the biarticulars/TA left off, and 200 seeded random switch patterns (SLSQP
+    from the best three, best result kept); on a
     horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the
     step-averaged bang-bang control.
     """
@@ -464,7 +465,7 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
                           first_on=tuple(first_on))
     names = model.muscle_names
     optional = [n for n in ("GAS", "RF", "HAMS", "TA") if n in names]
-    best = None
+    seeds: list[tuple[float, np.ndarray]] = []
     for mask in itertools.product((False, True), repeat=len(optional)):
         zc = [list(v) for v in sw]
         for off, n in zip(mask, optional, strict=True):
@@ -473,8 +474,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
                 zc[i] = [0.0, 1.0] if first_on[i] else [1.0, 1.0]
         z_c = np.array([v for pair in zc for v in pair] + [T])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= 1e-4 and (best is None or J > best[0]):
-            best = (J, z_c)
+        if np.isfinite(J) and P <= 1e-4:
+            seeds.append((J, z_c))
     # ... and a seeded random search over onsets and durations (200 candidates, ~20 ms each):
     # the thresholded nodal switches alone often start the bang-bang solve from a collapse.
     rng = np.random.default_rng(0)
@@ -486,16 +487,23 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
                 zc[i] = [rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)]
         z_c = np.concatenate([zc.ravel(), [T]])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= 1e-4 and (best is None or J > best[0]):
-            best = (J, z_c)
-    z0 = best[1] if best is not None else np.array([v for pair in sw for v in pair] + [T])
-    sol31, sh, rec = _event_stage(model31, cmj31, "bang-bang", z0, nodes=0, steps=n_steps,
-                                  iters=max_iter, verbose=verbose, kind="switching",
-                                  first_on=tuple(first_on), checkpoint=checkpoint,
-                                  resume=resume)
+        if np.isfinite(J) and P <= 1e-4:
+            seeds.append((J, z_c))
+    # SLSQP from the three best seeds (a single start can slide into a collapse whose F_v = 0
+    # 'lift-off' is a flat local optimum); keep the best result.
+    seeds.sort(key=lambda c: -c[0])
+    starts = [c[1] for c in seeds[:3]] or [np.array([v for pair in sw for v in pair] + [T])]
+    runs = []
+    for k, z0 in enumerate(starts):
+        ck = None if checkpoint is None else f"{checkpoint}.seed{k}"
+        runs.append(_event_stage(model31, cmj31, f"bang-bang-{k}", z0, nodes=0, steps=n_steps,
+                                 iters=max_iter, verbose=verbose, kind="switching",
+                                 first_on=tuple(first_on), checkpoint=ck, resume=resume))
+    feasible = [r for r in runs if r[0].max_violation <= 1e-9 and np.isfinite(r[0].J)]
+    sol31, sh, rec = min(feasible or runs, key=lambda r: r[0].J)
     traj = liftoff_trajectory(model31, sh, sol31.z)
     return CMJResult(model=model31, cmj=cmj31, solution=sol31, trajectory=traj,
-                     stages=[rec], starts=[], parameterization="switching")
+                     stages=[r[2] for r in runs], starts=[], parameterization="switching")
 
 
 def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, checkpoint=None,
