@@ -196,19 +196,19 @@ def _gradient_row(problem, method, z, wrap, repeat: int) -> dict[str, float]:
     D = Scaling.variables(tr.lb, tr.ub, z, method.scaling)
     zh = z / D
 
-    def gradient() -> int:
+    def gradient() -> tuple[int, np.ndarray]:
         ev = Evaluator(tr, ev_sh, BatchRunner(ev_sh, None), D)  # fresh cache
         ev.point(zh)
-        ev.gradient(zh)
-        return ev.integrations
+        gJ, _ = ev.gradient(zh)
+        return ev.integrations, gJ / D
 
-    n_int = gradient()  # warm-up (builds/compiles the derivative graph for "exact")
+    n_int, dJ = gradient()  # warm-up (builds/compiles the derivative graph for "exact")
     t_build = time.perf_counter() - t0
     t_grad = median_time(gradient, repeat)
     t_eval = median_time(lambda: sh.evaluate(z[None, :]), max(3, repeat))
     J = float(sh.evaluate(z[None, :]).J[0])
     return {"build_s": t_build, "gradient_s": t_grad, "eval_ms": 1e3 * t_eval,
-            "ratio": t_grad / t_eval, "integrations": n_int, "J": J}
+            "ratio": t_grad / t_eval, "integrations": n_int, "J": J, "dJ": dJ}
 
 
 def _shooting_reference(model, z: np.ndarray) -> float:
@@ -243,19 +243,29 @@ def bench_gradients(model, repeat: int, steps: int, compile_: bool | None) -> No
     n_exact = max(400, steps // 4)
     m_exj = _method(model, n_exact, "exact", compile_, scheme=ExactRosenbrockW2(model))
     cases.append((f"exact AD, exact-Jacobian ROS2, {n_exact} steps", m_exj, lambda s: s))
-    rows, out = [], {}
+    out = {}
     for name, meth, wrap in cases:
         rep = 1 if "serial" in name or "Function.map" in name else repeat
-        r = _gradient_row(task.problem, meth, z, wrap, rep)
-        out[name] = r
+        out[name] = _gradient_row(task.problem, meth, z, wrap, rep)
+        print(f"   {name}: {out[name]['gradient_s']:.3f} s", flush=True)
+    ad = out["exact (AD of the shooting graph)"]["dJ"]
+    # one unit for every row on the same map: the median of their (noisy) evaluation timings
+    unit = statistics.median(r["eval_ms"] for n, r in out.items() if "exact-Jacobian" not in n)
+    rows = []
+    for name, r in out.items():
+        same_map = "exact-Jacobian" not in name
+        r["ratio"] = 1e3 * r["gradient_s"] / (unit if same_map else r["eval_ms"])
+        dev = np.linalg.norm(r["dJ"] - ad) / np.linalg.norm(ad) if same_map else float("nan")
+        r["dJ_rel_dev_from_exact"] = float(dev)
         rows.append([name, f"{r['build_s']:.1f}", f"{r['eval_ms']:.1f}",
                      f"{r['gradient_s']:.3f}", f"{r['ratio']:.1f}", r["integrations"],
-                     f"{1e3 * (r['J'] - J_ref):+.3f}"])
-        print(f"   {name}: {r['gradient_s']:.3f} s", flush=True)
-    table("gradient cost (median; 'ratio' = gradient / one evaluation of the same map; "
-          "J err = J(z) of the map vs Radau)",
+                     f"{dev:.1e}" if same_map else "other map", f"{1e3 * (r['J'] - J_ref):+.3f}"])
+        r["dJ"] = r["dJ"].tolist()
+    table("gradient cost (median; 'ratio' = gradient / one evaluation of the same map, "
+          f"{unit:.1f} ms for the diagonal-W rows; "
+          "|ΔdJ| = ‖dJ − dJ_AD‖/‖dJ_AD‖; J err = J(z) of the map vs Radau)",
           ["gradient", "build s", "1 eval ms", "gradient s", "ratio", "integrations",
-           "J err mm"], rows)
+           "|ΔdJ|", "J err mm"], rows)
     RESULTS["gradients"] = {"steps": steps, "J_radau": J_ref, "runs": out}
 
 
