@@ -17,6 +17,7 @@ the stiff tendon states, :mod:`musclesim.ocp.rosenbrock`).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -25,6 +26,8 @@ import numpy as np
 from ..model.model import Model, load_model
 from ..ocp import FreeFinalTime, ParameterOptimization, Problem
 from ..ocp.rosenbrock import RosenbrockW2
+
+log = logging.getLogger("musclesim.tasks.cmj")
 
 #: Uniaxial extensors whose activation order the paper reports (proximal to distal).
 UNIAXIAL_EXTENSORS = ("GMAX", "VAS", "SOL")
@@ -434,7 +437,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
 
     Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
     variants with the biarticulars/TA left off, and 200 seeded random switch patterns (SLSQP
-    from the best three, best result kept); on a
+    from the best three; the best result that a Radau re-simulation confirms within 5 mm is
+    kept); on a
     horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the
     step-averaged bang-bang control.
     """
@@ -499,11 +503,30 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
         runs.append(_event_stage(model31, cmj31, f"bang-bang-{k}", z0, nodes=0, steps=n_steps,
                                  iters=max_iter, verbose=verbose, kind="switching",
                                  first_on=tuple(first_on), checkpoint=ck, resume=resume))
-    feasible = [r for r in runs if r[0].max_violation <= 1e-9 and np.isfinite(r[0].J)]
-    sol31, sh, rec = min(feasible or runs, key=lambda r: r[0].J)
-    traj = liftoff_trajectory(model31, sh, sol31.z)
-    return CMJResult(model=model31, cmj=cmj31, solution=sol31, trajectory=traj,
-                     stages=[r[2] for r in runs], starts=[], parameterization="switching")
+    # Keep the best result whose jump an independent Radau integration of the same (truly
+    # discontinuous) excitations confirms within 5 mm: a bang-bang optimum can sit where the
+    # fixed-step scheme is inaccurate (we saw a 46 cm countermovement with 5 BW peaks that Radau
+    # turned into a crash).
+    results = []
+    for sol_k, sh_k, rec_k in runs:
+        if sol_k.max_violation > 1e-9 or not np.isfinite(sol_k.J):
+            continue
+        res_k = CMJResult(model=model31, cmj=cmj31, solution=sol_k,
+                          trajectory=liftoff_trajectory(model31, sh_k, sol_k.z),
+                          stages=[r[2] for r in runs], starts=[], parameterization="switching")
+        check = verify_with_radau(res_k)
+        rec_k["radau_difference_m"] = check["difference_at_tf_m"]
+        results.append((abs(check["difference_at_tf_m"]) <= 0.005, sol_k.J, res_k))
+    if not results:
+        sol31, sh, _ = min(runs, key=lambda r: r[0].J)
+        return CMJResult(model=model31, cmj=cmj31, solution=sol31,
+                         trajectory=liftoff_trajectory(model31, sh, sol31.z),
+                         stages=[r[2] for r in runs], starts=[], parameterization="switching")
+    validated = [r for r in results if r[0]]
+    best = min(validated or results, key=lambda r: r[1])
+    if not validated:
+        log.warning("no bang-bang result is confirmed by Radau within 5 mm; reporting the best")
+    return best[2]
 
 
 def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, checkpoint=None,
