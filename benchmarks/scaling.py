@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -42,13 +41,9 @@ MUSCLES = (8, 24, 48)
 
 
 def _median_time(fn, repeat: int) -> float:
-    fn()
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return statistics.median(out)
+    from run import median_time  # benchmarks/run.py (this folder is on sys.path as a script)
+
+    return median_time(fn, repeat)
 
 
 def measure(n_links: int, n_muscles: int, *, steps: int, repeat: int, workdir: Path) -> dict:

@@ -166,17 +166,7 @@ class PrefixShooting(ThreadedShooting):
             yf = Y[:, L - 1]
         else:
             yf = yk
-        xf = yf[:n]
-        J = ca.MX(0.0)
-        if p.running_cost is not None:
-            J = J + yf[n]
-        if p.terminal_cost is not None:
-            J = J + sh._mx_call(p.terminal_cost, tf, xf)
-        parts = []
-        if tr.dims.p:
-            parts.append(sh._mx_call(p.terminal_equality, tf, xf))
-        if tr.dims.k:
-            parts.append(sh._mx_call(p.terminal_inequality, tf, xf))
+        J, parts = sh.terminal_terms(yf, tf)
         if tr.n_path:
             off = n + (1 if p.running_cost is not None else 0)
             parts.append(yf[off:] - tr.method.path_epsilon)

@@ -148,17 +148,7 @@ class CasadiShooting:
             tau_grid = ca.horzcat(*taus, ca.DM(1.0))
         Ygrid = ca.horzcat(y0, *columns)
         yf = Ygrid[:, Ygrid.shape[1] - 1]
-        xf = yf[:n]
-        J = ca.MX(0.0)
-        if p.running_cost is not None:
-            J = J + yf[n]
-        if p.terminal_cost is not None:
-            J = J + self._mx_call(p.terminal_cost, tf, xf)
-        parts = []
-        if tr.dims.p:
-            parts.append(self._mx_call(p.terminal_equality, tf, xf))
-        if tr.dims.k:
-            parts.append(self._mx_call(p.terminal_inequality, tf, xf))
+        J, parts = self.terminal_terms(yf, tf)
         samples = tr.samples
         ns = int(samples.size)
         Xs = Ygrid[:n, list(map(int, samples))] if ns else None
@@ -193,6 +183,28 @@ class CasadiShooting:
         self._z, self._J, self._c = z, J, c
         self.fun = ca.Function("shoot", [z], [J, c, pmax])
         self.traj_fun = ca.Function("trajectory", [z], [Ygrid])
+
+    def terminal_terms(self, yf, tf):
+        """J (Eqs. 9 and 16) and the terminal constraint rows (Eqs. 19, 20) at the end state yf.
+
+        Returns (J, parts): parts lists the equality rows, then the inequality rows, as MX.
+        """
+        import casadi as ca
+
+        p = self.tr.problem
+        n = p.n
+        xf = yf[:n]
+        J = ca.MX(0.0)
+        if p.running_cost is not None:
+            J = J + yf[n]
+        if p.terminal_cost is not None:
+            J = J + self._mx_call(p.terminal_cost, tf, xf)
+        parts = []
+        if self.tr.dims.p:
+            parts.append(self._mx_call(p.terminal_equality, tf, xf))
+        if self.tr.dims.k:
+            parts.append(self._mx_call(p.terminal_inequality, tf, xf))
+        return J, parts
 
     def _mx_call(self, fn, tf, xf):
         """Evaluate a terminal function on MX by wrapping it in an SX Function first."""
