@@ -301,14 +301,15 @@ def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4)
 
 
 def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="linear",
-                 first_on=None, checkpoint=None, resume=False):
+                 first_on=None, checkpoint=None, resume=False, shooting=None):
     from .liftoff import solve_liftoff
 
     T = float(z0[-1])
     ck = None if checkpoint is None else f"{checkpoint}.{name}.json"
     r, sh = solve_liftoff(model, z0, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
                           horizon_bounds=(T, T), max_iter=iters, verbose=verbose,
-                          checkpoint=ck, resume=resume and ck is not None and Path(ck).exists())
+                          checkpoint=ck, resume=resume and ck is not None and Path(ck).exists(),
+                          shooting=shooting)
     sol = _jump_solution(r, kind, nodes, first_on or ())
     rec = {"stage": name, "nodes": nodes if kind == "linear" else 0, "steps": steps,
            "horizon_s": T, "success": sol.success, "message": sol.message, "J_m": r.J,
@@ -343,7 +344,8 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
         T2 = min(2.0, 1.1 * sol.tf)
         z1 = _resample(sol.z, model.nu, w, sol.horizon, T2, w)
         sol2, sh2, rec2 = _event_stage(model, cmj, "event-2", z1, nodes=w, steps=n_steps,
-                                       iters=max_iter or 400, verbose=verbose, **ck)
+                                       iters=max_iter or 400, verbose=verbose, shooting=sh,
+                                       **ck)
         stages.append(rec2)
         if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
             sol, sh = sol2, sh2
@@ -502,7 +504,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
         ck = None if checkpoint is None else f"{checkpoint}.seed{k}"
         runs.append(_event_stage(model31, cmj31, f"bang-bang-{k}", z0, nodes=0, steps=n_steps,
                                  iters=max_iter, verbose=verbose, kind="switching",
-                                 first_on=tuple(first_on), checkpoint=ck, resume=resume))
+                                 first_on=tuple(first_on), checkpoint=ck, resume=resume,
+                                 shooting=sh0))
     # Keep the best result whose jump an independent Radau integration of the same (truly
     # discontinuous) excitations confirms within 5 mm: a bang-bang optimum can sit where the
     # fixed-step scheme is inaccurate (we saw a 46 cm countermovement with 5 BW peaks that Radau

@@ -172,8 +172,9 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
                   kind: str = "linear", first_on: tuple[bool, ...] | None = None,
                   horizon_bounds: tuple[float, float] = (0.3, 2.0), max_iter: int = 200,
                   epsilon: float = 1e-4, verbose: bool = True, ftol: float = 1e-7,
-                  checkpoint: str | None = None,
-                  resume: bool = False) -> tuple[LiftoffResult, LiftoffShooting]:
+                  checkpoint: str | None = None, resume: bool = False,
+                  shooting: LiftoffShooting | None = None,
+                  ) -> tuple[LiftoffResult, LiftoffShooting]:
     """Maximise the lift-off height (Eq. 33 at the F_v = 0 event) by SLSQP with exact gradients.
 
     z0 = [controls, T] (see :class:`LiftoffShooting`). Constraints: the scaled hyperextension
@@ -184,13 +185,19 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
     ``checkpoint``: every evaluation and gradient is appended (fsync'ed) to a cache and every
     iteration to a JSON file (:class:`musclesim.ocp.checkpoint.Checkpoint`); ``resume`` replays
     the cache, so the deterministic SLSQP retraces the interrupted run without integrating and
-    continues where it stopped.
+    continues where it stopped. ``shooting`` reuses an already compiled map.
     """
     from scipy.optimize import minimize
 
     from ..ocp.checkpoint import Checkpoint, zkey
 
-    sh = LiftoffShooting(model, nodes=nodes, steps=steps, kind=kind, first_on=first_on)
+    if shooting is None:
+        sh = LiftoffShooting(model, nodes=nodes, steps=steps, kind=kind, first_on=first_on)
+    else:  # reuse a compiled shooting map (the horizon T is an input, so stages can share it)
+        sh = shooting
+        if (sh.nodes, sh.steps, sh.kind) != (nodes, steps, kind):
+            raise ValueError("shooting= was built for other nodes/steps/kind")
+    nfev0, ngev0 = sh.nfev, sh.ngev  # counts of this solve only, when the map is shared
     cache: dict[bytes, tuple] = {}
     t0 = time.perf_counter()
     history: list[dict] = []
@@ -285,7 +292,8 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
     ok = np.isfinite(J) and P <= epsilon * 1.01
     result = LiftoffResult(z=res.x, horizon=float(res.x[-1]), nodes=nodes, J=J,
                            liftoff_time=tlo, penalty=P, success=bool(res.success) and ok,
-                           message=str(res.message), nit=it[0], nfev=sh.nfev, ngev=sh.ngev,
+                           message=str(res.message), nit=it[0], nfev=sh.nfev - nfev0,
+                           ngev=sh.ngev - ngev0,
                            wall_time=time.perf_counter() - t0, history=history)
     return result, sh
 
