@@ -261,8 +261,7 @@ def test_cli_and_example_share_the_options():
         "results/cmj", 21, False, False, False, 1, 0)
 
 
-# --- the real thing, coarse (slow: run with -m slow) -----------------------------------------
-@pytest.mark.slow
+# --- the real thing, coarse (about 30 s) ------------------------------------------------------
 def test_quick_solve_converges_and_writes(tmp_path):
     """``solve_cmj(quick=True)``: converges, meets F_v(t_f) = 0 to 1e-3 BW with F_v ≥ 0 in
     contact, and its outputs agree with its own J (Eq. 33)."""
