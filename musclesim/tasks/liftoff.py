@@ -119,9 +119,10 @@ class LiftoffShooting:
         O = ca.horzcat(O0, O)  # (3 + nx, N + 1): F_v/BW, height, cumulative penalty, states
         self.F = ca.Function("liftoff_traj", [z], [O[:3, :]])
         self.states = ca.Function("liftoff_states", [z], [O[3:, :], ca.horzcat(Ua, Ub[:, -1])])
-        seed = ca.MX.sym("seed", 3, steps + 1)
-        self.vjp = ca.Function("liftoff_vjp", [z, seed],
-                               [ca.jtimes(ca.vec(O[:3, :]), z, ca.vec(seed), True)])
+        # both adjoints (J and the constraint) in one reverse sweep: two seed columns
+        seeds = ca.MX.sym("seeds", 3 * (steps + 1), 2)
+        self.vjp = ca.Function("liftoff_vjp", [z, seeds],
+                               [ca.jtimes(ca.vec(O[:3, :]), z, seeds, True)])
         self.n_ctrl = n_ctrl
         self.nfev = 0
         self.ngev = 0
@@ -156,7 +157,7 @@ class LiftoffShooting:
         k, s = self._crossing(O)
         f0, f1 = O[0, k - 1], O[0, k]
         den = (f0 - f1) ** 2
-        out = []
+        cols = []
         for row in (1, 2):
             d = O[row, k] - O[row, k - 1]
             seed = np.zeros_like(O)
@@ -164,8 +165,9 @@ class LiftoffShooting:
             seed[row, k] += s
             seed[0, k - 1] += d * (-f1) / den
             seed[0, k] += d * f0 / den
-            out.append(np.asarray(self.vjp(z, seed), float).ravel())
-        return out[0], out[1]
+            cols.append(seed.ravel(order="F"))  # casadi's vec is column-major
+        G = np.asarray(self.vjp(z, np.column_stack(cols)), float)
+        return G[:, 0], G[:, 1]
 
 
 def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
