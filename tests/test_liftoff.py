@@ -67,3 +67,20 @@ def test_checkpoint_resume_replays_the_same_answer(setup, tmp_path):
     np.testing.assert_array_equal(r1.z, r2.z)
     assert r1.J == r2.J
     assert sh.nfev - n_before <= 1  # replayed from the cache (at most the final re-evaluation)
+
+
+def test_grid_signals_are_the_models_at_the_grid_states():
+    """F_v on the grid (taken from the rate the scheme evaluated at each step's start, and at the
+    last state from one extra evaluation) equals Model.ground_reaction (Pinocchio) there, and the
+    grid states equal ms.simulate with the same fixed steps."""
+    model = ms.load_model()
+    sh = LiftoffShooting(model, nodes=4, steps=200, compile=False)
+    z = np.r_[np.full(4 * model.nu, 0.05), 0.2]
+    X, _ = (np.asarray(v) for v in sh.states(z))
+    O = np.asarray(sh.F(z))
+    for k in (0, 1, 100, 199, 200):
+        fv = model.ground_reaction(X[:, k])[1] / model.body_weight
+        assert O[0, k] == pytest.approx(fv, rel=1e-9, abs=1e-12), k
+    tr = ms.simulate(model, model.standing_state(), np.full(model.nu, 0.05), 0.2, dt=1e-3,
+                     stop_at_liftoff=False)
+    np.testing.assert_allclose(X[:, -1], tr.x[-1], rtol=1e-9, atol=1e-9)

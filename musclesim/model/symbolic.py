@@ -120,6 +120,11 @@ class SymbolicModel:
         self.rhs = ca.Function("rhs", [x, u], [xdot], ["x", "u"], ["xdot"])
         self.accelerations = ca.Function("qdd", [x], [qdd])
         self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"])
+        qdd_in = ca.SX.sym("qdd", model.nq)
+        acom_in = Jc @ qdd_in + ca.jtimes(vcom, q, qd)
+        self.grf_from_accelerations = ca.Function(
+            "grf_qdd", [x, qdd_in], [ca.vertcat(mtot * acom_in[0], mtot * (acom_in[1] + g))],
+            ["x", "qdd"], ["grf"])
         self.com = ca.Function("com", [x], [com, vcom], ["x"], ["pos", "vel"])
         self.com_acceleration = ca.Function("acom", [x], [acom])
         # Diagonal of ∂ẋ/∂x on the stiff states: activations, tendon forces (each muscle's

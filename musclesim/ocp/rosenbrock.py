@@ -41,11 +41,18 @@ class RosenbrockW2:
     stage_fractions: tuple[float, ...] = (0.0, 1.0)
 
     def step(self, f: Callable, t: Any, x: Any, u_stages: Sequence[Any], h: Any, xp: Any) -> Any:
+        return self.step_and_rate(f, t, x, u_stages, h, xp)[0]
+
+    def step_and_rate(self, f: Callable, t: Any, x: Any, u_stages: Sequence[Any], h: Any,
+                      xp: Any) -> tuple[Any, Any]:
+        """(x⁺, f(t, x, u(t))): the step and the rate it evaluated at its start, for callers
+        that need signals of x (e.g. accelerations) without evaluating f again."""
         u0, u1 = u_stages
         mod = xp.module
         d = self.diagonal(t, x, u0)
         d = mod.fmin(d, 0.0) if xp.name == "casadi" else mod.minimum(d, 0.0)
         w = 1.0 / (1.0 - GAMMA * h * d)
-        k1 = w * f(t, x, u0)
+        f0 = f(t, x, u0)
+        k1 = w * f0
         k2 = w * (f(t + h, x + h * k1, u1) - 2.0 * k1)
-        return x + (1.5 * h) * k1 + (0.5 * h) * k2
+        return x + (1.5 * h) * k1 + (0.5 * h) * k2, f0

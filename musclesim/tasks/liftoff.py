@@ -73,18 +73,35 @@ class LiftoffShooting:
         u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
         h = ca.SX.sym("h")
         x = y[:nx]
-        xn = S.rosenbrock_step(x, u0, u1, h)
-        viol = path_scale ** 2 * (ca.fmax(xn[ik], 0) ** 2 + ca.fmin(xn[ih], 0) ** 2) * h
-        pos, vel = S.com(xn)
-        # Eq. 33 with the rise counted only for upward velocity: a 'lift-off' while falling (F_v
-        # can reach 0 in a collapse) must not score the ż² of the fall as height.
-        rise = ca.fmax(vel[1], 0) ** 2 / (2 * g)
-        out = ca.vertcat(S.grf(xn)[1] / bw, pos[1] + rise, y[nx] + viol)
+        nq = model.nq
+        from ..ocp.rosenbrock import RosenbrockW2
+        from ..ocp.schemes import casadi_namespace
+
+        scheme = RosenbrockW2(diagonal=lambda t, x_, u_: S.stiff_diagonal(x_, u_))
+
+        def signals(x_, qdd_, P_):
+            """F_v/BW, Eq. 33 height and the penalty integral at a state whose q̈ is known."""
+            pos, vel = S.com(x_)
+            # Eq. 33 with the rise counted only for upward velocity: a 'lift-off' while falling
+            # (F_v can reach 0 in a collapse) must not score the ż² of the fall as height.
+            rise = ca.fmax(vel[1], 0) ** 2 / (2 * g)
+            fv = S.grf_from_accelerations(x_, qdd_)[1] / bw
+            return ca.vertcat(fv, pos[1] + rise, P_)
+
+        # One step also reports the signals of its *start* state, from the rate the scheme
+        # evaluated there anyway (no extra dynamics evaluation per step for F_v).
+        xn, f0 = scheme.step_and_rate(lambda t, x_, u_: S.rhs(x_, u_), 0.0, x, [u0, u1], h,
+                                      casadi_namespace())
+        viol = path_scale ** 2 * (ca.fmax(x[ik], 0) ** 2 + ca.fmin(x[ih], 0) ** 2) * h
+        out = signals(x, f0[nq:2 * nq], y[nx])
         from ..ocp.jit import have_compiler, jit_options
 
         opts = jit_options() if (have_compiler() if compile is None else compile) else {}
         step = ca.Function("liftoff_step", [y, ca.vertcat(u0, u1, h)],
-                           [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, xn)], opts)
+                           [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, x)], opts)
+        xe, ue, Pe = ca.SX.sym("xe", nx), ca.SX.sym("ue", nu), ca.SX.sym("Pe")
+        end = ca.Function("liftoff_end", [xe, ue, Pe],
+                          [ca.vertcat(signals(xe, S.rhs(xe, ue)[nq:2 * nq], Pe), xe)])
         acc = step.mapaccum("liftoff_steps", steps)
         n_ctrl = nu * nodes if kind == "linear" else 2 * nu
         z = ca.MX.sym("z", n_ctrl + 1)
@@ -113,10 +130,10 @@ class LiftoffShooting:
             raise ValueError(f"kind must be 'linear' or 'switching', got '{kind}'")
         x0 = model.standing_state()
         y0 = ca.DM(np.concatenate([x0, [0.0]]))
-        _, O = acc(y0, ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)))
-        O0 = ca.DM(np.concatenate([[float(S.grf(x0)[1]) / bw,
-                                    float(model.center_of_mass(x0)[0][1]), 0.0], x0]))
-        O = ca.horzcat(O0, O)  # (3 + nx, N + 1): F_v/BW, height, cumulative penalty, states
+        Y, O = acc(y0, ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)))  # Y: y after every step
+        yN = Y[:, steps - 1]
+        O = ca.horzcat(O, end(yN[:nx], Ub[:, steps - 1], yN[nx]))
+        # (3 + nx, N + 1): F_v/BW, height, cumulative penalty, states at the grid points
         self.F = ca.Function("liftoff_traj", [z], [O[:3, :]])
         self.states = ca.Function("liftoff_states", [z], [O[3:, :], ca.horzcat(Ua, Ub[:, -1])])
         # both adjoints (J and the constraint) in one reverse sweep: two seed columns
