@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .ocp.rosenbrock import GAMMA
+from .ocp.schemes import casadi_namespace
 
 
 def structured_solver(J: Any, model, c: Any) -> Callable[[Any], Any]:
@@ -67,10 +68,11 @@ def structured_solver(J: Any, model, c: Any) -> Callable[[Any], Any]:
     return solve_w
 
 
-def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
+def exact_rosenbrock_step(model, *, hold_slack: bool = True, with_grf: bool = False) -> Any:
     """casadi Function ``(x, u0, u1, h) -> x⁺``: one ROS2 step with the exact Jacobian.
 
-    ``hold_slack`` sets negative tendon forces to 0 after the step (as ``simulate`` does).
+    ``hold_slack`` sets negative tendon forces to 0 after the step (as ``simulate`` does);
+    ``with_grf`` adds a second output, the vertical ground force F_v of the start state x.
     """
     import casadi as ca
 
@@ -79,13 +81,14 @@ def exact_rosenbrock_step(model, *, hold_slack: bool = True) -> Any:
     x = ca.SX.sym("x", model.nx)
     u0, u1 = ca.SX.sym("u0", model.nu), ca.SX.sym("u1", model.nu)
     h = ca.SX.sym("h")
-    f0 = S.rhs(x, u0)
-    solve_w = structured_solver(ca.jacobian(f0, x), model, GAMMA * h)
-    k1 = solve_w(f0)
-    k2 = solve_w(S.rhs(x + h * k1, u1) - 2.0 * k1)
-    xn = x + (1.5 * h) * k1 + (0.5 * h) * k2
+    xn, f0 = ExactRosenbrockW2(model).step_and_rate(lambda t, x_, u_: S.rhs(x_, u_), 0.0, x,
+                                                    [u0, u1], h, casadi_namespace())
     if hold_slack:
         xn = ca.vertcat(xn[: sF.start], ca.fmax(xn[sF], 0.0), xn[sF.stop:])
+    if with_grf:  # F_v of the start state from the rate the step evaluated there
+        fv = S.grf_from_accelerations(x, f0[model.slices["qdot"]])[1]
+        return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn, fv],
+                           ["x", "u0", "u1", "h"], ["x_next", "fv"])
     return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn], ["x", "u0", "u1", "h"],
                        ["x_next"])
 
@@ -110,9 +113,16 @@ class ExactRosenbrockW2:
 
         if xp.name != "casadi" or not isinstance(x, ca.SX) or not x.is_symbolic():
             raise TypeError("ExactRosenbrockW2 needs the casadi backend (x an SX symbol)")
+        return self.step_and_rate(f, t, x, u_stages, h, xp)[0]
+
+    def step_and_rate(self, f: Callable, t: Any, x: Any, u_stages: Sequence[Any], h: Any,
+                      xp: Any) -> tuple[Any, Any]:
+        """(x⁺, f(t, x, u(t))), like :meth:`RosenbrockW2.step_and_rate`."""
+        import casadi as ca
+
         u0, u1 = u_stages
         f0 = f(t, x, u0)
         solve_w = structured_solver(ca.jacobian(f0, x), self.model, GAMMA * h)
         k1 = solve_w(f0)
         k2 = solve_w(f(t + h, x + h * k1, u1) - 2.0 * k1)
-        return x + (1.5 * h) * k1 + (0.5 * h) * k2
+        return x + (1.5 * h) * k1 + (0.5 * h) * k2, f0

@@ -102,18 +102,26 @@ class FastSimulator:
         S = model.symbolic
         nx, nu = model.nx, model.nu
         if scheme == "rosenbrock":
+            from .ocp.rosenbrock import RosenbrockW2
+            from .ocp.schemes import casadi_namespace
+
             x = ca.SX.sym("x", nx)
             u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
             h = ca.SX.sym("h")
-            xn = S.rosenbrock_step(x, u0, u1, h)
+            w2 = RosenbrockW2(diagonal=lambda t, x_, u_: S.stiff_diagonal(x_, u_))
+            xn, f0 = w2.step_and_rate(lambda t, x_, u_: S.rhs(x_, u_), 0.0, x, [u0, u1], h,
+                                      casadi_namespace())
             if hold_slack:
                 f = model.slices["tendon_force"]
                 xn = ca.vertcat(xn[: f.start], ca.fmax(xn[f], 0.0), xn[f.stop:])
-            step = ca.Function("fastsim_step_w2", [x, u0, u1, h], [xn])
+            # F_v of the start state from the rate the step evaluated there (no extra
+            # dynamics evaluation per grid point)
+            fv0 = S.grf_from_accelerations(x, f0[model.slices["qdot"]])[1]
+            step = ca.Function("fastsim_step_w2", [x, u0, u1, h], [xn, fv0])
         elif scheme == "rosenbrock-exact":
             from .exact_rosenbrock import exact_rosenbrock_step
 
-            step = exact_rosenbrock_step(model, hold_slack=hold_slack)
+            step = exact_rosenbrock_step(model, hold_slack=hold_slack, with_grf=True)
         else:
             raise ValueError(f"scheme must be 'rosenbrock' or 'rosenbrock-exact', got '{scheme}'")
         self.scheme = scheme
@@ -128,9 +136,10 @@ class FastSimulator:
         X0 = ca.MX.sym("x0", nx)
         U = ca.MX.sym("U", nu, N + 1)
         H = ca.MX.sym("h")
-        Xs = step.mapaccum("fastsim_steps", N)(X0, U[:, :N], U[:, 1:], ca.repmat(H, 1, N))
+        Xs, FVs = step.mapaccum("fastsim_steps", N)(X0, U[:, :N], U[:, 1:],
+                                                    ca.repmat(H, 1, N))
         Xall = ca.horzcat(X0, Xs)
-        fv = grf.map(N + 1)(Xall)[1, :]
+        fv = ca.horzcat(FVs, grf(Xs[:, N - 1])[1])  # the last state's F_v: one evaluation
         self.function = ca.Function("fastsim", [X0, U, H], [Xall, fv], ["x0", "U", "h"],
                                     ["X", "fv"])
 
