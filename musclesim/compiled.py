@@ -64,6 +64,38 @@ def _source(fn: Any, name: str) -> str:
     return cg.dump()
 
 
+def build_library(src: str, name: str, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
+                  key_extra: str = "") -> Path:
+    """Compile C source ``src`` into a shared library in the cache and return its path.
+
+    The cache key is the hash of the source, the compiler, the flags and ``key_extra`` (e.g.
+    the casadi version, or the CPU model for ``-march=native``); an existing library is reused.
+    Raises RuntimeError (with the compiler's message) when compilation fails or is disabled.
+    """
+    if not compilation_enabled():
+        raise RuntimeError("C compilation is disabled (MUSCLESIM_COMPILE=0) or no compiler")
+    cc = compiler()
+    assert cc is not None
+    key = hashlib.sha256("\0".join([src, cc, *flags, key_extra]).encode()).hexdigest()
+    d = cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    lib = d / f"{name}_{key[:20]}.so"
+    if not lib.exists():
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory(dir=d) as tmp:
+            c_file = Path(tmp) / f"{name}.c"
+            c_file.write_text(src)
+            out = Path(tmp) / "lib.so"
+            res = subprocess.run([cc, *flags, "-o", str(out), str(c_file), "-lm"],
+                                 capture_output=True, text=True)
+            if res.returncode != 0:
+                raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
+            os.replace(out, lib)
+        log.info("compiled %s (%d kB of C) in %.2f s -> %s", name, len(src) // 1000,
+                 time.perf_counter() - t0, lib)
+    return lib
+
+
 def compile_function(fn: Any, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
                      required: bool = False) -> Any:
     """``fn`` as a compiled casadi external Function (cached), or ``fn`` itself on failure.
@@ -83,28 +115,9 @@ def compile_function(fn: Any, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
             raise RuntimeError("C compilation is disabled (MUSCLESIM_COMPILE=0) or no compiler")
         log.info("no C compilation for %s: running in the casadi VM", fn.name())
         return fn
-    cc = compiler()
-    assert cc is not None
     name = fn.name()
     try:
-        src = _source(fn, name)
-        key = hashlib.sha256("\0".join([src, cc, *flags, ca.__version__]).encode()).hexdigest()
-        d = cache_dir()
-        d.mkdir(parents=True, exist_ok=True)
-        lib = d / f"{name}_{key[:20]}.so"
-        if not lib.exists():
-            t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory(dir=d) as tmp:
-                c_file = Path(tmp) / f"{name}.c"
-                c_file.write_text(src)
-                out = Path(tmp) / "lib.so"
-                res = subprocess.run([cc, *flags, "-o", str(out), str(c_file), "-lm"],
-                                     capture_output=True, text=True)
-                if res.returncode != 0:
-                    raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
-                os.replace(out, lib)
-            log.info("compiled %s (%d kB of C) in %.2f s -> %s", name, len(src) // 1000,
-                     time.perf_counter() - t0, lib)
+        lib = build_library(_source(fn, name), name, flags=flags, key_extra=ca.__version__)
         return ca.external(name, str(lib))
     except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
         if required:

@@ -59,8 +59,10 @@ class LiftoffShooting:
 
     def __init__(self, model, *, nodes: int, steps: int, kind: str = "linear",
                  first_on: tuple[bool, ...] | None = None, path_scale: float = 30.0,
-                 compile: bool | None = None) -> None:
+                 compile: bool | None = None, native: bool | None = None) -> None:
         import casadi as ca
+
+        from ..compiled import compilation_enabled
 
         self.model, self.nodes, self.steps, self.kind = model, nodes, steps, kind
         S = model.symbolic
@@ -96,12 +98,17 @@ class LiftoffShooting:
         out = signals(x, f0[nq:2 * nq], y[nx])
         from ..ocp.jit import have_compiler, jit_options
 
-        opts = jit_options() if (have_compiler() if compile is None else compile) else {}
+        use_c = (have_compiler() and compilation_enabled()) if compile is None else compile
+        # native: forward and reverse sweeps as C loops (musclesim.sweeps); the casadi VM graph
+        # below then serves trajectories and the rare crossing on the last grid point only.
+        self.native = use_c if native is None else bool(native)
+        opts = jit_options() if use_c and not self.native else {}
         step = ca.Function("liftoff_step", [y, ca.vertcat(u0, u1, h)],
                            [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, x)], opts)
         xe, ue, Pe = ca.SX.sym("xe", nx), ca.SX.sym("ue", nu), ca.SX.sym("Pe")
         end = ca.Function("liftoff_end", [xe, ue, Pe],
                           [ca.vertcat(signals(xe, S.rhs(xe, ue)[nq:2 * nq], Pe), xe)])
+        self.step, self.end = step, end
         acc = step.mapaccum("liftoff_steps", steps)
         n_ctrl = nu * nodes if kind == "linear" else 2 * nu
         z = ca.MX.sym("z", n_ctrl + 1)
@@ -129,7 +136,19 @@ class LiftoffShooting:
         else:
             raise ValueError(f"kind must be 'linear' or 'switching', got '{kind}'")
         x0 = model.standing_state()
-        y0 = ca.DM(np.concatenate([x0, [0.0]]))
+        self.y0 = np.concatenate([x0, [0.0]])
+        y0 = ca.DM(self.y0)
+        Cm = ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)).T  # (N, 2 nu + 1): step inputs c_k
+        self.controls = ca.Function("liftoff_controls", [z], [Cm])
+        Cbar = ca.MX.sym("Cbar", steps, 2 * nu + 1)
+        self.controls_vjp = ca.Function("liftoff_controls_vjp", [z, Cbar],
+                                        [ca.jtimes(ca.vec(Cm), z, ca.vec(Cbar), True)])
+        self.sweeps = None
+        if self.native:
+            from ..sweeps import StepSweeps
+
+            self.sweeps = StepSweeps(step, nadj=2)
+        self._last: tuple | None = None  # (z bytes, Y, C) of the last native evaluation
         Y, O = acc(y0, ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)))  # Y: y after every step
         yN = Y[:, steps - 1]
         O = ca.horzcat(O, end(yN[:nx], Ub[:, steps - 1], yN[nx]))
@@ -156,7 +175,7 @@ class LiftoffShooting:
     def evaluate(self, z: np.ndarray):
         """(J, penalty, lift-off time, O) at z; J = −inf where nothing lifts off."""
         self.nfev += 1
-        O = np.asarray(self.F(z), float)
+        O = self._native_signals(z) if self.sweeps is not None else np.asarray(self.F(z), float)
         if not np.all(np.isfinite(O[:, :])):
             bad = np.flatnonzero(~np.isfinite(O).all(axis=0))
             O = O[:, : bad[0]] if bad[0] > 1 else O[:, :1]
@@ -168,21 +187,56 @@ class LiftoffShooting:
         P = O[2, k - 1] + s * (O[2, k] - O[2, k - 1])
         return float(J), float(P), (k - 1 + s) * float(z[-1]) / self.steps, O
 
-    def gradients(self, z: np.ndarray, O: np.ndarray):
-        """dJ/dz and dP/dz at z (O from :meth:`evaluate`)."""
-        self.ngev += 1
+    def _native_signals(self, z: np.ndarray) -> np.ndarray:
+        """O as from ``self.F`` but by the C forward sweep, stopped one grid point after the
+        first F_v sign change (later columns are not needed); keeps Y, C for the gradient."""
+        z = np.asarray(z, float)
+        C = np.asarray(self.controls(z), float)
+        Y, S, done = self.sweeps.forward(self.y0, C, stop_row=0)
+        O = S[:done, :3].T  # (3, done): F_v/BW, height, penalty at grid points 0..done-1
+        if done == self.steps and np.all(np.isfinite(O)) and self._crossing(O) is None:
+            nx = self.model.nx
+            last = np.asarray(self.end(Y[-1, :nx], C[-1, self.model.nu:2 * self.model.nu],
+                                       Y[-1, nx]), float)
+            O = np.column_stack([O, last[:3]])
+        self._last = (z.tobytes(), Y, C)
+        return O
+
+    def _seeds(self, O: np.ndarray) -> tuple[int, np.ndarray]:
+        """Crossing grid point k and the adjoint seeds on the signal rows 0..2 of O for J (0)
+        and P (1): the derivative of the interpolated crossing value (Eq. 33 at F_v = 0)."""
         k, s = self._crossing(O)
         f0, f1 = O[0, k - 1], O[0, k]
         den = (f0 - f1) ** 2
-        cols = []
-        for row in (1, 2):
+        seed = np.zeros((O.shape[1], O.shape[0], 2))
+        for j, row in enumerate((1, 2)):
             d = O[row, k] - O[row, k - 1]
-            seed = np.zeros_like(O)
-            seed[row, k - 1] += 1 - s
-            seed[row, k] += s
-            seed[0, k - 1] += d * (-f1) / den
-            seed[0, k] += d * f0 / den
-            cols.append(seed.ravel(order="F"))  # casadi's vec is column-major
+            seed[k - 1, row, j] += 1 - s
+            seed[k, row, j] += s
+            seed[k - 1, 0, j] += d * (-f1) / den
+            seed[k, 0, j] += d * f0 / den
+        return k, seed
+
+    def gradients(self, z: np.ndarray, O: np.ndarray):
+        """dJ/dz and dP/dz at z (O from :meth:`evaluate`) by one reverse sweep (two seeds)."""
+        self.ngev += 1
+        z = np.asarray(z, float)
+        k, seed = self._seeds(O)
+        if self.sweeps is not None and k < self.steps:
+            if self._last is None or self._last[0] != z.tobytes():
+                self._native_signals(z)
+            _, Y, C = self._last
+            full_seed = np.zeros((k + 1, self.sweeps.no, 2))
+            full_seed[:, :3] = seed[:k + 1]
+            Cbar, _ = self.sweeps.reverse(Y, C, full_seed)  # steps 0..k carry the seeds
+            G = np.zeros((2, z.size))
+            for j in range(2):
+                full = np.zeros((self.steps, C.shape[1]))
+                full[:k + 1] = Cbar[:, :, j]
+                G[j] = np.asarray(self.controls_vjp(z, full), float).ravel()
+            return G[0], G[1]
+        cols = [np.pad(seed[:, :, j], ((0, self.steps + 1 - seed.shape[0]), (0, 0))).T
+                .ravel(order="F") for j in range(2)]  # casadi's vec is column-major
         G = np.asarray(self.vjp(z, np.column_stack(cols)), float)
         return G[:, 0], G[:, 1]
 
