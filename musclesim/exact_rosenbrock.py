@@ -88,9 +88,9 @@ def exact_rosenbrock_step(model, *, hold_slack: bool = True, with_grf: bool = Fa
     if with_grf:  # F_v of the start state from the rate the step evaluated there
         fv = S.grf_from_accelerations(x, f0[model.slices["qdot"]])[1]
         return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn, fv],
-                           ["x", "u0", "u1", "h"], ["x_next", "fv"])
+                           ["x", "u0", "u1", "h"], ["x_next", "fv"], {"cse": True})
     return ca.Function("rosenbrock_exact_step", [x, u0, u1, h], [xn], ["x", "u0", "u1", "h"],
-                       ["x_next"])
+                       ["x_next"], {"cse": True})
 
 
 @dataclass(frozen=True)

@@ -117,7 +117,7 @@ class FastSimulator:
             # F_v of the start state from the rate the step evaluated there (no extra
             # dynamics evaluation per grid point)
             fv0 = S.grf_from_accelerations(x, f0[model.slices["qdot"]])[1]
-            step = ca.Function("fastsim_step_w2", [x, u0, u1, h], [xn, fv0])
+            step = ca.Function("fastsim_step_w2", [x, u0, u1, h], [xn, fv0], {"cse": True})
         elif scheme == "rosenbrock-exact":
             from .exact_rosenbrock import exact_rosenbrock_step
 

@@ -98,3 +98,4 @@ def test_nothing_lifts_off_gives_minus_infinity(setup):
     z = np.r_[np.full(NODES * model.nu, 0.0), 0.3]  # passive for 0.3 s: no lift-off
     J, P, t_lo, O = native.evaluate(z)
     assert J == -np.inf and np.isnan(t_lo)
+

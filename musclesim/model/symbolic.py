@@ -20,6 +20,10 @@ from ..errors import ModelFileError
 from .backend import CA
 from .musculotendon import tendon_force_rate
 
+#: Function options: merge common subexpressions (the twin repeats sin/cos of the joint angles
+#: in every frame; on the jump step 12 458 -> 7153 instructions, identical results).
+CSE = {"cse": True}
+
 
 def _rot(phi, x, z):
     """Rotate the (x, z) components of a vector by the pitch φ about +y."""
@@ -117,9 +121,9 @@ class SymbolicModel:
         vcom = Jc @ qd
         acom = Jc @ qdd + ca.jtimes(vcom, q, qd)
         grf = ca.vertcat(mtot * acom[0], mtot * (acom[1] + g))
-        self.rhs = ca.Function("rhs", [x, u], [xdot], ["x", "u"], ["xdot"])
+        self.rhs = ca.Function("rhs", [x, u], [xdot], ["x", "u"], ["xdot"], CSE)
         self.accelerations = ca.Function("qdd", [x], [qdd])
-        self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"])
+        self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"], CSE)
         qdd_in = ca.SX.sym("qdd", model.nq)
         acom_in = Jc @ qdd_in + ca.jtimes(vcom, q, qd)
         self.grf_from_accelerations = ca.Function(
@@ -136,7 +140,7 @@ class SymbolicModel:
         for i in stiff:
             diag[i] = ca.jacobian(xdot[i], x[i])
         self.stiff_indices = tuple(stiff)
-        self.stiff_diagonal = ca.Function("stiff_diag", [x, u], [diag], ["x", "u"], ["d"])
+        self.stiff_diagonal = ca.Function("stiff_diag", [x, u], [diag], ["x", "u"], ["d"], CSE)
         self.nx, self.nu = model.nx, model.nu
         self._x, self._u = x, u
 
@@ -153,7 +157,7 @@ class SymbolicModel:
             h = ca.SX.sym("h")
             xn = scheme.step(lambda t, x, u: self.rhs(x, u), 0.0, x, [u0, u1], h,
                              casadi_namespace())
-            self._ros = ca.Function("rosenbrock_step", [x, u0, u1, h], [xn])
+            self._ros = ca.Function("rosenbrock_step", [x, u0, u1, h], [xn], CSE)
         return self._ros
 
     def rhs_numpy(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:

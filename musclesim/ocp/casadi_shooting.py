@@ -107,7 +107,7 @@ class CasadiShooting:
         from musclesim.ocp.jit import jit_options
 
         opts = jit_options() if tr.method.compile else {}
-        return ca.Function("step", [y, tau, h, tf, us], [y_next], opts)
+        return ca.Function("step", [y, tau, h, tf, us], [y_next], {**opts, "cse": True})
 
     def _build(self) -> None:
         import casadi as ca

@@ -337,7 +337,8 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
                          [horizon]])
     ck = dict(checkpoint=checkpoint, resume=resume)
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
-                                iters=max_iter or 150, verbose=verbose, **ck)
+                                iters=max_iter or (400 if quick else 150), verbose=verbose,
+                                **ck)
     stages = [rec]
     if not quick and np.isfinite(sol.tf):
         # second stage: the same number of nodes spread over the contact phase only
@@ -364,7 +365,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
     integral constraint (Eqs. 12–15), in two stages (T = 1 s, ≤ 150 iterations, then
     T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations).
-    ``quick``: one stage, 11 nodes, 2100 steps, up to 150 iterations. ``formulation="paper"``: the
+    ``quick``: one stage, 11 nodes, 2100 steps, up to 400 iterations. ``formulation="paper"``: the
     literal free-t_f problem through :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
 
     ``bang_bang`` solves the Eq. 31 comparator (two switching times per muscle, started from

@@ -103,8 +103,11 @@ class LiftoffShooting:
         # below then serves trajectories and the rare crossing on the last grid point only.
         self.native = use_c if native is None else bool(native)
         opts = jit_options() if use_c and not self.native else {}
+        # cse: common subexpressions merged (the twin repeats sin/cos of the joint angles in
+        # every frame and both stages): 12 458 -> 7153 instructions, 558 -> 16 sin/cos
         step = ca.Function("liftoff_step", [y, ca.vertcat(u0, u1, h)],
-                           [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, x)], opts)
+                           [ca.vertcat(xn, y[nx] + viol), ca.vertcat(out, x)],
+                           {**opts, "cse": True})
         xe, ue, Pe = ca.SX.sym("xe", nx), ca.SX.sym("ue", nu), ca.SX.sym("Pe")
         end = ca.Function("liftoff_end", [xe, ue, Pe],
                           [ca.vertcat(signals(xe, S.rhs(xe, ue)[nq:2 * nq], Pe), xe)])
@@ -143,6 +146,9 @@ class LiftoffShooting:
         Cbar = ca.MX.sym("Cbar", steps, 2 * nu + 1)
         self.controls_vjp = ca.Function("liftoff_controls_vjp", [z, Cbar],
                                         [ca.jtimes(ca.vec(Cm), z, ca.vec(Cbar), True)])
+        self.controls_jac = ca.Function("liftoff_controls_jac", [z],
+                                        [ca.jacobian(ca.vec(Cm), z)])
+        self.lane_fd = None  # built on the first fd_gradients call
         self.sweeps = None
         if self.native:
             from ..sweeps import StepSweeps
@@ -239,6 +245,63 @@ class LiftoffShooting:
                 .ravel(order="F") for j in range(2)]  # casadi's vec is column-major
         G = np.asarray(self.vjp(z, np.column_stack(cols)), float)
         return G[:, 0], G[:, 1]
+
+
+    def fd_gradients(self, z: np.ndarray, *, lanes: int = 8, bounds: tuple | None = None,
+                     rel_step: float = float(np.finfo(float).eps) ** 0.5):
+        """dJ/dz and dP/dz by forward differences, all perturbations integrated together on
+        SIMD lanes (:class:`musclesim.lane_fd.LaneFD`: prefix sharing and per-lane lift-off).
+
+        Step h_i = rel_step · max(1, |z_i|), reversed where z_i + h_i would leave ``bounds``
+        ((lb, ub) arrays; default 0 ≤ u ≤ 1 for the controls, T unbounded). A perturbation that
+        does not lift off (or fails) gets a zero column and a warning.
+        """
+        from ..lane_fd import LaneFD
+
+        self.ngev += 1
+        z = np.asarray(z, float)
+        if self.lane_fd is None or self.lane_fd.lanes != lanes:
+            self.lane_fd = LaneFD(self.step, lanes=lanes)
+        n = z.size
+        lb, ub = bounds if bounds is not None else (
+            np.r_[np.zeros(self.n_ctrl), -np.inf], np.r_[np.ones(self.n_ctrl), np.inf])
+        h = rel_step * np.maximum(1.0, np.abs(z))
+        h = np.where(z + h > ub, -h, h)
+        h = (z + h) - z  # exactly representable steps
+        Cb = np.asarray(self.controls(z), float)
+        N, nc = Cb.shape
+        Jc = self.controls_jac(z).tocsc()
+        windows = []
+        for i in range(n):
+            lo, hi = Jc.indptr[i], Jc.indptr[i + 1]
+            idx = np.asarray(Jc.indices[lo:hi], int)
+            val = np.asarray(Jc.data[lo:hi], float)
+            idx, val = idx[val != 0], val[val != 0]  # structural zeros of a dense weight matrix
+            if idx.size == 0:
+                windows.append((N, N, np.zeros((0, nc))))
+                continue
+            k, j = idx % N, idx // N  # casadi's vec is column-major
+            a, b = int(k.min()), int(k.max()) + 1
+            rows = Cb[a:b].copy()
+            np.add.at(rows, (k - a, j), h[i] * val)
+            windows.append((a, b, rows))
+        kc, rec, _ = self.lane_fd.run(self.y0, Cb, windows)
+        f0, f1 = rec[:, 0, 0], rec[:, 1, 0]
+        with np.errstate(all="ignore"):
+            s = f0 / (f0 - f1)
+            J = rec[:, 0, 1] + s * (rec[:, 1, 1] - rec[:, 0, 1])
+            P = rec[:, 0, 2] + s * (rec[:, 1, 2] - rec[:, 0, 2])
+        if kc[0] < 0:
+            raise RuntimeError("fd_gradients: the base trajectory does not lift off")
+        gJ, gP = np.zeros(n), np.zeros(n)
+        ok = kc[1:] >= 0
+        gJ[ok] = (J[1:][ok] - J[0]) / h[ok]
+        gP[ok] = (P[1:][ok] - P[0]) / h[ok]
+        bad = np.flatnonzero(kc[1:] == -1)
+        if bad.size:
+            log.warning("fd_gradients: %d perturbed trajectories did not lift off (variables "
+                        "%s); their columns are zero", bad.size, bad[:10].tolist())
+        return gJ, gP
 
 
 def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
