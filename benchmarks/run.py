@@ -12,9 +12,11 @@
    the diagonal-W ROS2 and the exact-Jacobian ROS2; each with its error against Radau
    (rtol 1e-9, exact Jacobian) up to lift-off: COM height (max over the contact phase), jump
    height J = y + ẏ²/2g at lift-off, lift-off time;
-3. one full gradient of the jump's shooting map (169 variables, at the lift-off guess) by serial
-   forward differences, batched differences (casadi map, threaded map, prefix sharing) and
-   exact AD; in units of one evaluation of the same map;
+3. one full gradient (169 variables) of (a) the lift-off shooting map the CMJ solve uses
+   (musclesim.tasks.liftoff: native C sweeps): exact reverse sweep, serial forward differences,
+   forward differences on SIMD lanes; (b) the generic ``musclesim.ocp`` map of the literal
+   formulation: serial forward differences, batched differences (casadi map, threaded map,
+   prefix sharing) and exact AD; each in units of one evaluation of the same map;
 4. the Leondes–Wu solve (examples/leondes_wu.py), numpy and casadi backends;
 5. the full CMJ solve (``musclesim.tasks.cmj.solve_cmj``) unless ``--skip-cmj-solve``;
 6. the ratios between them.
@@ -269,6 +271,102 @@ def bench_gradients(model, repeat: int, steps: int, compile_: bool | None) -> No
     RESULTS["gradients"] = {"steps": steps, "J_radau": J_ref, "runs": out}
 
 
+# ------------------------------------------------------------------ 3b. lift-off shooting
+def bench_liftoff_gradients(model, repeat: int, steps: int) -> None:
+    """The map the CMJ solve actually differentiates (musclesim.tasks.liftoff): stage 1's
+    starting point (countermovement guess, 21 nodes, horizon T = 1 s)."""
+    from musclesim.tasks.liftoff import LiftoffShooting
+
+    section(f"3b. one gradient of the lift-off shooting map solve_cmj uses (169 variables, "
+            f"{steps} steps over T = 1 s)")
+    if not compilation_enabled():
+        print("   no C compiler: skipped")
+        return
+    nodes, T = 21, 1.0
+    prof = C.countermovement_profile(model)
+    z = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, nodes)]).T.ravel(), [T]])
+    t0 = time.perf_counter()
+    nat = LiftoffShooting(model, nodes=nodes, steps=steps)
+    t_build_native = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    vm = LiftoffShooting(model, nodes=nodes, steps=steps, native=False)
+    t_build_vm = time.perf_counter() - t0
+    J, P, t_lo, O = nat.evaluate(z)
+    k_lo = O.shape[1] - 1
+    t_eval = median_time(lambda: nat.evaluate(z), max(5, repeat))
+    t_eval_vm = median_time(lambda: vm.evaluate(z), max(3, repeat))
+    gJ, _ = nat.gradients(z, O)
+    t_rev = median_time(lambda: nat.gradients(z, O), repeat)
+
+    def fresh() -> None:  # forward + reverse, nothing reused
+        nat._last = None
+        nat.gradients(z, nat.evaluate(z)[3])
+
+    t_fresh = median_time(fresh, repeat)
+    Ov = vm.evaluate(z)[3]
+    gJ_vm, _ = vm.gradients(z, Ov)
+    t_vm = median_time(lambda: vm.gradients(z, Ov), max(1, repeat // 2))
+    eps = np.finfo(float).eps ** 0.5
+
+    def serial() -> np.ndarray:
+        g = np.zeros(z.size)
+        for i in range(z.size):
+            h = eps * max(1.0, abs(z[i]))
+            h = -h if z[i] + h > (1.0 if i < z.size - 1 else np.inf) else h
+            zp = z.copy()
+            zp[i] += h
+            g[i] = (nat.evaluate(zp)[0] - J) / ((z[i] + h) - z[i])
+        return g
+
+    t0 = time.perf_counter()
+    g_serial = serial()
+    t_serial = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    g_lane = nat.fd_gradients(z)[0]
+    t_lane_build = time.perf_counter() - t0
+    t_lane = median_time(lambda: nat.fd_gradients(z), repeat)
+    lane_steps = nat.lane_fd.lane_steps
+    threads = nat.lane_fd.threads
+    nat.lane_fd.threads = 1
+    t_lane1 = median_time(lambda: nat.fd_gradients(z), repeat)
+    nat.lane_fd.threads = threads
+
+    def dev(g: np.ndarray) -> float:
+        return float(np.linalg.norm(g - gJ) / np.linalg.norm(gJ))
+
+    unit = t_eval
+    runs = {
+        "evaluation, native C sweep (stops at lift-off)": (t_eval, 1.0, 0.0),
+        "evaluation, casadi mapaccum over the JIT step (full horizon)": (t_eval_vm,
+                                                                         t_eval_vm / unit, 0.0),
+        "exact: reverse sweep, forward states reused (as SLSQP calls it)": (t_rev,
+                                                                             t_rev / unit, 0.0),
+        "exact: forward + reverse sweep": (t_fresh, t_fresh / unit, 0.0),
+        "exact: casadi reverse of mapaccum (previous default)": (t_vm, t_vm / unit,
+                                                                 dev(gJ_vm)),
+        "FD serial: 169 native evaluations": (t_serial, t_serial / unit, dev(g_serial)),
+        "FD on SIMD lanes, prefix sharing, 1 thread": (t_lane1, t_lane1 / unit, dev(g_lane)),
+        f"FD on SIMD lanes, prefix sharing, {threads} threads": (t_lane, t_lane / unit,
+                                                                 dev(g_lane)),
+    }
+    rows = [[n, f"{1e3 * t:.1f}", f"{r:.2f}", f"{d:.1e}" if d else "-"]
+            for n, (t, r, d) in runs.items()]
+    table(f"lift-off map at the stage-1 guess: J = {J:.6f} m, lift-off {t_lo:.4f} s (grid point "
+          f"{k_lo} of {steps}); ratio = time / one native evaluation; |ΔdJ| vs the exact "
+          "gradient", ["computation", "ms", "ratio", "|ΔdJ|"], rows)
+    print(f"   builds: native sweeps {t_build_native:.1f} s, casadi JIT map {t_build_vm:.1f} s, "
+          f"lane FD kernel {t_lane_build:.1f} s (first call; compiled libraries are cached per "
+          f"machine); lane FD integrated {lane_steps} lane-steps = "
+          f"{lane_steps / (k_lo + 1):.1f} base integrations' worth")
+    RESULTS["liftoff_gradients"] = {
+        "steps": steps, "J": J, "liftoff_s": t_lo, "liftoff_grid_point": k_lo,
+        "build_s": {"native": t_build_native, "casadi_jit": t_build_vm,
+                    "lane_fd_first_call": t_lane_build},
+        "lane_steps": lane_steps, "threads": threads,
+        "runs": {n: {"ms": 1e3 * t, "ratio": r, "dJ_rel_dev_from_exact": d}
+                 for n, (t, r, d) in runs.items()}}
+
+
 # ------------------------------------------------------------------ 4. Leondes-Wu
 def bench_leondes_wu(repeat: int) -> None:
     section("4. Leondes-Wu, 21 linear nodes (examples/leondes_wu.py)")
@@ -393,6 +491,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "2" in args.only:
         bench_simulation(model, repeat, args.quick)
     if "3" in args.only:
+        bench_liftoff_gradients(model, repeat, steps)
         bench_gradients(model, repeat, steps, False if args.no_compile else None)
     if "4" in args.only:
         bench_leondes_wu(repeat)

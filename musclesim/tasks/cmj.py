@@ -413,6 +413,11 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
                       wall_time=float(sum(st["wall_time_s"] for st in best["stages"])))
         best = {**best, "sol": sol, "sh": sh}
     sol, sh, stages = best["sol"], best["sh"], best["stages"]
+    # counts and wall time of the whole solve (all stages), not of its last stage only
+    sol = replace(sol, nit=sum(int(st["iterations"]) for st in stages),
+                  nfev=sum(int(st["function_evaluations"]) for st in stages),
+                  ngev=sum(int(st["gradient_evaluations"]) for st in stages),
+                  wall_time=float(sum(st["wall_time_s"] for st in stages)))
     from .liftoff import liftoff_trajectory
 
     traj = liftoff_trajectory(model, sh, sol.z)
