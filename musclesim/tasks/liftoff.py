@@ -142,12 +142,10 @@ class LiftoffShooting:
         self.y0 = np.concatenate([x0, [0.0]])
         y0 = ca.DM(self.y0)
         Cm = ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)).T  # (N, 2 nu + 1): step inputs c_k
-        self.controls = ca.Function("liftoff_controls", [z], [Cm])
-        Cbar = ca.MX.sym("Cbar", steps, 2 * nu + 1)
-        self.controls_vjp = ca.Function("liftoff_controls_vjp", [z, Cbar],
-                                        [ca.jtimes(ca.vec(Cm), z, ca.vec(Cbar), True)])
-        self.controls_jac = ca.Function("liftoff_controls_jac", [z],
-                                        [ca.jacobian(ca.vec(Cm), z)])
+        if kind == "linear":  # affine in z: numpy (casadi's call overhead was 1-30 ms here)
+            self._ctrl = _LinearControls(Wm, nu, nodes, steps)
+        else:
+            self._ctrl = _CasadiControls(z, Cm, steps, 2 * nu + 1)
         self.lane_fd = None  # built on the first fd_gradients call
         self.sweeps = None
         if self.native:
@@ -168,6 +166,10 @@ class LiftoffShooting:
         self.n_ctrl = n_ctrl
         self.nfev = 0
         self.ngev = 0
+
+    def controls(self, z: np.ndarray) -> np.ndarray:
+        """The step inputs c_k = [u(t_k), u(t_k+1), h] of every step, (N, 2 nu + 1)."""
+        return self._ctrl.values(np.asarray(z, float))
 
     def _crossing(self, O: np.ndarray):
         fv = O[0]
@@ -197,7 +199,7 @@ class LiftoffShooting:
         """O as from ``self.F`` but by the C forward sweep, stopped one grid point after the
         first F_v sign change (later columns are not needed); keeps Y, C for the gradient."""
         z = np.asarray(z, float)
-        C = np.asarray(self.controls(z), float)
+        C = self.controls(z)
         Y, S, done = self.sweeps.forward(self.y0, C, stop_row=0)
         O = S[:done, :3].T  # (3, done): F_v/BW, height, penalty at grid points 0..done-1
         if done == self.steps and np.all(np.isfinite(O)) and self._crossing(O) is None:
@@ -235,11 +237,7 @@ class LiftoffShooting:
             full_seed = np.zeros((k + 1, self.sweeps.no, 2))
             full_seed[:, :3] = seed[:k + 1]
             Cbar, _ = self.sweeps.reverse(Y, C, full_seed)  # steps 0..k carry the seeds
-            G = np.zeros((2, z.size))
-            for j in range(2):
-                full = np.zeros((self.steps, C.shape[1]))
-                full[:k + 1] = Cbar[:, :, j]
-                G[j] = np.asarray(self.controls_vjp(z, full), float).ravel()
+            G = [self._ctrl.vjp(z, Cbar[:, :, j]) for j in range(2)]
             return G[0], G[1]
         cols = [np.pad(seed[:, :, j], ((0, self.steps + 1 - seed.shape[0]), (0, 0))).T
                 .ravel(order="F") for j in range(2)]  # casadi's vec is column-major
@@ -268,19 +266,13 @@ class LiftoffShooting:
         h = rel_step * np.maximum(1.0, np.abs(z))
         h = np.where(z + h > ub, -h, h)
         h = (z + h) - z  # exactly representable steps
-        Cb = np.asarray(self.controls(z), float)
+        Cb = self.controls(z)
         N, nc = Cb.shape
-        Jc = self.controls_jac(z).tocsc()
         windows = []
-        for i in range(n):
-            lo, hi = Jc.indptr[i], Jc.indptr[i + 1]
-            idx = np.asarray(Jc.indices[lo:hi], int)
-            val = np.asarray(Jc.data[lo:hi], float)
-            idx, val = idx[val != 0], val[val != 0]  # structural zeros of a dense weight matrix
-            if idx.size == 0:
+        for i, (k, j, val) in enumerate(self._ctrl.columns(z)):
+            if k.size == 0:
                 windows.append((N, N, np.zeros((0, nc))))
                 continue
-            k, j = idx % N, idx // N  # casadi's vec is column-major
             a, b = int(k.min()), int(k.max()) + 1
             rows = Cb[a:b].copy()
             np.add.at(rows, (k - a, j), h[i] * val)
@@ -302,6 +294,74 @@ class LiftoffShooting:
             log.warning("fd_gradients: %d perturbed trajectories did not lift off (variables "
                         "%s); their columns are zero", bad.size, bad[:10].tolist())
         return gJ, gP
+
+
+class _LinearControls:
+    """c_k = [W_k A, W_{k+1} A, T/N] for nodal values A (nodes, nu) = z reshaped muscle after
+    muscle (Eq. 24) and hat weights W (N + 1, nodes) (Eq. 23 in normalised time, Eq. 21)."""
+
+    def __init__(self, W: np.ndarray, nu: int, nodes: int, steps: int) -> None:
+        self.W, self.nu, self.nodes, self.steps = W, nu, nodes, steps
+
+    def _A(self, z: np.ndarray) -> np.ndarray:
+        return z[:self.nu * self.nodes].reshape(self.nu, self.nodes).T
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        U = self.W @ self._A(z)  # (N + 1, nu)
+        return np.column_stack([U[:-1], U[1:], np.full(self.steps, z[-1] / self.steps)])
+
+    def vjp(self, z: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
+        """z̄ for the adjoint C̄ of the first len(Cbar) steps (the rest zero)."""
+        n, nu = Cbar.shape[0], self.nu
+        Abar = self.W[:n].T @ Cbar[:, :nu] + self.W[1:n + 1].T @ Cbar[:, nu:2 * nu]
+        return np.append(Abar.T.ravel(), Cbar[:, -1].sum() / self.steps)
+
+    def columns(self, z: np.ndarray):
+        """For each z_i: (rows k, columns j, values) of the nonzeros of ∂c/∂z_i."""
+        out = []
+        for i in range(self.nu):
+            for j in range(self.nodes):
+                ka = np.flatnonzero(self.W[:-1, j])
+                kb = np.flatnonzero(self.W[1:, j])
+                out.append((np.concatenate([ka, kb]),
+                            np.concatenate([np.full(ka.size, i), np.full(kb.size, self.nu + i)]),
+                            np.concatenate([self.W[ka, j], self.W[kb + 1, j]])))
+        k = np.arange(self.steps)
+        out.append((k, np.full(self.steps, 2 * self.nu), np.full(self.steps, 1.0 / self.steps)))
+        return out
+
+
+class _CasadiControls:
+    """Any control map z -> C (N, nc) built in casadi (the switching parameterisation)."""
+
+    def __init__(self, z, Cm, steps: int, nc: int) -> None:
+        import casadi as ca
+
+        self.steps = steps
+        self.f = ca.Function("liftoff_controls", [z], [Cm])
+        Cbar = ca.MX.sym("Cbar", steps, nc)
+        self.f_vjp = ca.Function("liftoff_controls_vjp", [z, Cbar],
+                                 [ca.jtimes(ca.vec(Cm), z, ca.vec(Cbar), True)])
+        self.f_jac = ca.Function("liftoff_controls_jac", [z], [ca.jacobian(ca.vec(Cm), z)])
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(self.f(z), float)
+
+    def vjp(self, z: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
+        full = np.zeros((self.steps, Cbar.shape[1]))
+        full[:Cbar.shape[0]] = Cbar
+        return np.asarray(self.f_vjp(z, full), float).ravel()
+
+    def columns(self, z: np.ndarray):
+        Jc = self.f_jac(z).tocsc()
+        out = []
+        for i in range(Jc.shape[1]):
+            lo, hi = Jc.indptr[i], Jc.indptr[i + 1]
+            idx = np.asarray(Jc.indices[lo:hi], int)
+            val = np.asarray(Jc.data[lo:hi], float)
+            idx, val = idx[val != 0], val[val != 0]  # structural zeros
+            out.append((idx % self.steps, idx // self.steps, val))  # vec is column-major
+        return out
 
 
 def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
