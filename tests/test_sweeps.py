@@ -99,3 +99,24 @@ def test_nothing_lifts_off_gives_minus_infinity(setup):
     J, P, t_lo, O = native.evaluate(z)
     assert J == -np.inf and np.isnan(t_lo)
 
+
+
+def test_exact_gradient_of_the_full_cmj_map_matches_central_differences():
+    """Issue 5 item 4 on the map the CMJ solve uses (21 nodes, 4200 steps, 169 variables): the
+    exact reverse-sweep gradient agrees with central differences to 1e-5 relative (measured
+    1.6e-8 with a 1e-6 step; a 1e-5 step can straddle the lift-off crossing moving to the next
+    grid step, where J's derivative has a kink, and then differs by ~2e-3)."""
+    model = ms.load_model()
+    sh = LiftoffShooting(model, nodes=21, steps=4200)
+    prof = countermovement_profile(model)
+    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, 1, 21)]).T.ravel(), [1.0]])
+    J, P, t_lo, O = sh.evaluate(z0)
+    g, _ = sh.gradients(z0, O)
+    eps = 1e-6
+    c = np.zeros_like(z0)
+    for i in range(z0.size):
+        zp, zm = z0.copy(), z0.copy()
+        zp[i] += eps
+        zm[i] -= eps
+        c[i] = (sh.evaluate(zp)[0] - sh.evaluate(zm)[0]) / (2 * eps)
+    assert np.linalg.norm(c - g) / np.linalg.norm(g) < 1e-5
