@@ -46,6 +46,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--starts", type=int, default=1,
                    help="solve from N initial guesses and report the spread of J (default 1)")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbed initial guesses")
+    p.add_argument("--gradient", choices=("exact", "fd"), default="exact",
+                   help="exact (reverse sweep, default) or fd (the paper's forward differences, "
+                        "batched on SIMD lanes)")
     p.add_argument("--workers", type=int, default=None,
                    help="processes for the multi-start (default: min(starts, CPUs); 1 = serial)")
 
@@ -87,7 +90,8 @@ def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solv
     checkpoint = str(Path(args.out) / "checkpoints" / "cmj")
     executor = _executor(args)
     kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
-              checkpoint=checkpoint, verbose=verbose, executor=executor)
+              checkpoint=checkpoint, verbose=verbose, executor=executor,
+              gradient=getattr(args, "gradient", "exact"))
     times: dict[str, float] = {}
 
     def timed(name: str, **more):

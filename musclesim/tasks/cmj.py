@@ -301,7 +301,8 @@ def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4)
 
 
 def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="linear",
-                 first_on=None, checkpoint=None, resume=False, shooting=None):
+                 first_on=None, checkpoint=None, resume=False, shooting=None,
+                 gradient="exact"):
     from .liftoff import solve_liftoff
 
     T = float(z0[-1])
@@ -309,13 +310,14 @@ def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="li
     r, sh = solve_liftoff(model, z0, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
                           horizon_bounds=(T, T), max_iter=iters, verbose=verbose,
                           checkpoint=ck, resume=resume and ck is not None and Path(ck).exists(),
-                          shooting=shooting)
+                          shooting=shooting, gradient=gradient)
     sol = _jump_solution(r, kind, nodes, first_on or ())
     rec = {"stage": name, "nodes": nodes if kind == "linear" else 0, "steps": steps,
            "horizon_s": T, "success": sol.success, "message": sol.message, "J_m": r.J,
            "jump_height_m": r.J - cmj.standing_com_height, "tf_s": r.liftoff_time,
            "iterations": r.nit, "function_evaluations": r.nfev, "gradient_evaluations": r.ngev,
-           "wall_time_s": r.wall_time, "max_violation": sol.max_violation}
+           "wall_time_s": r.wall_time, "max_violation": sol.max_violation,
+           "gradient": gradient}
     return sol, sh, rec
 
 
@@ -329,13 +331,13 @@ def _resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: floa
 
 
 def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
-                 checkpoint=None, resume=False):
+                 checkpoint=None, resume=False, gradient="exact"):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
     z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, horizon, w)]).T.ravel(),
                          [horizon]])
-    ck = dict(checkpoint=checkpoint, resume=resume)
+    ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient)
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
                                 iters=max_iter or (400 if quick else 150), verbose=verbose,
                                 **ck)
@@ -357,7 +359,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
               bang_bang: bool = False, starts: int = 1, seed: int = 0,
               checkpoint: str | None = None, resume: bool = False, verbose: bool = True,
               executor=None, max_iter: int | None = None, steps: int | None = None,
-              formulation: str = "event") -> CMJResult:
+              formulation: str = "event", gradient: str = "exact") -> CMJResult:
     """Solve the maximum-height countermovement jump (Eqs. 33–35) by parameter optimisation.
 
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
@@ -372,13 +374,16 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     the nodal solution's switches). ``starts`` > 1 repeats the solve from perturbed initial
     guesses (through ``executor`` when given) and keeps the best; every start's J is reported.
     ``checkpoint`` (a path prefix) keeps every stage's evaluations; ``resume`` replays them.
+    ``gradient``: "exact" (reverse sweep, default) or "fd" (the paper's forward differences,
+    batched on SIMD lanes) for the event formulation.
     """
     model = load_model() if model is None else model
     cmj = build_problem(model)
     if formulation == "paper":
         return solve_cmj_paper(model, nodes=nodes, quick=quick, checkpoint=checkpoint,
                                resume=resume, verbose=verbose, max_iter=max_iter, steps=steps)
-    kw = dict(nodes=nodes, quick=quick, verbose=verbose, steps=steps, max_iter=max_iter)
+    kw = dict(nodes=nodes, quick=quick, verbose=verbose, steps=steps, max_iter=max_iter,
+              gradient=gradient)
     rngs = [None] + [np.random.default_rng(seed + k) for k in range(1, starts)]
     if starts > 1 and executor is not None:
         futures = [executor.submit(_event_worker, str(model.description.file), k, seed,

@@ -369,7 +369,7 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
                   horizon_bounds: tuple[float, float] = (0.3, 2.0), max_iter: int = 200,
                   epsilon: float = 1e-4, verbose: bool = True, ftol: float = 1e-7,
                   checkpoint: str | None = None, resume: bool = False,
-                  shooting: LiftoffShooting | None = None,
+                  shooting: LiftoffShooting | None = None, gradient: str = "exact",
                   ) -> tuple[LiftoffResult, LiftoffShooting]:
     """Maximise the lift-off height (Eq. 33 at the F_v = 0 event) by SLSQP with exact gradients.
 
@@ -382,7 +382,13 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
     iteration to a JSON file (:class:`musclesim.ocp.checkpoint.Checkpoint`); ``resume`` replays
     the cache, so the deterministic SLSQP retraces the interrupted run without integrating and
     continues where it stopped. ``shooting`` reuses an already compiled map.
+
+    ``gradient="exact"``: one reverse sweep (:meth:`LiftoffShooting.gradients`);
+    ``gradient="fd"``: forward differences, as the paper (Fig. 1, step 4), integrated together
+    on SIMD lanes (:meth:`LiftoffShooting.fd_gradients`).
     """
+    if gradient not in ("exact", "fd"):
+        raise ValueError(f"gradient must be 'exact' or 'fd', got '{gradient}'")
     from scipy.optimize import minimize
 
     from ..ocp.checkpoint import Checkpoint, zkey
@@ -407,6 +413,7 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
         header = {"problem": {"model_sha256": digest, "kind": kind, "nodes": nodes,
                               "first_on": list(first_on or ())},
                   "settings": {"steps": steps, "horizon_bounds": list(horizon_bounds),
+                               "gradient": gradient,
                                "epsilon": epsilon, "ftol": ftol, "max_iter": max_iter},
                   "nz": int(np.size(z0)), "z0hat": np.asarray(z0, float).tolist()}
         ck = Checkpoint(checkpoint, header)
@@ -434,9 +441,12 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
             if rec is not None:
                 G = (np.asarray(rec["gJ"]), np.asarray(rec["gP"]))
             else:
-                if O is None:
-                    O = sh.evaluate(z)[3]
-                G = sh.gradients(z, O)
+                if gradient == "fd":
+                    G = sh.fd_gradients(z)
+                else:
+                    if O is None:
+                        O = sh.evaluate(z)[3]
+                    G = sh.gradients(z, O)
                 if ck is not None:
                     ck.add_gradient(zkey(z), {"gJ": G[0].tolist(), "gP": G[1].tolist()})
             cache[key] = (J, P, tlo, O, G)
