@@ -28,6 +28,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,11 +65,18 @@ def _source(fn: Any, name: str) -> str:
     return cg.dump()
 
 
-def build_library(src: str, name: str, *, flags: tuple[str, ...] = DEFAULT_FLAGS,
-                  key_extra: str = "") -> Path:
-    """Compile C source ``src`` into a shared library in the cache and return its path.
+def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
+                  flags: tuple[str, ...] = DEFAULT_FLAGS, key_extra: str = "",
+                  link_flags: tuple[str, ...] = ("-shared",)) -> Path:
+    """Compile C source into a shared library in the cache and return its path.
 
-    The cache key is the hash of the source, the compiler, the flags and ``key_extra`` (e.g.
+    ``src``: one C source, compiled and linked in one command with ``flags``; or a sequence of
+    (source, compile flags) parts, each compiled to an object file (``-c -fPIC``) and then
+    linked with ``link_flags`` — so that one part can use e.g. ``-ffast-math`` without the
+    library being linked with it (gcc < 13 then adds crtfastmath.o, which turns on
+    flush-to-zero for the whole process when the library is loaded).
+
+    The cache key is the hash of the sources, the compiler, all flags and ``key_extra`` (e.g.
     the casadi version, or the CPU model for ``-march=native``); an existing library is reused.
     Raises RuntimeError (with the compiler's message) when compilation fails or is disabled.
     """
@@ -76,23 +84,42 @@ def build_library(src: str, name: str, *, flags: tuple[str, ...] = DEFAULT_FLAGS
         raise RuntimeError("C compilation is disabled (MUSCLESIM_COMPILE=0) or no compiler")
     cc = compiler()
     assert cc is not None
-    key = hashlib.sha256("\0".join([src, cc, *flags, key_extra]).encode()).hexdigest()
+    parts = [(src, flags)] if isinstance(src, str) else [(s, tuple(f)) for s, f in src]
+    key_items = [cc, key_extra] + (["one-step"] if isinstance(src, str) else list(link_flags))
+    for s_, f_ in parts:
+        key_items += [s_, *f_, "\1"]
+    key = hashlib.sha256("\0".join(key_items).encode()).hexdigest()
+    if isinstance(src, str):  # the key of libraries cached before parts existed
+        key = hashlib.sha256("\0".join([src, cc, *flags, key_extra]).encode()).hexdigest()
     d = cache_dir()
     d.mkdir(parents=True, exist_ok=True)
     lib = d / f"{name}_{key[:20]}.so"
-    if not lib.exists():
-        t0 = time.perf_counter()
-        with tempfile.TemporaryDirectory(dir=d) as tmp:
-            c_file = Path(tmp) / f"{name}.c"
-            c_file.write_text(src)
-            out = Path(tmp) / "lib.so"
-            res = subprocess.run([cc, *flags, "-o", str(out), str(c_file), "-lm"],
-                                 capture_output=True, text=True)
-            if res.returncode != 0:
-                raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
-            os.replace(out, lib)
-        log.info("compiled %s (%d kB of C) in %.2f s -> %s", name, len(src) // 1000,
-                 time.perf_counter() - t0, lib)
+    if lib.exists():
+        return lib
+    t0 = time.perf_counter()
+
+    def run(cmd: list[str]) -> None:
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
+
+    with tempfile.TemporaryDirectory(dir=d) as tmp:
+        out = Path(tmp) / "lib.so"
+        files = []
+        for k, (s_, _) in enumerate(parts):
+            files.append(Path(tmp) / f"{name}_{k}.c")
+            files[-1].write_text(s_)
+        if isinstance(src, str):
+            run([cc, *flags, "-o", str(out), str(files[0]), "-lm"])
+        else:
+            objs = []
+            for (_, f_), c_file in zip(parts, files, strict=True):
+                objs.append(c_file.with_suffix(".o"))
+                run([cc, "-c", "-fPIC", *f_, "-o", str(objs[-1]), str(c_file)])
+            run([cc, *link_flags, "-o", str(out), *map(str, objs), "-lm"])
+        os.replace(out, lib)
+    log.info("compiled %s (%d kB of C) in %.2f s -> %s", name,
+             sum(len(s_) for s_, _ in parts) // 1000, time.perf_counter() - t0, lib)
     return lib
 
 
