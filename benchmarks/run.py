@@ -273,23 +273,37 @@ def bench_gradients(model, repeat: int, steps: int, compile_: bool | None) -> No
 
 # ------------------------------------------------------------------ 3b. lift-off shooting
 def bench_liftoff_gradients(model, repeat: int, steps: int) -> None:
-    """The map the CMJ solve actually differentiates (musclesim.tasks.liftoff): stage 1's
-    starting point (countermovement guess, 21 nodes, horizon T = 1 s)."""
-    from musclesim.tasks.liftoff import LiftoffShooting
-
+    """The map the CMJ solve actually differentiates (musclesim.tasks.liftoff), at stage 1's
+    starting point (countermovement guess, 21 nodes, horizon T = 1 s: nodes after lift-off
+    are idle) and at a stage-2-like point (the same excitations resampled over T = 1.1 t_lo, so
+    every node acts before lift-off, as in the solve's second stage)."""
     section(f"3b. one gradient of the lift-off shooting map solve_cmj uses (169 variables, "
-            f"{steps} steps over T = 1 s)")
+            f"{steps} steps)")
     if not compilation_enabled():
         print("   no C compiler: skipped")
         return
     nodes, T = 21, 1.0
     prof = C.countermovement_profile(model)
     z = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, nodes)]).T.ravel(), [T]])
+    RESULTS["liftoff_gradients"] = {}
+    sh = _liftoff_gradient_point(model, repeat, steps, z, "stage-1 guess, T = 1 s")
+    t_lo = RESULTS["liftoff_gradients"]["stage-1 guess, T = 1 s"]["liftoff_s"]
+    z2 = C._resample(z, model.nu, nodes, T, 1.1 * t_lo, nodes)
+    _liftoff_gradient_point(model, repeat, steps, z2, f"stage-2-like, T = {1.1 * t_lo:.3f} s",
+                            sh)
+
+
+def _liftoff_gradient_point(model, repeat: int, steps: int, z: np.ndarray, label: str,
+                            reuse=None):
+    from musclesim.tasks.liftoff import LiftoffShooting
+
+    nodes = 21
     t0 = time.perf_counter()
-    nat = LiftoffShooting(model, nodes=nodes, steps=steps)
+    nat = LiftoffShooting(model, nodes=nodes, steps=steps) if reuse is None else reuse[0]
     t_build_native = time.perf_counter() - t0
     t0 = time.perf_counter()
-    vm = LiftoffShooting(model, nodes=nodes, steps=steps, native=False)
+    vm = LiftoffShooting(model, nodes=nodes, steps=steps, native=False) if reuse is None \
+        else reuse[1]
     t_build_vm = time.perf_counter() - t0
     J, P, t_lo, O = nat.evaluate(z)
     k_lo = O.shape[1] - 1
@@ -351,20 +365,22 @@ def bench_liftoff_gradients(model, repeat: int, steps: int) -> None:
     }
     rows = [[n, f"{1e3 * t:.1f}", f"{r:.2f}", f"{d:.1e}" if d else "-"]
             for n, (t, r, d) in runs.items()]
-    table(f"lift-off map at the stage-1 guess: J = {J:.6f} m, lift-off {t_lo:.4f} s (grid point "
+    table(f"lift-off map at the {label}: J = {J:.6f} m, lift-off {t_lo:.4f} s (grid point "
           f"{k_lo} of {steps}); ratio = time / one native evaluation; |ΔdJ| vs the exact "
           "gradient", ["computation", "ms", "ratio", "|ΔdJ|"], rows)
     print(f"   builds: native sweeps {t_build_native:.1f} s, casadi JIT map {t_build_vm:.1f} s, "
           f"lane FD kernel {t_lane_build:.1f} s (first call; compiled libraries are cached per "
           f"machine); lane FD integrated {lane_steps} lane-steps = "
           f"{lane_steps / (k_lo + 1):.1f} base integrations' worth")
-    RESULTS["liftoff_gradients"] = {
-        "steps": steps, "J": J, "liftoff_s": t_lo, "liftoff_grid_point": k_lo,
+    RESULTS["liftoff_gradients"][label] = {
+        "steps": steps, "horizon_s": float(z[-1]), "J": J, "liftoff_s": t_lo,
+        "liftoff_grid_point": k_lo,
         "build_s": {"native": t_build_native, "casadi_jit": t_build_vm,
                     "lane_fd_first_call": t_lane_build},
         "lane_steps": lane_steps, "threads": threads,
         "runs": {n: {"ms": 1e3 * t, "ratio": r, "dJ_rel_dev_from_exact": d}
                  for n, (t, r, d) in runs.items()}}
+    return nat, vm
 
 
 # ------------------------------------------------------------------ 4. Leondes-Wu
