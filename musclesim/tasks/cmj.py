@@ -331,7 +331,7 @@ def _resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: floa
 
 
 def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
-                 checkpoint=None, resume=False, gradient="exact"):
+                 checkpoint=None, resume=False, gradient="exact", seed_search=True):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
@@ -352,7 +352,50 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
         stages.append(rec2)
         if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
             sol, sh = sol2, sh2
+        if seed_search:
+            sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w,
+                                              steps=n_steps, max_iter=max_iter,
+                                              verbose=verbose, **ck)
     return sol, sh, stages
+
+
+def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_iter, verbose,
+                            checkpoint=None, resume=False, gradient="exact"):
+    """Stage 3: a global look at the excitation timing, then the nodal solve from it.
+
+    The nodal SLSQP converges to the local optimum nearest its guess (multi-start spreads of
+    ~2 cm). The switching-time problem (two switches per muscle, 16 variables) is cheap to scan
+    (200 random patterns) and to optimise, so it explores timing the nodal solve does not: the
+    bang-bang comparator's search (Eq. 31 activation, SLSQP from its best three patterns) is
+    run from the stage-2 solution and its best solution, sampled at the nodes over
+    T = 1.1 t_lo, starts a third nodal (Eq. 32) solve; the better of stages 2 and 3 is kept.
+    Our choice, measured on the shipped model: the Eq. 31 search seeds a 44.3 cm nodal
+    optimum, the same search on the Eq. 32 model a 40.7 cm one, stage 2 alone 39.8 cm. The
+    search's runs are reported in stage 3's record (``seeded_from``).
+    """
+    m31 = model.with_activation("eq31")
+    runs = _switching_runs(m31, build_problem(m31), sol, steps=steps, max_iter=150,
+                           verbose=False, checkpoint=checkpoint, resume=resume, n_best=3,
+                           tag="switching-seed")
+    ok = [r for r in runs if r[0].max_violation <= 1e-9 and np.isfinite(r[0].J)]
+    if not ok:
+        return sol, sh
+    seed = min(ok, key=lambda r: r[0].J)[0]
+    T3 = min(2.0, 1.1 * float(seed.tf))
+    A = seed.controls(np.linspace(0.0, T3, nodes))  # (nodes, nu) bang-bang values
+    z3 = np.concatenate([A.T.ravel(), [T3]])
+    sol3, sh3, rec3 = _event_stage(model, cmj, "event-3", z3, nodes=nodes, steps=steps,
+                                   iters=max_iter or 400, verbose=verbose, shooting=sh,
+                                   checkpoint=checkpoint, resume=resume, gradient=gradient)
+    rec3["seeded_from"] = [{k: r[2][k] for k in ("stage", "J_m", "jump_height_m", "tf_s",
+                                                 "iterations", "wall_time_s")} for r in runs]
+    # the best switching solution itself, so that the bang-bang comparator can start from it
+    rec3["seed_switching"] = {"z": seed.z.tolist(), "first_on": list(seed.first_on),
+                              "horizon_s": float(seed.horizon), "tf_s": float(seed.tf)}
+    stages.append(rec3)
+    if sol3.J < sol.J - 1e-9 and sol3.max_violation <= 1e-9:
+        return sol3, sh3
+    return sol, sh
 
 
 def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = False,
@@ -365,8 +408,9 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
     (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
     the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
-    integral constraint (Eqs. 12–15), in two stages (T = 1 s, ≤ 150 iterations, then
-    T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations).
+    integral constraint (Eqs. 12–15), in three stages (T = 1 s, ≤ 150 iterations, then
+    T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations; then from
+    the best switching-time solution, see :func:`_switching_seeded_stage`).
     ``quick``: one stage, 11 nodes, 2100 steps, up to 400 iterations. ``formulation="paper"``: the
     literal free-t_f problem through :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
 
@@ -443,25 +487,18 @@ def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
     return {"z": sol.z.tolist(), "stages": stages}
 
 
-def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = True,
-                          steps: int | None = None, max_iter: int = 150,
-                          checkpoint: str | None = None, resume: bool = False) -> CMJResult:
-    """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
-
-    Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
-    variants with the biarticulars/TA left off, and 200 seeded random switch patterns (SLSQP
-    from the best three; the best result that a Radau re-simulation confirms within 5 mm is
-    kept); on a
-    horizon of 1.3 × the nodal lift-off time; solved in the lift-off formulation with the
-    step-averaged bang-bang control.
-    """
+def _switching_runs(model_s: Model, cmj_s: CMJ, sol, *, steps: int | None, max_iter: int,
+                    verbose: bool, checkpoint: str | None, resume: bool, n_best: int = 3,
+                    tag: str = "bang-bang") -> list:
+    """SLSQP runs of the switching-time problem (two switches per muscle) on ``model_s``, from
+    the best ``n_best`` of: the switches of the nodal solution ``sol`` (excitation crossing
+    0.5), variants with the biarticulars/TA left off, and 200 seeded random switch patterns; on
+    a horizon of 1.3 × the nodal lift-off time. Returns the ``_event_stage`` triples."""
     import itertools
 
-    from .liftoff import LiftoffShooting, liftoff_trajectory
+    from .liftoff import LiftoffShooting
 
-    model31 = model.with_activation("eq31")
-    cmj31 = build_problem(model31)
-    sol = nodal.solution
+    model = model_s
     T = min(2.0, 1.3 * float(sol.tf))  # room past the nodal lift-off: t_lo < T, not at T
     tau = np.linspace(0.0, 1.0, 801)
     U = sol.controls(tau * T)
@@ -478,7 +515,7 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     # TA into full ones, which can collapse the jump; try each of them left off (the whole
     # horizon inside [s1, s2] when it starts on, an empty interval when it starts off) and keep
     # the best-jumping candidate as the start of the optimisation (one compiled shooting).
-    sh0 = LiftoffShooting(model31, nodes=0, steps=n_steps, kind="switching",
+    sh0 = LiftoffShooting(model_s, nodes=0, steps=n_steps, kind="switching",
                           first_on=tuple(first_on))
     names = model.muscle_names
     optional = [n for n in ("GAS", "RF", "HAMS", "TA") if n in names]
@@ -509,14 +546,50 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     # SLSQP from the three best seeds (a single start can slide into a collapse whose F_v = 0
     # 'lift-off' is a flat local optimum); keep the best result.
     seeds.sort(key=lambda c: -c[0])
-    starts = [c[1] for c in seeds[:3]] or [np.array([v for pair in sw for v in pair] + [T])]
+    starts = [c[1] for c in seeds[:n_best]] or [np.array([v for pair in sw for v in pair] + [T])]
     runs = []
     for k, z0 in enumerate(starts):
-        ck = None if checkpoint is None else f"{checkpoint}.seed{k}"
-        runs.append(_event_stage(model31, cmj31, f"bang-bang-{k}", z0, nodes=0, steps=n_steps,
+        ck = None if checkpoint is None else f"{checkpoint}.{tag}{k}"
+        runs.append(_event_stage(model_s, cmj_s, f"{tag}-{k}", z0, nodes=0, steps=n_steps,
                                  iters=max_iter, verbose=verbose, kind="switching",
                                  first_on=tuple(first_on), checkpoint=ck, resume=resume,
                                  shooting=sh0))
+    return runs
+
+
+def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = True,
+                          steps: int | None = None, max_iter: int = 150,
+                          checkpoint: str | None = None, resume: bool = False) -> CMJResult:
+    """The Eq. 31 comparator: bang-bang excitations, two switching times per muscle.
+
+    Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
+    variants with the biarticulars/TA left off, and 200 seeded random switch patterns (SLSQP
+    from the best three), and from the switching solution that seeded the nodal stage 3; the
+    best result that a Radau re-simulation confirms within 5 mm is kept. Each search runs on a
+    horizon of 1.3 × its seed's lift-off time, in the lift-off formulation with the
+    step-averaged bang-bang control.
+    """
+    from .liftoff import liftoff_trajectory
+
+    model31 = model.with_activation("eq31")
+    cmj31 = build_problem(model31)
+    runs = _switching_runs(model31, cmj31, nodal.solution, steps=steps, max_iter=max_iter,
+                           verbose=verbose, checkpoint=checkpoint, resume=resume)
+    seed = next((st["seed_switching"] for st in nodal.stages if "seed_switching" in st), None)
+    if seed is not None:  # also from the switching solution that seeded nodal stage 3 (as it
+        # is: re-thresholding its excitations on a grid moves the switches by ~1 ms, which we
+        # saw turn its 42 cm jump into an early 'lift-off' during the countermovement)
+        from .liftoff import LiftoffShooting
+
+        first_on = tuple(bool(v) for v in seed["first_on"])
+        n_steps = steps or DEFAULT_STEPS
+        sh_seed = LiftoffShooting(model31, nodes=0, steps=n_steps, kind="switching",
+                                  first_on=first_on)
+        ck = None if checkpoint is None else f"{checkpoint}.bang-bang-seed"
+        runs.append(_event_stage(model31, cmj31, "bang-bang-seed", np.asarray(seed["z"], float),
+                                 nodes=0, steps=n_steps, iters=max_iter, verbose=verbose,
+                                 kind="switching", first_on=first_on, checkpoint=ck,
+                                 resume=resume, shooting=sh_seed))
     # Keep the best result whose jump an independent Radau integration of the same (truly
     # discontinuous) excitations confirms within 5 mm: a bang-bang optimum can sit where the
     # fixed-step scheme is inaccurate (we saw a 46 cm countermovement with 5 BW peaks that Radau
