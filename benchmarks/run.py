@@ -468,6 +468,12 @@ def ratios() -> None:
         for n in names[1:]:
             rows.append([f"gradient: serial FD / {n}", serial["gradient_s"] / g[n]["gradient_s"]])
         rows.append(["gradient: prefix FD / exact AD", prefix["gradient_s"] / exact["gradient_s"]])
+    for label, g in r.get("liftoff_gradients", {}).items():
+        runs = g["runs"]
+        ev = runs["evaluation, native C sweep (stops at lift-off)"]["ms"]
+        for n, v in runs.items():
+            if n.startswith(("exact", "FD")):
+                rows.append([f"lift-off map ({label}): {n} / one evaluation", v["ms"] / ev])
     if "leondes_wu" in r and "cmj_solve" in r and "wall_s" in r["cmj_solve"]:
         lw = r["leondes_wu"]["numpy, SLSQP, batched forward FD"]["wall_s"]
         rows.append(["CMJ solve / Leondes-Wu solve (numpy)", r["cmj_solve"]["wall_s"] / lw])
