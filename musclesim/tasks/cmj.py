@@ -368,7 +368,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     (200 random patterns) and to optimise, so it explores timing the nodal solve does not: the
     bang-bang comparator's search (Eq. 31 activation, SLSQP from its best three patterns) is
     run from the stage-2 solution and its best solution, sampled at the nodes over
-    T = 1.1 t_lo, starts a third nodal (Eq. 32) solve; the better of stages 2 and 3 is kept.
+    T = 1.25 t_lo, starts a third nodal (Eq. 32) solve; the better of stages 2 and 3 is kept.
     Our choice, measured on the shipped model: the Eq. 31 search seeds a 44.3 cm nodal
     optimum, the same search on the Eq. 32 model a 40.7 cm one, stage 2 alone 39.8 cm. The
     search's runs are reported in stage 3's record (``seeded_from``).
@@ -381,7 +381,9 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     if not ok:
         return sol, sh
     seed = min(ok, key=lambda r: r[0].J)[0]
-    T3 = min(2.0, 1.1 * float(seed.tf))
+    # the horizon bounds the lift-off time from above (no crossing on [0, T]: rejected), and
+    # stage 3 moves lift-off further than stage 2 does: 1.25 t_lo of room (1.1 bound it)
+    T3 = min(2.0, 1.25 * float(seed.tf))
     A = seed.controls(np.linspace(0.0, T3, nodes))  # (nodes, nu) bang-bang values
     z3 = np.concatenate([A.T.ravel(), [T3]])
     sol3, sh3, rec3 = _event_stage(model, cmj, "event-3", z3, nodes=nodes, steps=steps,

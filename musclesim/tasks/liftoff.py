@@ -284,7 +284,12 @@ class LiftoffShooting:
             J = rec[:, 0, 1] + s * (rec[:, 1, 1] - rec[:, 0, 1])
             P = rec[:, 0, 2] + s * (rec[:, 1, 2] - rec[:, 0, 2])
         if kc[0] < 0:
-            raise RuntimeError("fd_gradients: the base trajectory does not lift off")
+            # the lane kernel (fast-math) and the scalar evaluation disagree about the base's
+            # lift-off: F_v grazes zero in the unweighting phase, or the crossing is on the
+            # last grid point, which the lanes do not evaluate. Serial differences instead.
+            log.warning("fd_gradients: no lift-off of the base trajectory on the lanes; "
+                        "serial forward differences at this point")
+            return self._serial_fd(z, h)
         gJ, gP = np.zeros(n), np.zeros(n)
         ok = kc[1:] >= 0
         gJ[ok] = (J[1:][ok] - J[0]) / h[ok]
@@ -293,6 +298,19 @@ class LiftoffShooting:
         if bad.size:
             log.warning("fd_gradients: %d perturbed trajectories did not lift off (variables "
                         "%s); their columns are zero", bad.size, bad[:10].tolist())
+        return gJ, gP
+
+
+    def _serial_fd(self, z: np.ndarray, h: np.ndarray):
+        """Forward differences by one scalar evaluation per variable (steps h given)."""
+        J0, P0, _, _ = self.evaluate(z)
+        gJ, gP = np.zeros(z.size), np.zeros(z.size)
+        for i in range(z.size):
+            zp = z.copy()
+            zp[i] += h[i]
+            J, P, _, _ = self.evaluate(zp)
+            if np.isfinite(J):
+                gJ[i], gP[i] = (J - J0) / h[i], (P - P0) / h[i]
         return gJ, gP
 
 
