@@ -18,6 +18,7 @@ the stiff tendon states, :mod:`musclesim.ocp.rosenbrock`).
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -423,6 +424,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     ``gradient``: "exact" (reverse sweep, default) or "fd" (the paper's forward differences,
     batched on SIMD lanes) for the event formulation.
     """
+    t_start = time.perf_counter()
     model = load_model() if model is None else model
     cmj = build_problem(model)
     if formulation == "paper":
@@ -464,11 +466,12 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
                       wall_time=float(sum(st["wall_time_s"] for st in best["stages"])))
         best = {**best, "sol": sol, "sh": sh}
     sol, sh, stages = best["sol"], best["sh"], best["stages"]
-    # counts and wall time of the whole solve (all stages), not of its last stage only
+    # counts of the whole solve (all stages), not of its last stage only; the wall time of this
+    # call (compilation, the stage-3 seed search and all starts included)
     sol = replace(sol, nit=sum(int(st["iterations"]) for st in stages),
                   nfev=sum(int(st["function_evaluations"]) for st in stages),
                   ngev=sum(int(st["gradient_evaluations"]) for st in stages),
-                  wall_time=float(sum(st["wall_time_s"] for st in stages)))
+                  wall_time=time.perf_counter() - t_start)
     from .liftoff import liftoff_trajectory
 
     traj = liftoff_trajectory(model, sh, sol.z)
