@@ -339,6 +339,7 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
     z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, horizon, w)]).T.ravel(),
                          [horizon]])
     ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient)
+    prebuild = _prebuild_eq31_kernel(model) if (seed_search and not quick) else None
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
                                 iters=max_iter or (400 if quick else 150), verbose=verbose,
                                 **ck)
@@ -354,10 +355,46 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
         if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
             sol, sh = sol2, sh2
         if seed_search:
+            if prebuild is not None:
+                _wait(prebuild)
             sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w,
                                               steps=n_steps, max_iter=max_iter,
                                               verbose=verbose, **ck)
     return sol, sh, stages
+
+
+def _prebuild_eq31_kernel(model):
+    """Compile the Eq. 31 model's native sweeps (stage 3's seed search) in a child process while
+    this one compiles and solves stages 1–2: on a fresh cache, or after the user edited the
+    model, the two ~10 s compilations then overlap on two cores. Returns the child (or None
+    when there is nothing to compile from, or compilation is off); best effort only — if it
+    fails, stage 3 compiles the kernel itself."""
+    import subprocess
+    import sys
+
+    from ..compiled import compilation_enabled
+
+    path = Path(str(model.description.file))
+    if not compilation_enabled() or not path.is_file():
+        return None
+    code = ("import sys, musclesim as ms\n"
+            "from musclesim.tasks.liftoff import LiftoffShooting\n"
+            "m = ms.load_model(sys.argv[1]).with_activation('eq31')\n"
+            "LiftoffShooting(m, nodes=2, steps=4)\n")
+    try:
+        return subprocess.Popen([sys.executable, "-c", code, str(path)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def _wait(proc, timeout: float = 300.0) -> None:
+    import subprocess
+
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
 
 
 def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_iter, verbose,
