@@ -45,10 +45,10 @@ from bench_model import holding_excitation, table, time_per_call
 from bench_ocp import _leondes_wu
 
 import musclesim as ms
-from musclesim.batched_fd import PrefixShooting, SerialShooting, ThreadedShooting
-from musclesim.compiled import compilation_enabled, compile_function
 from musclesim.exact_rosenbrock import ExactRosenbrockW2
 from musclesim.fastsim import FastSimulator, sample_excitation
+from musclesim.native.batched_fd import PrefixShooting, SerialShooting, ThreadedShooting
+from musclesim.native.compiled import compilation_enabled, compile_function
 from musclesim.ocp import ParameterOptimization, solve
 from musclesim.ocp.evaluation import Evaluator
 from musclesim.ocp.gradients import BatchRunner

@@ -6,7 +6,7 @@ ground-force check. Here the loop itself is part of the graph: ``mapaccum`` repe
 ``(x, u0, u1, h) -> x⁺`` (:attr:`SymbolicModel.rosenbrock_step`, followed by the slack-tendon
 hold F_T ≥ 0 that ``simulate`` applies after each step) over a fixed grid of N steps, and a
 ``map`` of the twin's ``grf`` gives the vertical ground force at every grid point. One call
-returns all N + 1 states. The step and ``grf`` are compiled to C (:mod:`musclesim.compiled`;
+returns all N + 1 states. The step and ``grf`` are compiled to C (:mod:`musclesim.native.compiled`;
 one library per model and scheme whatever N, cached); the loop over them stays in casadi's VM,
 which costs nothing measurable next to the compiled step (2400 steps: 9 ms with the loop in the
 VM, 11 ms with loop and ground force compiled as well; ``benchmarks/run.py``).
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import compile_function
+from .native.compiled import compile_function
 from .results.trajectory import Trajectory
 
 log = logging.getLogger("musclesim.fastsim")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from musclesim.compiled import compilation_enabled
+from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks.cmj import solve_bang_bang_event, solve_cmj, verify_with_radau
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(),

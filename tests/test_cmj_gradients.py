@@ -1,8 +1,8 @@
 """Gradients of the countermovement-jump shooting map (169 variables) at the lift-off guess.
 
 * batched finite differences (all perturbations in one mapped call, each restarted from the base
-  trajectory where it first differs: :class:`musclesim.batched_fd.PrefixShooting`) give the same
-  numbers as serial forward differences, one integration per call;
+  trajectory where it first differs: :class:`musclesim.native.batched_fd.PrefixShooting`) give
+  the same numbers as serial forward differences, one integration per call;
 * the exact (AD) gradient agrees with central differences to 1e-5 relative, for the paper's
   problem with the diagonal-W Rosenbrock scheme and with the exact-Jacobian one.
 
@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.batched_fd import PrefixShooting, fd_gradient
 from musclesim.exact_rosenbrock import ExactRosenbrockW2
+from musclesim.native.batched_fd import PrefixShooting, fd_gradient
 from musclesim.ocp import evaluate_gradient
 from musclesim.tasks import cmj as C
 

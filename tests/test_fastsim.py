@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.compiled import compilation_enabled, compile_function
 from musclesim.exact_rosenbrock import exact_rosenbrock_step
 from musclesim.fastsim import FastSimulator
+from musclesim.native.compiled import compilation_enabled, compile_function
 from musclesim.ocp.rosenbrock import GAMMA
 from musclesim.reference import radau_reference
 from musclesim.tasks.cmj import countermovement_profile

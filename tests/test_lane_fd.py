@@ -1,4 +1,4 @@
-"""Batched forward differences on SIMD lanes (musclesim.lane_fd) of the lift-off shooting.
+"""Batched forward differences on SIMD lanes (musclesim.native.lane_fd) of the lift-off shooting.
 
 Oracle: the exact reverse-sweep gradient (itself checked against central differences in
 test_liftoff.py and against casadi in test_sweeps.py); and exact zeros where a perturbation
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.compiled import compilation_enabled
+from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks.cmj import countermovement_profile
 from musclesim.tasks.liftoff import LiftoffShooting
 

@@ -1,4 +1,4 @@
-"""SIMD lane kernels (musclesim.lanes) against casadi's own evaluation."""
+"""SIMD lane kernels (musclesim.native.lanes) against casadi's own evaluation."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from musclesim import lanes
-from musclesim.compiled import compilation_enabled, compiler
+from musclesim.native import lanes
+from musclesim.native.compiled import compilation_enabled, compiler
 
 needs_cc = pytest.mark.skipif(not compilation_enabled(),
                               reason="no C compiler (or MUSCLESIM_COMPILE=0)")

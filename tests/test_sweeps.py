@@ -1,4 +1,4 @@
-"""Compiled forward/reverse sweeps (musclesim.sweeps) and the native lift-off shooting.
+"""Compiled forward/reverse sweeps (musclesim.native.sweeps) and the native lift-off shooting.
 
 Oracles: casadi's own evaluation of the same step (``mapaccum`` in its VM, and its reverse
 derivative by ``ca.gradient`` of a seeded sum), which is independent of the C driver loops;
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.compiled import compilation_enabled
+from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks.cmj import countermovement_profile
 from musclesim.tasks.liftoff import LiftoffShooting
 

@@ -372,7 +372,7 @@ def _prebuild_eq31_kernel(model):
     import subprocess
     import sys
 
-    from ..compiled import compilation_enabled
+    from ..native.compiled import compilation_enabled
 
     path = Path(str(model.description.file))
     if not compilation_enabled() or not path.is_file():

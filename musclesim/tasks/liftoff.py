@@ -62,7 +62,7 @@ class LiftoffShooting:
                  compile: bool | None = None, native: bool | None = None) -> None:
         import casadi as ca
 
-        from ..compiled import compilation_enabled
+        from ..native.compiled import compilation_enabled
 
         self.model, self.nodes, self.steps, self.kind = model, nodes, steps, kind
         S = model.symbolic
@@ -99,8 +99,8 @@ class LiftoffShooting:
         from ..ocp.jit import have_compiler, jit_options
 
         use_c = (have_compiler() and compilation_enabled()) if compile is None else compile
-        # native: forward and reverse sweeps as C loops (musclesim.sweeps); the casadi VM graph
-        # below then serves trajectories and the rare crossing on the last grid point only.
+        # native: forward and reverse sweeps as C loops (musclesim.native.sweeps); the casadi VM
+        # graph below then serves trajectories and the rare crossing on the last grid point only.
         self.native = use_c if native is None else bool(native)
         opts = jit_options() if use_c and not self.native else {}
         # cse: common subexpressions merged (the twin repeats sin/cos of the joint angles in
@@ -149,7 +149,7 @@ class LiftoffShooting:
         self.lane_fd = None  # built on the first fd_gradients call
         self.sweeps = None
         if self.native:
-            from ..sweeps import StepSweeps
+            from ..native.sweeps import StepSweeps
 
             self.sweeps = StepSweeps(step, nadj=2)
         self._last: tuple | None = None  # (z bytes, Y, C) of the last native evaluation
@@ -248,13 +248,13 @@ class LiftoffShooting:
     def fd_gradients(self, z: np.ndarray, *, lanes: int = 8, bounds: tuple | None = None,
                      rel_step: float = float(np.finfo(float).eps) ** 0.5):
         """dJ/dz and dP/dz by forward differences, all perturbations integrated together on
-        SIMD lanes (:class:`musclesim.lane_fd.LaneFD`: prefix sharing and per-lane lift-off).
+        SIMD lanes (:class:`musclesim.native.lane_fd.LaneFD`: prefix sharing and per-lane lift-off).
 
         Step h_i = rel_step · max(1, |z_i|), reversed where z_i + h_i would leave ``bounds``
         ((lb, ub) arrays; default 0 ≤ u ≤ 1 for the controls, T unbounded). A perturbation that
         does not lift off (or fails) gets a zero column and a warning.
         """
-        from ..lane_fd import LaneFD
+        from ..native.lane_fd import LaneFD
 
         self.ngev += 1
         z = np.asarray(z, float)

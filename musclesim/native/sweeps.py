@@ -14,7 +14,8 @@ driver written below loops over the grid. The forward sweep can stop at the firs
 where signal ``crossing_row`` changes sign from positive to non-positive (the lift-off event:
 nothing after it is needed).
 
-The library is compiled once per machine and cached (:func:`musclesim.compiled.build_library`);
+The library is compiled once per machine and cached
+(:func:`musclesim.native.compiled.build_library`);
 the step and its reverse derivative of the jump are ~1.3 MB of C and take ~19 s to compile.
 Results equal casadi's VM evaluation to round-off (FMA contraction: ~1e-12 relative; tests:
 ``tests/test_sweeps.py``).
@@ -30,7 +31,7 @@ import numpy as np
 
 from .compiled import build_library
 
-log = logging.getLogger("musclesim.sweeps")
+log = logging.getLogger("musclesim.native.sweeps")
 
 FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-fPIC", "-shared")
 """Measured on the jump step (4200 steps, forward / reverse with two seeds, compile time):

@@ -3,8 +3,9 @@
 A forward-difference gradient of the jump needs one perturbed integration per variable (169 + 1
 base). They are independent copies of the same loop ``y_{k+1}, o_k = step(y_k, c_k)`` with
 different controls, so they are integrated *together*: L of them (one AVX-512 register of
-doubles) advance one step per call of a lane kernel (:func:`musclesim.lanes.emit_lanes`), whose
-cost per lane is a fraction of the scalar step's. Two more savings, both exact:
+doubles) advance one step per call of a lane kernel
+(:func:`musclesim.native.lanes.emit_lanes`), whose cost per lane is a fraction of the scalar
+step's. Two more savings, both exact:
 
 * prefix sharing: perturbing z_i changes the controls only on rows [a_i, b_i) of the grid (a
   linear nodal value acts on its two neighbouring node intervals, Eq. 23), so up to a_i the
@@ -33,11 +34,11 @@ import numpy as np
 from .compiled import build_library
 from .lanes import FAST_FLAGS, emit_lanes
 
-log = logging.getLogger("musclesim.lane_fd")
+log = logging.getLogger("musclesim.native.lane_fd")
 
 #: The lane kernel is compiled on its own with -ffast-math (libmvec's vector exp/sin/cos,
-#: 390 vs 530 ns per trajectory-step with exact arithmetic; musclesim.lanes), the driver without
-#: it (its finiteness checks must stay), and the library is linked without it (no
+#: 390 vs 530 ns per trajectory-step with exact arithmetic; musclesim.native.lanes), the driver
+#: without it (its finiteness checks must stay), and the library is linked without it (no
 #: flush-to-zero for the process). The base and every perturbation use the same kernel.
 KERNEL_FLAGS: tuple[str, ...] = FAST_FLAGS
 DRIVER_FLAGS: tuple[str, ...] = ("-O2",)

@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from .ocp.controls import NodalControls
-from .ocp.shooting import EvalBatch
+from ..ocp.controls import NodalControls
+from ..ocp.shooting import EvalBatch
 
-log = logging.getLogger("musclesim.batched_fd")
+log = logging.getLogger("musclesim.native.batched_fd")
 
 
 def default_threads() -> int:
@@ -239,10 +239,10 @@ def fd_gradient(problem, method, z: np.ndarray, *, evaluator: str = "prefix",
     Same scaling and step rules as :func:`musclesim.ocp.evaluate_gradient`; returns its keys
     plus ``shooting`` (the evaluator object, e.g. for ``steps_saved``).
     """
-    from .ocp.evaluation import Evaluator
-    from .ocp.gradients import BatchRunner
-    from .ocp.scaling import Scaling
-    from .ocp.solve import _build
+    from ..ocp.evaluation import Evaluator
+    from ..ocp.gradients import BatchRunner
+    from ..ocp.scaling import Scaling
+    from ..ocp.solve import _build
 
     if method.gradient not in ("forward", "central"):
         raise ValueError(f"fd_gradient needs gradient='forward' or 'central', got "

@@ -103,7 +103,7 @@ import numpy as np
 
 from .compiled import cache_dir, compilation_enabled, compiler
 
-log = logging.getLogger("musclesim.lanes")
+log = logging.getLogger("musclesim.native.lanes")
 
 # gcc's -march=native on AVX-512 Xeons prefers 256-bit vectors; 512 measured 1.25x faster.
 _WIDE: tuple[str, ...] = (("-mprefer-vector-width=512",)
@@ -395,7 +395,7 @@ class LaneKernel:
     ``kernel(*inputs)`` takes arrays of shape ``(B, nnz_in(i))`` (a 1-D array of length
     ``nnz_in(i)`` is used for every row of the batch, ``None`` means zeros) and returns a list
     of arrays of shape ``(B, nnz_out(o))``. The library is cached in
-    :func:`musclesim.compiled.cache_dir` under a hash of the source, compiler, flags, casadi
+    :func:`musclesim.native.compiled.cache_dir` under a hash of the source, compiler, flags, casadi
     version and (for ``-march=native``) the CPU model and flags. Not thread-safe (one work
     array per kernel).
     """

@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-log = logging.getLogger("musclesim.compiled")
+log = logging.getLogger("musclesim.native.compiled")
 
 DEFAULT_FLAGS: tuple[str, ...] = ("-O2", "-fPIC", "-shared")
 
