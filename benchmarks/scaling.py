@@ -2,6 +2,7 @@
 
     python benchmarks/scaling.py --out results/scaling      # table, scaling.json, scaling.png
     python benchmarks/scaling.py --quick --out /tmp/s       # 2 repeats, 200 steps
+    python benchmarks/scaling.py --native --out DIR         # + the C sweeps (compiles 9 models)
 
 Generated planar chains (:mod:`musclesim.tasks.generated`) of 4, 8 and 14 revolute-y links with
 8, 24 and 48 muscles (every combination), loaded with ``musclesim.load_model`` from the written
@@ -46,7 +47,8 @@ def _median_time(fn, repeat: int) -> float:
     return median_time(fn, repeat)
 
 
-def measure(n_links: int, n_muscles: int, *, steps: int, repeat: int, workdir: Path) -> dict:
+def measure(n_links: int, n_muscles: int, *, steps: int, repeat: int, workdir: Path,
+            native: bool = False) -> dict:
     """All figures of one generated model."""
     toml = write_chain_model(workdir / f"chain{n_links}x{n_muscles}", n_links, n_muscles)
     model = ms.load_model(toml)
@@ -71,12 +73,52 @@ def measure(n_links: int, n_muscles: int, *, steps: int, repeat: int, workdir: P
     t_build = time.perf_counter() - t0
     t_eval = _median_time(lambda: sh.evaluate(z[None, :]), repeat)
     t_grad = _median_time(lambda: sh.exact(z), max(1, repeat // 2))
-    return {"links": n_links, "muscles": n_muscles, "nx": model.nx, "nz": tr.nz,
+    nat = _native(sh, tr, z, steps, repeat) if native else {}
+    return {**nat, "links": n_links, "muscles": n_muscles, "nx": model.nx, "nz": tr.nz,
             "steps": steps, "rhs_instructions": int(S.rhs.n_instructions()),
             "rhs_pinocchio_us": 1e6 * t_pin, "rhs_twin_call_us": 1e6 * t_sym,
             "rhs_twin_vm_us": 1e6 * t_vm, "build_s": t_build, "eval_ms": 1e3 * t_eval,
             "exact_gradient_ms": 1e3 * t_grad, "gradient_per_eval": t_grad / t_eval,
             "J": float(J), "finite": bool(np.isfinite(J) and np.all(np.isfinite(c)))}
+
+
+def _native(sh, tr, z: np.ndarray, steps: int, repeat: int) -> dict:
+    """The same shooting step through musclesim.native.sweeps (C loops, -O1 to bound the
+    compile time of the big models): one forward sweep and one forward + reverse (adjoint)
+    sweep seeded on the final state — the cost of an exact gradient of a terminal cost, without
+    the (cheap, numpy) map from the step controls to z."""
+    import casadi as ca
+
+    from musclesim.native.sweeps import StepSweeps
+
+    step = sh._step_function()
+    y, tau, h, tf, us = (ca.SX.sym(n, step.size1_in(i)) for i, n in
+                         enumerate(("y", "tau", "h", "tf", "us")))
+    c = ca.vertcat(tau, h, tf, us)
+    fn = ca.Function("chain_step", [y, c], [step(y, tau, h, tf, us), y[0]], {"cse": True})
+    t0 = time.perf_counter()
+    sw = StepSweeps(fn, nadj=1, flags=("-O1", "-fPIC", "-shared"))
+    t_build = time.perf_counter() - t0
+    S = len(tr.scheme.stage_fractions)
+    m = tr.problem.m
+    C = np.zeros((steps, sw.nc))
+    C[:, 0] = np.arange(steps) / steps
+    C[:, 1] = 1.0 / steps
+    C[:, 2] = z[-1]
+    C[:, 3:] = np.tile(np.full(m * S, 0.05), (steps, 1))
+    p = tr.problem
+    y0 = np.concatenate([np.asarray(p.x0, float), np.zeros(tr.n_aug - p.n)])
+    seeds = np.zeros((steps, sw.no, 1))
+    lam = np.ones((sw.ny, 1))
+
+    def grad():
+        Y, _, _ = sw.forward(y0, C)
+        sw.reverse(Y, C, seeds, lam=lam)
+
+    t_fwd = _median_time(lambda: sw.forward(y0, C), repeat)
+    t_g = _median_time(grad, repeat)
+    return {"native_build_s": t_build, "native_eval_ms": 1e3 * t_fwd,
+            "native_gradient_ms": 1e3 * t_g}
 
 
 def slopes(rows: list[dict], key: str) -> dict[int, float]:
@@ -112,10 +154,12 @@ def figure(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     panels = [("rhs_twin_vm_us", "twin rhs in casadi (µs)"),
               ("rhs_pinocchio_us", "Pinocchio Model.rhs (µs)"),
               ("exact_gradient_ms", "exact gradient, casadi VM (ms)")]
+    if "native_gradient_ms" in rows[0]:
+        panels.append(("native_gradient_ms", "adjoint, native C sweeps (ms)"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 4))
     for ax, (key, label) in zip(axes, panels, strict=True):
         for n in sorted({r["links"] for r in rows}):
             sub = sorted((r for r in rows if r["links"] == n), key=lambda r: r["muscles"])
@@ -140,6 +184,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", type=Path, default=Path("results/scaling"))
     ap.add_argument("--quick", action="store_true", help="2 repeats, 200 steps")
     ap.add_argument("--steps", type=int, default=None)
+    ap.add_argument("--native", action="store_true",
+                    help="also the C sweeps (musclesim.native): compiles every model, minutes")
     args = ap.parse_args(argv)
     steps = args.steps or (200 if args.quick else 400)
     repeat = 2 if args.quick else 5
@@ -149,10 +195,13 @@ def main(argv: list[str] | None = None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         for n in LINKS:
             for m in MUSCLES:
-                rows.append(measure(n, m, steps=steps, repeat=repeat, workdir=Path(tmp)))
+                rows.append(measure(n, m, steps=steps, repeat=repeat, workdir=Path(tmp),
+                                    native=args.native))
                 r = rows[-1]
+                nat = (f", native gradient {r['native_gradient_ms']:.1f} ms (build "
+                       f"{r['native_build_s']:.0f} s)" if args.native else "")
                 print(f"  {n:2d} links {m:2d} muscles: rhs {r['rhs_twin_vm_us']:.1f} µs, "
-                      f"gradient {r['exact_gradient_ms']:.0f} ms", flush=True)
+                      f"gradient {r['exact_gradient_ms']:.0f} ms{nat}", flush=True)
     table(f"scaling: {steps} steps, 21 nodes per muscle + t_f; medians of {repeat} "
           f"(load {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}, {os.cpu_count()} cores)",
           ["links", "muscles", "nx", "nz", "SX instr", "Pinocchio µs", "twin call µs",
@@ -161,12 +210,21 @@ def main(argv: list[str] | None = None) -> dict:
             f"{r['rhs_pinocchio_us']:.1f}", f"{r['rhs_twin_call_us']:.1f}",
             f"{r['rhs_twin_vm_us']:.2f}", f"{r['eval_ms']:.1f}", f"{r['exact_gradient_ms']:.0f}",
             f"{r['gradient_per_eval']:.1f}", f"{r['build_s']:.1f}", r["finite"]] for r in rows])
-    exps = {key: slopes(rows, key) for key in ("rhs_pinocchio_us", "rhs_twin_vm_us",
-                                               "exact_gradient_ms")}
+    keys = ["rhs_pinocchio_us", "rhs_twin_vm_us", "exact_gradient_ms"]
+    if args.native:
+        table("native C sweeps (musclesim.native.sweeps, -O1): forward sweep and forward + "
+              "reverse (adjoint) sweep", ["links", "muscles", "build s", "sweep ms",
+                                          "adjoint ms", "adjoint / sweep", "VM AD / adjoint"],
+              [[r["links"], r["muscles"], f"{r['native_build_s']:.1f}",
+                f"{r['native_eval_ms']:.2f}", f"{r['native_gradient_ms']:.2f}",
+                f"{r['native_gradient_ms'] / r['native_eval_ms']:.1f}",
+                f"{r['exact_gradient_ms'] / r['native_gradient_ms']:.0f}"] for r in rows])
+        keys.append("native_gradient_ms")
+    exps = {key: slopes(rows, key) for key in keys}
     print("\ngrowth exponent p (time ∝ muscles^p) at fixed links:")
     for key, d in exps.items():
         print(f"  {key:<20} " + ", ".join(f"{n} links: {p:.2f}" for n, p in d.items()))
-    fits = {key: affine(rows, key) for key in ("rhs_twin_vm_us", "exact_gradient_ms")}
+    fits = {key: affine(rows, key) for key in keys[1:]}
     print("affine fit time = a + b · muscles at fixed links (max relative residual):")
     for key, d in fits.items():
         print(f"  {key:<20} " + "; ".join(
