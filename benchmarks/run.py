@@ -283,8 +283,7 @@ def bench_liftoff_gradients(model, repeat: int, steps: int) -> None:
         print("   no C compiler: skipped")
         return
     nodes, T = 21, 1.0
-    prof = C.countermovement_profile(model)
-    z = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, nodes)]).T.ravel(), [T]])
+    z = C.countermovement_guess(model, nodes, T)
     RESULTS["liftoff_gradients"] = {}
     sh = _liftoff_gradient_point(model, repeat, steps, z, "stage-1 guess, T = 1 s")
     t_lo = RESULTS["liftoff_gradients"]["stage-1 guess, T = 1 s"]["liftoff_s"]

@@ -10,10 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import musclesim as ms
 from musclesim.native.compiled import compilation_enabled
-from musclesim.tasks.cmj import countermovement_profile
-from musclesim.tasks.liftoff import LiftoffShooting
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(), reason="needs a C compiler")
 
@@ -21,12 +18,8 @@ NODES, STEPS, T = 6, 800, 1.0
 
 
 @pytest.fixture(scope="module")
-def setup():
-    model = ms.load_model()
-    native = LiftoffShooting(model, nodes=NODES, steps=STEPS, native=True)
-    prof = countermovement_profile(model)
-    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, NODES)]).T.ravel(), [T]])
-    return model, native, z0
+def setup(liftoff_small):
+    return liftoff_small.model, liftoff_small.native, liftoff_small.z0
 
 
 def test_lane_finite_differences_match_the_exact_gradient(setup):

@@ -12,19 +12,14 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.tasks.cmj import countermovement_profile
 from musclesim.tasks.liftoff import LiftoffShooting, liftoff_trajectory, solve_liftoff
 
 NODES, STEPS, T = 6, 800, 1.0
 
 
 @pytest.fixture(scope="module")
-def setup():
-    model = ms.load_model()
-    sh = LiftoffShooting(model, nodes=NODES, steps=STEPS, compile=False)
-    prof = countermovement_profile(model)
-    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, NODES)]).T.ravel(), [T]])
-    return model, sh, z0
+def setup(liftoff_small):
+    return liftoff_small.model, liftoff_small.vm, liftoff_small.z0
 
 
 def test_guess_lifts_off_and_the_crossing_is_on_the_ground(setup):

@@ -13,7 +13,7 @@ import pytest
 
 import musclesim as ms
 from musclesim.native.compiled import compilation_enabled
-from musclesim.tasks.cmj import countermovement_profile
+from musclesim.tasks.cmj import countermovement_guess
 from musclesim.tasks.liftoff import LiftoffShooting
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(), reason="needs a C compiler")
@@ -22,13 +22,9 @@ NODES, STEPS, T = 6, 800, 1.0
 
 
 @pytest.fixture(scope="module")
-def setup():
-    model = ms.load_model()
-    native = LiftoffShooting(model, nodes=NODES, steps=STEPS, native=True)
-    vm = LiftoffShooting(model, nodes=NODES, steps=STEPS, compile=False)
-    prof = countermovement_profile(model)
-    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, T, NODES)]).T.ravel(), [T]])
-    return model, native, vm, z0
+def setup(liftoff_small):
+    s = liftoff_small
+    return s.model, s.native, s.vm, s.z0
 
 
 def test_forward_and_reverse_sweeps_equal_casadi(setup):
@@ -108,8 +104,7 @@ def test_exact_gradient_of_the_full_cmj_map_matches_central_differences():
     grid step, where J's derivative has a kink, and then differs by ~2e-3)."""
     model = ms.load_model()
     sh = LiftoffShooting(model, nodes=21, steps=4200)
-    prof = countermovement_profile(model)
-    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, 1, 21)]).T.ravel(), [1.0]])
+    z0 = countermovement_guess(model, 21, 1.0)
     J, P, t_lo, O = sh.evaluate(z0)
     g, _ = sh.gradients(z0, O)
     eps = 1e-6

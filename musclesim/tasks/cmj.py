@@ -331,13 +331,21 @@ def _resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: floa
     return np.concatenate([B.ravel(), [T_to]])
 
 
+def countermovement_guess(model: Model, nodes: int, horizon: float = 1.0,
+                          profile=None) -> np.ndarray:
+    """z = [nodal values (muscle after muscle, Eq. 24) of the countermovement excitation
+    profile on [0, horizon], horizon]: the lift-off formulation's stage-1 guess."""
+    prof = countermovement_profile(model) if profile is None else profile
+    A = np.array([prof(t) for t in np.linspace(0.0, horizon, nodes)]).T
+    return np.concatenate([A.ravel(), [horizon]])
+
+
 def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
                  checkpoint=None, resume=False, gradient="exact", seed_search=True):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
-    z0 = np.concatenate([np.array([prof(t) for t in np.linspace(0, horizon, w)]).T.ravel(),
-                         [horizon]])
+    z0 = countermovement_guess(model, w, horizon, profile=prof)
     ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient)
     prebuild = _prebuild_eq31_kernel(model) if (seed_search and not quick) else None
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
