@@ -1,4 +1,4 @@
-"""The full default jump solve (3 stages, 169 variables) and the bang-bang comparator.
+"""The full default jump solve (4 stages, 169 variables) and the bang-bang comparator.
 
 Affordable in the default run since the native sweeps (about 20 s warm, 45 s with compilation).
 Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
@@ -28,8 +28,8 @@ def test_full_solve_converges_and_radau_confirms_it(nodal):
     assert sol.success, sol.message
     assert sol.max_violation <= 1e-9
     names = [st["stage"] for st in nodal.stages]
-    assert names == ["event-1", "event-2", "event-3"]
-    assert nodal.stages[-1]["seeded_from"] and "seed_switching" in nodal.stages[-1]
+    assert names == ["event-1", "event-2", "event-3", "event-4"]
+    assert nodal.stages[2]["seeded_from"] and "seed_switching" in nodal.stages[2]
     feasible = [st["J_m"] for st in nodal.stages if st["max_violation"] <= 1e-9]
     assert -sol.J == pytest.approx(max(feasible), abs=1e-12)
     assert sol.tf < sol.horizon  # lift-off inside the horizon, not bounded by it

@@ -368,6 +368,16 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
             sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w,
                                               steps=n_steps, max_iter=max_iter,
                                               verbose=verbose, **ck)
+            # stage 4: the nodes spread over the contact phase of the best solution again
+            # (stage 3's horizon leaves ~20 % of them after lift-off); 1.15 t_lo of room
+            T4 = min(2.0, 1.15 * sol.tf)
+            z4 = _resample(sol.z, model.nu, w, sol.horizon, T4, w)
+            sol4, sh4, rec4 = _event_stage(model, cmj, "event-4", z4, nodes=w, steps=n_steps,
+                                           iters=max_iter or 400, verbose=verbose,
+                                           shooting=sh, **ck)
+            stages.append(rec4)
+            if sol4.J < sol.J - 1e-9 and sol4.max_violation <= 1e-9:
+                sol, sh = sol4, sh4
     return sol, sh, stages
 
 
@@ -456,9 +466,10 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
     (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
     the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
-    integral constraint (Eqs. 12–15), in three stages (T = 1 s, ≤ 150 iterations, then
+    integral constraint (Eqs. 12–15), in four stages (T = 1 s, ≤ 150 iterations, then
     T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations; then from
-    the best switching-time solution, see :func:`_switching_seeded_stage`).
+    the best switching-time solution, see :func:`_switching_seeded_stage`; then the nodes
+    resampled over 1.15 t_lo of the best so far).
     ``quick``: one stage, 11 nodes, 2100 steps, up to 400 iterations. ``formulation="paper"``: the
     literal free-t_f problem through :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
 
