@@ -50,6 +50,18 @@ def compiler() -> str | None:
     return shutil.which(cc)
 
 
+def cpu_key() -> str:
+    """CPU model and feature flags: part of the cache key of ``-march=native`` builds, so that a
+    cache shared between machines never serves one CPU's code to another."""
+    try:
+        text = Path("/proc/cpuinfo").read_text().splitlines()
+        return "\n".join([ln for ln in text if ln.startswith(("model name", "flags"))][:2])
+    except OSError:
+        import platform
+
+        return platform.processor() or platform.machine()
+
+
 def compilation_enabled() -> bool:
     """False when ``MUSCLESIM_COMPILE=0`` or no C compiler is found."""
     if os.environ.get("MUSCLESIM_COMPILE", "1").strip().lower() in ("0", "false", "no", "off"):

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import build_library
+from .compiled import build_library, cpu_key
 from .lanes import FAST_FLAGS, emit_lanes
 
 log = logging.getLogger("musclesim.native.lane_fd")
@@ -61,7 +61,8 @@ CASADI_SYMBOL_EXPORT int ms_lane_block(int N, int s, const int* lp, const int* p
                                        const long long* poff, const double* D, const double* Cb,
                                        double* Yb, double* Ob, int write_base, int stop,
                                        int* kc, double* rec) {{
-  double x[NY * L], xn[NY * L], c[NC * L], o[NO * L];
+  double xa[NY * L], xb[NY * L], c[NC * L], o[NO * L];
+  double *x = xa, *xn = xb;
   double prev[NREC * L], prev_stop[L];
   int done[L], active = 0;
   for (int l = 0; l < L; ++l) {{
@@ -108,7 +109,9 @@ CASADI_SYMBOL_EXPORT int ms_lane_block(int N, int s, const int* lp, const int* p
       prev_stop[l] = f;
       for (int r = 0; r < NREC; ++r) prev[r * L + l] = o[REC_ROWS[r] * L + l];
     }}
-    memcpy(x, xn, sizeof(x));
+    double* t = x;  /* the new state becomes the current one: swap the buffers */
+    x = xn;
+    xn = t;
   }}
   return 0;
 }}
@@ -129,8 +132,6 @@ class LaneFD:
                  kernel_flags: tuple[str, ...] = KERNEL_FLAGS) -> None:
         import casadi as ca
 
-        from .sweeps import cpu_model
-
         self.ny, self.nc, self.no = step.nnz_in(0), step.nnz_in(1), step.nnz_out(1)
         self.lanes, self.stop_row, self.rec_rows = lanes, stop_row, tuple(rec_rows)
         self.threads = threads or max(1, len(os.sched_getaffinity(0)))
@@ -148,7 +149,7 @@ class LaneFD:
                                    kernel=kname))
         self.library = build_library(
             [(kernel, (*kernel_flags, "-fvisibility=hidden")), (driver, DRIVER_FLAGS)],
-            f"lanefd_{step.name()}_{lanes}", key_extra=ca.__version__ + cpu_model())
+            f"lanefd_{step.name()}_{lanes}", key_extra=ca.__version__ + cpu_key())
         self._lib = ctypes.CDLL(str(self.library))
         ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
         self._lib.ms_lane_block.argtypes = [
@@ -157,14 +158,15 @@ class LaneFD:
         self._lib.ms_lane_block.restype = ctypes.c_int
         self.lane_steps = 0  # lane-steps integrated by the last run (incl. idle lanes)
 
-    def run(self, y0: np.ndarray, Cb: np.ndarray, windows: list[tuple[int, int, np.ndarray]],
-            *, skip_from: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def run(self, y0: np.ndarray, Cb: np.ndarray, windows: list[tuple[int, int, np.ndarray]]
+            ) -> tuple[np.ndarray, np.ndarray]:
         """Integrate the base (controls ``Cb``, (N, nc)) and every perturbation.
 
         ``windows[p] = (a, b, rows)``: perturbation p uses ``rows`` ((b − a, nc)) instead of
-        ``Cb[a:b]``. ``skip_from``: perturbations with a ≥ skip_from are not integrated (their
-        kc is −2). Returns (kc (P + 1,), rec (P + 1, 2, len(rec_rows)), base signals O (N, no));
-        entry 0 is the base, kc = −1 where a lane never crossed or became non-finite.
+        ``Cb[a:b]``. Returns (kc (P + 1,), rec (P + 1, 2, len(rec_rows))); entry 0 is the base;
+        kc = −1 where a lane never crossed or became non-finite, −2 where it was not integrated:
+        perturbations that start after the base crossing k (a > k: the signals up to k do not
+        see them), and all of them when the base does not cross.
         """
         L = self.lanes
         Cb = np.ascontiguousarray(Cb, float)
@@ -187,8 +189,6 @@ class LaneFD:
         Ob = np.zeros((N, self.no))
         # lane order: base first, then by first differing row (ties keep the variable order)
         order = np.concatenate([[0], 1 + np.argsort(pa[1:], kind="stable")])
-        first = order[:L]
-        rest = [p for p in order[L:] if skip_from is None or pa[p] < skip_from]
         ip, dp = ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_double)
         kc_p, rec_p = kc.ctypes.data_as(ip), rec.ctypes.data_as(dp)
         args = (pa.ctypes.data_as(ip), pb.ctypes.data_as(ip),
@@ -200,28 +200,23 @@ class LaneFD:
             lp[:len(ids)] = ids
             return lp
 
-        lp0 = lanes_of(first)
-        if self._lib.ms_lane_block(N, 0, lp0.ctypes.data_as(ip), *args, 1, self.stop_row,
-                                   kc_p, rec_p) != 0:
-            raise RuntimeError("lane block failed")
-        kb = int(kc[0])
-        steps = [max(int(kc[p]) for p in first if p >= 0) + 1 if kb >= 0 else N]
-        if skip_from is None and kb >= 0:
-            skip_from = kb + 1
-        rest = [p for p in rest if skip_from is None or pa[p] < skip_from]
-        groups = [rest[i:i + L] for i in range(0, len(rest), L)]
-        lps = [lanes_of(g) for g in groups]
-
-        def one(lp: np.ndarray) -> int:
-            s = int(pa[lp[0]])
-            self._lib.ms_lane_block(N, s, lp.ctypes.data_as(ip), *args, 0, self.stop_row,
-                                    kc_p, rec_p)
+        def block(lp: np.ndarray, write_base: int = 0) -> int:
+            """Integrate one block from its first lane's first row (the first block, with the
+            base in lane 0, from 0); returns the steps it ran."""
+            s = 0 if write_base else int(pa[lp[0]])
+            if self._lib.ms_lane_block(N, s, lp.ctypes.data_as(ip), *args, write_base,
+                                       self.stop_row, kc_p, rec_p) != 0:
+                raise RuntimeError("lane block failed")
             return max(int(kc[p]) if kc[p] >= 0 else N - 1 for p in lp if p >= 0) + 1 - s
 
+        steps = [block(lanes_of(order[:L]), 1)]
+        kb = int(kc[0])
+        rest = [p for p in order[L:] if 0 <= kb and pa[p] <= kb]
+        lps = [lanes_of(rest[i:i + L]) for i in range(0, len(rest), L)]
         if self.threads > 1 and len(lps) > 1:
             with ThreadPoolExecutor(self.threads) as pool:
-                steps += list(pool.map(one, lps))
+                steps += list(pool.map(block, lps))
         else:
-            steps += [one(lp) for lp in lps]
+            steps += [block(lp) for lp in lps]
         self.lane_steps = L * int(sum(steps))
-        return kc, rec, Ob
+        return kc, rec

@@ -88,20 +88,16 @@ timing; Xeon with AVX-512, gcc 12, glibc 2.36, a shared 2-core machine, so ±10 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
 import math
 import os
 import platform
-import subprocess
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .compiled import cache_dir, compilation_enabled, compiler
+from .compiled import build_library, compilation_enabled, cpu_key
 
 log = logging.getLogger("musclesim.native.lanes")
 
@@ -370,16 +366,6 @@ def lane_library_source(fn: Any, name: str, lanes: int = 8, *, vector_math: bool
             + _batch_wrapper(fn, f"{name}_lanes", name, lanes, work == "array"))
 
 
-def _cpu_key() -> str:
-    """CPU model and feature flags (part of the cache key when -march=native is used)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text().splitlines()
-        keep = [ln for ln in text if ln.startswith(("model name", "flags"))][:2]
-        return "\n".join(keep)
-    except OSError:
-        return platform.processor() or platform.machine()
-
-
 class LaneKernel:
     """A casadi Function compiled as a SIMD lane kernel, callable on numpy batches.
 
@@ -407,8 +393,6 @@ class LaneKernel:
         if not compilation_enabled():
             raise RuntimeError("LaneKernel needs a C compiler (none found, or "
                                "MUSCLESIM_COMPILE=0)")
-        cc = compiler()
-        assert cc is not None
         self.fn = _as_sx(fn)
         self.lanes = int(lanes)
         self.flags = tuple(flags)
@@ -420,30 +404,13 @@ class LaneKernel:
                      + sum(self.nnz_out)) * self.lanes
         src = lane_library_source(self.fn, self.name, self.lanes, vector_math=vector_math,
                                   work=work)
-        parts = [src, cc, *self.flags, ca.__version__]
-        if any("native" in f for f in self.flags):
-            parts.append(_cpu_key())
-        key = hashlib.sha256("\0".join(parts).encode()).hexdigest()
-        d = cache_dir()
-        d.mkdir(parents=True, exist_ok=True)
-        lib = d / f"{self.name}_lanes{self.lanes}_{key[:20]}.so"
-        #: seconds spent compiling in this process (0 when the library was cached)
-        self.compile_seconds = 0.0
-        if not lib.exists():
-            t0 = time.perf_counter()
-            with tempfile.TemporaryDirectory(dir=d) as tmp:
-                c_file = Path(tmp) / f"{self.name}_lanes.c"
-                c_file.write_text(src)
-                obj, out = Path(tmp) / "lanes.o", Path(tmp) / "lib.so"
-                for cmd in ([cc, *self.flags, "-fPIC", "-c", "-o", str(obj), str(c_file)],
-                            [cc, "-shared", "-o", str(out), str(obj), "-lm"]):
-                    res = subprocess.run(cmd, capture_output=True, text=True)
-                    if res.returncode != 0:
-                        raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
-                os.replace(out, lib)
-            self.compile_seconds = time.perf_counter() - t0
-            log.info("compiled %s on %d lanes (%d kB of C) in %.2f s -> %s", self.name,
-                     self.lanes, len(src) // 1000, self.compile_seconds, lib)
+        extra = ca.__version__ + (cpu_key() if any("native" in f for f in self.flags) else "")
+        t0 = time.perf_counter()
+        # compiled with the flags, linked without them (no crtfastmath.o: see the module doc)
+        lib = build_library([(src, self.flags)], f"{self.name}_lanes{self.lanes}",
+                            key_extra=extra)
+        #: seconds spent building or finding the library in this process (~0 when cached)
+        self.compile_seconds = time.perf_counter() - t0
         self.path = lib
         self._lib = ctypes.CDLL(str(lib))
         self._batch = getattr(self._lib, f"{self.name}_batch")

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import build_library
+from .compiled import build_library, cpu_key
 
 log = logging.getLogger("musclesim.native.sweeps")
 
@@ -37,19 +37,6 @@ FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-fPIC", "-shared")
 """Measured on the jump step (4200 steps, forward / reverse with two seeds, compile time):
 -O1 14.1 / 50.6 ms, 11 s; -O2 12.6 / 50.2 ms, 18 s; -O3 -march=native 11.8 / 39.6 ms, 19 s."""
 
-
-def cpu_model() -> str:
-    """The CPU model name (part of the cache key of ``-march=native`` builds)."""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith(("model name", "flags")):
-                    return line.strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
 
 _DRIVER = r"""
 #include <string.h>
@@ -145,7 +132,7 @@ class StepSweeps:
             sz_w_f=step.sz_w(), sz_arg_r=rev.sz_arg(), sz_res_r=rev.sz_res(),
             sz_iw_r=rev.sz_iw(), sz_w_r=rev.sz_w())
         lib_path = build_library(src, f"sweeps_{names[0]}", flags=flags,
-                                 key_extra=ca.__version__ + cpu_model())
+                                 key_extra=ca.__version__ + cpu_key())
         self._lib = ctypes.CDLL(str(lib_path))
         dp = ctypes.POINTER(ctypes.c_double)
         self._lib.ms_forward.argtypes = [ctypes.c_int, dp, dp, dp, dp, ctypes.c_int]

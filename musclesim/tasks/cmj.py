@@ -340,44 +340,44 @@ def countermovement_guess(model: Model, nodes: int, horizon: float = 1.0,
     return np.concatenate([A.ravel(), [horizon]])
 
 
+def _resampled_stage(model, cmj, name, sol, sh, factor, *, nodes, steps, iters, verbose, **ck):
+    """A nodal stage from ``sol`` with its nodes spread over [0, factor · t_lo] (the contact
+    phase and some room: the horizon bounds the lift-off time from above); returns the better
+    of ``sol`` and the new solution, and the stage's record."""
+    T = min(2.0, factor * sol.tf)
+    z = _resample(sol.z, model.nu, nodes, sol.horizon, T, nodes)
+    new, sh_new, rec = _event_stage(model, cmj, name, z, nodes=nodes, steps=steps, iters=iters,
+                                    verbose=verbose, shooting=sh, **ck)
+    if new.J < sol.J - 1e-9 and new.max_violation <= 1e-9:
+        return new, sh_new, rec
+    return sol, sh, rec
+
+
 def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
-                 checkpoint=None, resume=False, gradient="exact", seed_search=True):
+                 checkpoint=None, resume=False, gradient="exact"):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
     z0 = countermovement_guess(model, w, horizon, profile=prof)
     ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient)
-    prebuild = _prebuild_eq31_kernel(model) if (seed_search and not quick) else None
+    prebuild = None if quick else _prebuild_eq31_kernel(model)
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
                                 iters=max_iter or (400 if quick else 150), verbose=verbose,
                                 **ck)
     stages = [rec]
     if not quick and np.isfinite(sol.tf):
-        # second stage: the same number of nodes spread over the contact phase only
-        T2 = min(2.0, 1.1 * sol.tf)
-        z1 = _resample(sol.z, model.nu, w, sol.horizon, T2, w)
-        sol2, sh2, rec2 = _event_stage(model, cmj, "event-2", z1, nodes=w, steps=n_steps,
-                                       iters=max_iter or 400, verbose=verbose, shooting=sh,
-                                       **ck)
-        stages.append(rec2)
-        if sol2.J <= sol.J + 1e-9 and sol2.max_violation <= 1e-9:
-            sol, sh = sol2, sh2
-        if seed_search:
-            if prebuild is not None:
-                _wait(prebuild)
-            sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w,
-                                              steps=n_steps, max_iter=max_iter,
-                                              verbose=verbose, **ck)
-            # stage 4: the nodes spread over the contact phase of the best solution again
-            # (stage 3's horizon leaves ~20 % of them after lift-off); 1.15 t_lo of room
-            T4 = min(2.0, 1.15 * sol.tf)
-            z4 = _resample(sol.z, model.nu, w, sol.horizon, T4, w)
-            sol4, sh4, rec4 = _event_stage(model, cmj, "event-4", z4, nodes=w, steps=n_steps,
-                                           iters=max_iter or 400, verbose=verbose,
-                                           shooting=sh, **ck)
-            stages.append(rec4)
-            if sol4.J < sol.J - 1e-9 and sol4.max_violation <= 1e-9:
-                sol, sh = sol4, sh4
+        kw = dict(nodes=w, steps=n_steps, iters=max_iter or 400, verbose=verbose, **ck)
+        # stage 2: the same number of nodes spread over the contact phase only
+        sol, sh, rec = _resampled_stage(model, cmj, "event-2", sol, sh, 1.1, **kw)
+        stages.append(rec)
+        if prebuild is not None:
+            _wait(prebuild)
+        sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w, steps=n_steps,
+                                          max_iter=max_iter, verbose=verbose, **ck)
+        # stage 4: over the contact phase of the best solution again (stage 3's horizon leaves
+        # ~20 % of the nodes after lift-off); 1.15 t_lo of room, as stage 3 moves lift-off
+        sol, sh, rec = _resampled_stage(model, cmj, "event-4", sol, sh, 1.15, **kw)
+        stages.append(rec)
     return sol, sh, stages
 
 
@@ -420,7 +420,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     """Stage 3: a global look at the excitation timing, then the nodal solve from it.
 
     The nodal SLSQP converges to the local optimum nearest its guess (multi-start spreads of
-    ~2 cm). The switching-time problem (two switches per muscle, 16 variables) is cheap to scan
+    several cm). The switching-time problem (two switches per muscle, 16 variables) is cheap to scan
     (200 random patterns) and to optimise, so it explores timing the nodal solve does not: the
     bang-bang comparator's search (Eq. 31 activation, SLSQP from its best three patterns) is
     run from the stage-2 solution and its best solution, sampled at the nodes over
@@ -548,10 +548,10 @@ def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
     return {"z": sol.z.tolist(), "stages": stages}
 
 
-def _switching_runs(model_s: Model, cmj_s: CMJ, sol, *, steps: int | None, max_iter: int,
+def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter: int,
                     verbose: bool, checkpoint: str | None, resume: bool, n_best: int = 3,
                     tag: str = "bang-bang") -> list:
-    """SLSQP runs of the switching-time problem (two switches per muscle) on ``model_s``, from
+    """SLSQP runs of the switching-time problem (two switches per muscle) on ``model``, from
     the best ``n_best`` of: the switches of the nodal solution ``sol`` (excitation crossing
     0.5), variants with the biarticulars/TA left off, and 200 seeded random switch patterns; on
     a horizon of 1.3 × the nodal lift-off time. Returns the ``_event_stage`` triples."""
@@ -559,7 +559,6 @@ def _switching_runs(model_s: Model, cmj_s: CMJ, sol, *, steps: int | None, max_i
 
     from .liftoff import LiftoffShooting
 
-    model = model_s
     T = min(2.0, 1.3 * float(sol.tf))  # room past the nodal lift-off: t_lo < T, not at T
     tau = np.linspace(0.0, 1.0, 801)
     U = sol.controls(tau * T)
@@ -576,7 +575,7 @@ def _switching_runs(model_s: Model, cmj_s: CMJ, sol, *, steps: int | None, max_i
     # TA into full ones, which can collapse the jump; try each of them left off (the whole
     # horizon inside [s1, s2] when it starts on, an empty interval when it starts off) and keep
     # the best-jumping candidate as the start of the optimisation (one compiled shooting).
-    sh0 = LiftoffShooting(model_s, nodes=0, steps=n_steps, kind="switching",
+    sh0 = LiftoffShooting(model, nodes=0, steps=n_steps, kind="switching",
                           first_on=tuple(first_on))
     names = model.muscle_names
     optional = [n for n in ("GAS", "RF", "HAMS", "TA") if n in names]
@@ -611,7 +610,7 @@ def _switching_runs(model_s: Model, cmj_s: CMJ, sol, *, steps: int | None, max_i
     runs = []
     for k, z0 in enumerate(starts):
         ck = None if checkpoint is None else f"{checkpoint}.{tag}{k}"
-        runs.append(_event_stage(model_s, cmj_s, f"{tag}-{k}", z0, nodes=0, steps=n_steps,
+        runs.append(_event_stage(model, cmj, f"{tag}-{k}", z0, nodes=0, steps=n_steps,
                                  iters=max_iter, verbose=verbose, kind="switching",
                                  first_on=tuple(first_on), checkpoint=ck, resume=resume,
                                  shooting=sh0))

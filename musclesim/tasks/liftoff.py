@@ -153,7 +153,7 @@ class LiftoffShooting:
 
             self.sweeps = StepSweeps(step, nadj=2)
         self._last: tuple | None = None  # (z bytes, Y, C) of the last native evaluation
-        Y, O = acc(y0, ca.vertcat(Ua, Ub, ca.repmat(hh, 1, steps)))  # Y: y after every step
+        Y, O = acc(y0, Cm.T)  # Y: y after every step
         yN = Y[:, steps - 1]
         O = ca.horzcat(O, end(yN[:nx], Ub[:, steps - 1], yN[nx]))
         # (3 + nx, N + 1): F_v/BW, height, cumulative penalty, states at the grid points
@@ -171,7 +171,8 @@ class LiftoffShooting:
         """The step inputs c_k = [u(t_k), u(t_k+1), h] of every step, (N, 2 nu + 1)."""
         return self._ctrl.values(np.asarray(z, float))
 
-    def _crossing(self, O: np.ndarray):
+    @staticmethod
+    def _crossing(O: np.ndarray):
         fv = O[0]
         idx = np.flatnonzero((fv[:-1] > 0) & (fv[1:] <= 0))
         if len(idx) == 0:
@@ -190,9 +191,8 @@ class LiftoffShooting:
         cr = self._crossing(O)
         if cr is None:
             return -np.inf, np.inf, np.nan, O
-        k, s = cr
-        J = O[1, k - 1] + s * (O[1, k] - O[1, k - 1])
-        P = O[2, k - 1] + s * (O[2, k] - O[2, k - 1])
+        k, _ = cr
+        s, J, P = _at_crossing(O[:, k - 1], O[:, k])
         return float(J), float(P), (k - 1 + s) * float(z[-1]) / self.steps, O
 
     def _native_signals(self, z: np.ndarray) -> np.ndarray:
@@ -244,14 +244,13 @@ class LiftoffShooting:
         G = np.asarray(self.vjp(z, np.column_stack(cols)), float)
         return G[:, 0], G[:, 1]
 
-
-    def fd_gradients(self, z: np.ndarray, *, lanes: int = 8, bounds: tuple | None = None,
+    def fd_gradients(self, z: np.ndarray, *, lanes: int = 8, upper: np.ndarray | None = None,
                      rel_step: float = float(np.finfo(float).eps) ** 0.5):
         """dJ/dz and dP/dz by forward differences, all perturbations integrated together on
         SIMD lanes (:class:`musclesim.native.lane_fd.LaneFD`: prefix sharing and per-lane lift-off).
 
-        Step h_i = rel_step · max(1, |z_i|), reversed where z_i + h_i would leave ``bounds``
-        ((lb, ub) arrays; default 0 ≤ u ≤ 1 for the controls, T unbounded). A perturbation that
+        Step h_i = rel_step · max(1, |z_i|), reversed where z_i + h_i would exceed ``upper``
+        (default 1 for the controls, T unbounded). A perturbation that
         does not lift off (or fails) gets a zero column and a warning.
         """
         from ..native.lane_fd import LaneFD
@@ -261,8 +260,7 @@ class LiftoffShooting:
         if self.lane_fd is None or self.lane_fd.lanes != lanes:
             self.lane_fd = LaneFD(self.step, lanes=lanes)
         n = z.size
-        lb, ub = bounds if bounds is not None else (
-            np.r_[np.zeros(self.n_ctrl), -np.inf], np.r_[np.ones(self.n_ctrl), np.inf])
+        ub = np.r_[np.ones(self.n_ctrl), np.inf] if upper is None else upper
         h = rel_step * np.maximum(1.0, np.abs(z))
         h = np.where(z + h > ub, -h, h)
         h = (z + h) - z  # exactly representable steps
@@ -277,12 +275,9 @@ class LiftoffShooting:
             rows = Cb[a:b].copy()
             np.add.at(rows, (k - a, j), h[i] * val)
             windows.append((a, b, rows))
-        kc, rec, _ = self.lane_fd.run(self.y0, Cb, windows)
-        f0, f1 = rec[:, 0, 0], rec[:, 1, 0]
-        with np.errstate(all="ignore"):
-            s = f0 / (f0 - f1)
-            J = rec[:, 0, 1] + s * (rec[:, 1, 1] - rec[:, 0, 1])
-            P = rec[:, 0, 2] + s * (rec[:, 1, 2] - rec[:, 0, 2])
+        kc, rec = self.lane_fd.run(self.y0, Cb, windows)
+        with np.errstate(all="ignore"):  # rows that did not cross are NaN and not used
+            _, J, P = _at_crossing(rec[:, 0].T, rec[:, 1].T)
         if kc[0] < 0:
             # the lane kernel (fast-math) and the scalar evaluation disagree about the base's
             # lift-off: F_v grazes zero in the unweighting phase, or the crossing is on the
@@ -300,7 +295,6 @@ class LiftoffShooting:
                         "%s); their columns are zero", bad.size, bad[:10].tolist())
         return gJ, gP
 
-
     def _serial_fd(self, z: np.ndarray, h: np.ndarray):
         """Forward differences by one scalar evaluation per variable (steps h given)."""
         J0, P0, _, _ = self.evaluate(z)
@@ -312,6 +306,14 @@ class LiftoffShooting:
             if np.isfinite(J):
                 gJ[i], gP[i] = (J - J0) / h[i], (P - P0) / h[i]
         return gJ, gP
+
+
+def _at_crossing(before: np.ndarray, after: np.ndarray):
+    """(s, J, P) where F_v crosses zero between two grid points whose signal rows (F_v/BW,
+    Eq. 33 height, penalty) are ``before`` and ``after``: the fraction s of the step, and the
+    height and the penalty interpolated linearly there (works column-wise on arrays)."""
+    s = before[0] / (before[0] - after[0])
+    return s, before[1] + s * (after[1] - before[1]), before[2] + s * (after[2] - before[2])
 
 
 class _LinearControls:
