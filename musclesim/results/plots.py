@@ -122,16 +122,22 @@ def fig5_joint_angles(curves: Sequence[Curve], path: str | Path) -> Path:
     return _finish(fig, axes, curves, "Joint angles (cf. paper Fig. 5)", Path(path))
 
 
+def _paper_peaks(ax, field: str, value: str) -> None:
+    """The paper's model peaks of ``field`` (Eq. 32 dashed, Eq. 31 dash-dotted) as lines."""
+    for key, ls in (("parameter_optimization_eq32", "--"), ("bang_bang_eq31", "-.")):
+        v = PAPER[key][field]
+        ax.axhline(v, color="tab:red", lw=0.8, ls=ls,
+                   label=f"paper's model peak {value.format(v=v)} "
+                         f"({'Eq. 32' if '32' in key else 'Eq. 31'})")
+
+
 def fig6_ground_forces(curves: Sequence[Curve], path: str | Path) -> Path:
     """Fig. 6: vertical and fore-aft ground reaction force (body weights)."""
     fig, axes = _figure(2, height=2.8)
     lo, hi = SUBJECTS["peak_vertical_grf_bw"]
     ax = axes[0, 0]
     ax.axhspan(lo, hi, **SUBJECT_SHADE, label=f"subjects' peak range {lo}–{hi} BW")
-    for key, ls in (("parameter_optimization_eq32", "--"), ("bang_bang_eq31", "-.")):
-        v = PAPER[key]["peak_vertical_grf_bw"]
-        ax.axhline(v, color="tab:red", lw=0.8, ls=ls,
-                   label=f"paper's model peak {v} BW ({'Eq. 32' if '32' in key else 'Eq. 31'})")
+    _paper_peaks(ax, "peak_vertical_grf_bw", "{v} BW")
     ax.axhline(1.0, color="grey", lw=0.6)
     _lines(ax, curves, lambda c: c.signals["grf/vertical_bw"])
     ax.set_ylabel("vertical GRF (body weights)")
@@ -182,10 +188,7 @@ def fig8_com(curves: Sequence[Curve], path: str | Path) -> Path:
     mean = SUBJECTS["peak_com_vertical_acceleration_ms2_mean"]
     ax.axhline(mean, **{**SUBJECT_SHADE, "alpha": 0.9, "lw": 2.5},
                label=f"subjects' mean peak {mean:g} m/s²")
-    for key, ls in (("parameter_optimization_eq32", "--"), ("bang_bang_eq31", "-.")):
-        v = PAPER[key]["peak_com_vertical_acceleration_ms2"]
-        ax.axhline(v, color="tab:red", lw=0.8, ls=ls,
-                   label=f"paper's model peak {v:g} m/s² ({'Eq. 32' if '32' in key else 'Eq. 31'})")
+    _paper_peaks(ax, "peak_com_vertical_acceleration_ms2", "{v:g} m/s²")
     ax.axhline(0.0, color="grey", lw=0.6)
     _lines(ax, curves, lambda c: c.signals["com/az_ms2"])
     ax.set_ylabel("(a) vertical acc. (m/s²)")
