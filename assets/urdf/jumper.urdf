@@ -34,7 +34,13 @@
     <child link="foot"/>
     <origin xyz="0.00000 0.00000 0.00000" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="10000" velocity="100"/>
+    <!-- Range of q_mtp = heel rise about the toe (= metatarsophalangeal extension, weight-bearing).
+         Upper +80 deg: MTP extension, normative tables give 70-80 deg (AAOS, Joint Motion: Method of
+         Measuring and Recording, 1965: great toe 70; other clinical tables 0-80).
+         Lower -3 deg is not anatomical: the heel spring's working band below the flat foot (heel
+         9.5 mm into the floor, of the order of the heel fat pad's compression under body-weight
+         loads); standing sits at -0.16 deg. -->
+    <limit lower="-0.052360" upper="1.396263" effort="10000" velocity="100"/>
   </joint>
   <link name="shank">
     <inertial>
@@ -53,7 +59,12 @@
     <child link="shank"/>
     <origin xyz="-0.13220 0.00000 0.04468" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="10000" velocity="100"/>
+    <!-- Range of q_ankle = dorsiflexion (OpenSim ankle_angle_r). Lower -50 deg: plantarflexion
+         50 deg (AAOS 1965, non-weight-bearing). Upper +40 deg: weight-bearing dorsiflexion; the
+         weight-bearing lunge test gives about 35-45 deg (e.g. Bennell et al. 1998,
+         Aust J Physiother 44:175-180) against 20 deg unloaded (AAOS 1965). A jump loads
+         the ankle in dorsiflexion, so the weight-bearing value. -->
+    <limit lower="-0.872665" upper="0.698132" effort="10000" velocity="100"/>
   </joint>
   <link name="thigh">
     <inertial>
@@ -72,7 +83,11 @@
     <child link="thigh"/>
     <origin xyz="-0.00527 0.00000 0.42296" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="10000" velocity="100"/>
+    <!-- Range of q_knee = extension, flexion negative (OpenSim knee_angle_r). Lower -140 deg: knee
+         flexion, normative 135-140 deg (AAOS 1965: 135; Soucie et al. 2011, Haemophilia
+         17:500-507, healthy adults: about 140). Upper 0: no hyperextension (Pandy, Anderson & Hull
+         1992: a path constraint during ground contact). -->
+    <limit lower="-2.443461" upper="0.000000" effort="10000" velocity="100"/>
   </joint>
   <link name="hat">
     <inertial>
@@ -96,6 +111,11 @@
     <child link="hat"/>
     <origin xyz="0.01089 0.00000 0.41553" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.14159" upper="3.14159" effort="10000" velocity="100"/>
+    <!-- Range of q_hip = flexion (OpenSim hip_flexion_r). Upper +120 deg: hip flexion with the
+         knee flexed (AAOS 1965: 120; other normative tables 120-125). Lower 0: no hip
+         hyperextension (Pandy, Anderson & Hull 1992: a path constraint during ground contact; the
+         anatomical extension range of 10-30 deg is not used by a jump). Not weight-bearing
+         values: the passive hip range does not grow under load. -->
+    <limit lower="0.000000" upper="2.094395" effort="10000" velocity="100"/>
   </joint>
 </robot>

@@ -12,7 +12,7 @@ import csv
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -88,6 +88,30 @@ class StandingSpec:
 
 
 @dataclass(frozen=True)
+class JointRange:
+    """Admissible range of one joint coordinate, rad, in the model's q convention (the URDF's
+    ``<limit lower upper>``); ±inf for a continuous joint."""
+
+    joint: str
+    lower: float
+    upper: float
+    row: int | None = None  # line of the <limit> element in the URDF
+
+    def contains(self, q: float) -> bool:
+        return self.lower <= q <= self.upper
+
+
+@dataclass(frozen=True)
+class PassiveMomentSpec:
+    """Coordinate limit moments (Anderson & Pandy 1999 form), per leg, by URDF joint name:
+    tau = k1 exp(k2 (q - theta2)) + k3 exp(k4 (q - theta1)) [N m]."""
+
+    enabled: bool
+    constants: dict[str, tuple[tuple[float, float, float, float], tuple[float, float]]]
+    source: str = ""
+
+
+@dataclass(frozen=True)
 class ModelDescription:
     """Validated contents of a model file and the files it names."""
 
@@ -106,6 +130,9 @@ class ModelDescription:
     standing: StandingSpec
     link_names: tuple[str, ...]
     joint_names: tuple[str, ...]
+    ranges: dict[str, JointRange] = field(default_factory=dict)  # by URDF joint name
+    friction: float | None = None  # foot-ground Coulomb coefficient; None: not modelled
+    passive_moments: PassiveMomentSpec | None = None
 
     @property
     def muscle_names(self) -> tuple[str, ...]:
@@ -246,8 +273,12 @@ def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...
     return tuple(out)
 
 
-def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """Validate the URDF with yourdfpy (parse + kinematic tree) and return (links, joints).
+def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, JointRange]]:
+    """Validate the URDF with yourdfpy (parse + kinematic tree); return (links, joints, ranges).
+
+    ``ranges``: every revolute joint's ``<limit lower upper>`` (rad), which Pinocchio also reads
+    (``lowerPositionLimit``/``upperPositionLimit``); a revolute joint without one, a limit that
+    is not a number, or lower >= upper raises ModelFileError naming the joint and the field.
 
     yourdfpy is used here because it reports malformed XML and broken trees with readable
     messages before Pinocchio builds the model; the replay also takes its visual geometry.
@@ -260,7 +291,7 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
     # Strict XML parse first: yourdfpy falls back to a recovering parser on malformed XML and
     # returns a truncated robot, which would surface later as a misleading error elsewhere.
     try:
-        etree.parse(str(file))
+        tree = etree.parse(str(file))
     except etree.XMLSyntaxError as exc:
         line, col = exc.position
         tag = re.search(r"\btag (\w+)", exc.msg or "")
@@ -283,7 +314,40 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...]]:
         if j.type not in ("revolute", "continuous", "fixed"):
             raise ModelFileError(str(file), f"joint '{j.name}' has type '{j.type}'",
                                  field="joint", valid="revolute, continuous (planar model)")
-    return links, joints
+    return links, joints, _joint_ranges(file, tree)
+
+
+def _joint_ranges(file: Path, tree) -> dict[str, JointRange]:
+    """The ``<limit lower upper>`` of every revolute joint, with its line (see read_urdf)."""
+    out: dict[str, JointRange] = {}
+    for el in tree.getroot().iter("joint"):
+        name, kind = el.get("name", "?"), el.get("type")
+        if kind == "continuous":
+            out[name] = JointRange(name, -math.inf, math.inf)
+        if kind != "revolute":
+            continue
+        lim = el.find("limit")
+        if lim is None:
+            raise ModelFileError(str(file), f"revolute joint '{name}' has no <limit>",
+                                 row=el.sourceline, field=f"joint {name}: limit",
+                                 valid="<limit lower=\"...\" upper=\"...\" (rad) .../>")
+        row = lim.sourceline
+        ends = []
+        for key in ("lower", "upper"):
+            raw = lim.get(key)
+            if raw is None:
+                raise ModelFileError(str(file), f"joint '{name}': <limit> has no {key}", row=row,
+                                     field=f"joint {name}: limit.{key}",
+                                     valid="an angle in rad")
+            ends.append(_number(file, row, f"joint {name}: limit.{key}", raw))
+        lo, up = ends
+        if lo >= up:
+            raise ModelFileError(str(file), f"joint '{name}': limit lower = {lo:g} rad is not "
+                                 f"below upper = {up:g} rad", row=row,
+                                 field=f"joint {name}: limit.lower",
+                                 valid="lower < upper (rad)")
+        out[name] = JointRange(name, lo, up, row)
+    return out
 
 
 def _xml_element_at(file: Path, line: int, col: int) -> str:
@@ -359,7 +423,7 @@ def _load_description(file: Path) -> ModelDescription:
     urdf = _path(file, model, "urdf")
     muscles_file = _path(file, model, "muscles")
     points_file = _path(file, model, "path_points")
-    links, joint_names = read_urdf(urdf)
+    links, joint_names, ranges = read_urdf(urdf)
     muscles = read_muscle_table(muscles_file)
     paths = read_path_points(points_file, tuple(m.name for m in muscles), links, muscles_file,
                              {m.name: m.row for m in muscles})
@@ -414,9 +478,71 @@ def _load_description(file: Path) -> ModelDescription:
         _get(file, ssec, "standing", "hip_flexion_deg") * d2r,
         _get(file, ssec, "standing", "uniaxial_activation", "pos"),
     )
+    _check_standing_in_range(file, standing, joints, ranges, urdf)
+    friction = None
+    if "ground" in data:
+        gsec = _table(file, data, "ground")
+        friction = _get(file, gsec, "ground", "friction_coefficient", "pos")
+    passive = _passive_moments(file, data.get("passive_joint_moments"), joint_names)
     return ModelDescription(
         file=file.resolve(), name=str(model.get("name", file.stem)), urdf=urdf,
         muscles_file=muscles_file, path_points_file=points_file, muscles=muscles, paths=paths,
         legs=int(legs), gravity=gravity, joints=joints, activation=act, heel=heel,
-        standing=standing, link_names=links, joint_names=joint_names,
+        standing=standing, link_names=links, joint_names=joint_names, ranges=ranges,
+        friction=friction, passive_moments=passive,
     )
+
+
+def _check_standing_in_range(file: Path, standing: StandingSpec, joints: dict[str, str],
+                             ranges: dict[str, JointRange], urdf: Path) -> None:
+    """The standing posture (in q: ankle = dorsiflexion, knee = −flexion, hip = flexion) must lie
+    inside the URDF's ranges: the jump starts there."""
+    posture = {"ankle": ("ankle_dorsiflexion_deg", standing.ankle_dorsiflexion),
+               "knee": ("knee_flexion_deg", -standing.knee_flexion),
+               "hip": ("hip_flexion_deg", standing.hip_flexion)}
+    for role, (key, q) in posture.items():
+        r = ranges.get(joints[role])
+        if r is not None and not r.contains(q):
+            lo, up = math.degrees(r.lower), math.degrees(r.upper)
+            if role == "knee":  # the TOML gives flexion: the range in flexion degrees
+                lo, up = -up, -lo
+            raise ModelFileError(str(file), f"the standing posture {key} = "
+                                 f"{abs(math.degrees(q)):g} is outside joint '{r.joint}''s "
+                                 f"range in {urdf.name}",
+                                 field=f"standing.{key}", valid=f"{lo:g} to {up:g} deg")
+
+
+def _passive_moments(file: Path, sec: Any, joint_names: tuple[str, ...]
+                     ) -> PassiveMomentSpec | None:
+    """The optional [passive_joint_moments] table: ``enabled`` and, per URDF joint,
+    ``<joint> = { k = [k1, k2, k3, k4], theta = [theta1, theta2] }`` (rad, N m per leg)."""
+    if sec is None:
+        return None
+    if not isinstance(sec, dict):
+        raise ModelFileError(str(file), "[passive_joint_moments] must be a table",
+                             field="passive_joint_moments")
+    enabled = sec.get("enabled", False)
+    if not isinstance(enabled, bool):
+        raise ModelFileError(str(file), f"enabled = {enabled!r} is not true/false",
+                             field="passive_joint_moments.enabled", valid="true, false")
+    constants = {}
+    for key, val in sec.items():
+        if key in ("enabled", "source"):
+            continue
+        field_ = f"passive_joint_moments.{key}"
+        if key not in joint_names:
+            hint = closest(key, joint_names)
+            raise ModelFileError(str(file), f"'{key}' is not a URDF joint {hint}".strip(),
+                                 field=field_, valid=", ".join(joint_names))
+        if not (isinstance(val, dict) and isinstance(val.get("k"), list) and len(val["k"]) == 4
+                and isinstance(val.get("theta"), list) and len(val["theta"]) == 2):
+            raise ModelFileError(str(file), f"{key} must be {{ k = [k1, k2, k3, k4], theta = "
+                                 "[theta1, theta2] }", field=field_)
+        k = tuple(_number(file, None, f"{field_}.k", v) for v in val["k"])
+        th = tuple(_number(file, None, f"{field_}.theta", v) for v in val["theta"])
+        if th[0] >= th[1]:
+            raise ModelFileError(str(file), f"{key}: theta1 = {th[0]:g} is not below theta2 = "
+                                 f"{th[1]:g}", field=f"{field_}.theta",
+                                 valid="theta1 < theta2 (rad)")
+        constants[key] = (k, th)
+    return PassiveMomentSpec(enabled, constants, str(sec.get("source", "")))

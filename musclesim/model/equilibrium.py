@@ -55,13 +55,16 @@ def standing_state(model, q: np.ndarray | None = None,
         else uniaxial_activation
     c = model.contact_index
     k = model.heel.stiffness
+    def demand(q):  # what muscles and the heel spring must hold: gravity less passive moments
+        return model.gravity(q) - model.passive_torque(q)
+
     for _ in range(50):  # fixed point q_c = -g_c(q)/k; contraction factor ~ |∂g_c/∂q_c|/k << 1
-        g = model.gravity(q)
+        g = demand(q)
         q_new = -g[c] / k
         if abs(q_new - q[c]) < 1e-15:
             break
         q[c] = q_new
-    g = model.gravity(q)
+    g = demand(q)
     if g[c] <= 0:
         raise EquilibriumError(
             f"standing posture puts the whole-body COM behind the heel-toe hinge (g_contact = "

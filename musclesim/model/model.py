@@ -16,7 +16,8 @@ import numpy as np
 
 from .activation import ActivationDynamics
 from .contact import HeelSpring
-from .description import ModelDescription, load_description
+from .description import JointRange, ModelDescription, load_description
+from .limits import PassiveLimitMoments, ValidityLimits
 from .musculotendon import MuscleParameters, fibre_guard_active, tendon_force_rate
 from .paths import MusclePaths
 from .skeleton import Skeleton, segment_angles
@@ -83,6 +84,11 @@ class Model:
         self.total_mass = self.skeleton.total_mass
         self.body_weight = self.total_mass * d.gravity
         self._theta1_0 = self._foot_line_angle()
+        #: joint ranges and friction: the optimal-control path constraints and the audit
+        self.limits = ValidityLimits.of(self.joint_names, d.ranges, d.friction)
+        pm = d.passive_moments
+        self.passive_moments = (PassiveLimitMoments(pm, self.joint_names, self.legs)
+                                if pm is not None and pm.enabled else None)
 
     # --- layout ----------------------------------------------------------------------------
     def unpack(self, x: np.ndarray) -> State:
@@ -113,6 +119,28 @@ class Model:
         """l_MT (n_muscles,), m."""
         return self.paths.lengths(q)
 
+    @property
+    def joint_ranges(self) -> dict[str, JointRange]:
+        """The URDF's joint ranges by joint name (rad, q convention: mtp = heel rise, ankle =
+        dorsiflexion, knee = extension, hip = flexion)."""
+        return {j: JointRange(j, float(lo), float(up)) for j, lo, up in
+                zip(self.joint_names, self.limits.lower, self.limits.upper, strict=True)}
+
+    def anatomical_ranges(self) -> dict[str, tuple[float, float]]:
+        """The same ranges in the paper's Fig. 3 angles (rad, π = full extension; ankle: π =
+        foot in line with the shank): (smallest, largest) for "ankle", "knee", "hip"."""
+        lo, up = self.limits.lower.copy(), self.limits.upper.copy()
+        a_lo, a_up = self.anatomical_angles(lo), self.anatomical_angles(up)
+        names = ("ankle", "knee", "hip")
+        return {n: (float(min(a_lo[i], a_up[i])), float(max(a_lo[i], a_up[i])))
+                for i, n in enumerate(names)}
+
+    def passive_torque(self, q) -> np.ndarray:
+        """Passive limit moments of ``[passive_joint_moments]`` (zeros when off), N m."""
+        if self.passive_moments is None:
+            return np.zeros(self.nq)
+        return np.array(self.passive_moments.torque(np.asarray(q, float)), float)
+
     def heel_torque(self, q, qd) -> np.ndarray:
         """Generalised force of the heel spring (nonzero on the contact joint only), N m."""
         tau = np.zeros(self.nq)
@@ -133,7 +161,8 @@ class Model:
         s = self.unpack(x)
         kin = self.paths.kinematics(s.q)
         v_mt = -kin.moment_arms @ s.qd
-        tau = self.muscle_torques(s.q, s.F, kin.moment_arms) + self.heel_torque(s.q, s.qd)
+        tau = (self.muscle_torques(s.q, s.F, kin.moment_arms) + self.heel_torque(s.q, s.qd)
+               + self.passive_torque(s.q))
         qdd = self.skeleton.forward_dynamics(s.q, s.qd, tau)
         dF = tendon_force_rate(s.F, kin.length, v_mt, s.a, self.muscles)
         da = None if u is None else self.activation.rate(s.a, np.asarray(u, float))

@@ -113,6 +113,8 @@ class SymbolicModel:
         heel = ca.if_else(q[c] < 0, ca.fmax(0, -kh * q[c] - ch * qd[c]), 0)
         tau = model.legs * (r.T @ ca.fmax(F, 0))  # a slack tendon pushes nothing (Model)
         tau[c] += heel
+        if model.passive_moments is not None:  # [passive_joint_moments] enabled
+            tau += ca.vertcat(*model.passive_moments.torque(q, xp=CA))
         qdd = ca.solve(M, tau - h)
         dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=CA)
         da = model.activation.rate(a, u, xp=CA)

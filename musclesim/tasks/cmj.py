@@ -7,8 +7,9 @@ Problem (Pandy, Anderson & Hull 1992, 'Optimal Control Problem'):
 * maximise the height the COM reaches, J = Y_c(t_f) + Ẏ_c(t_f)²/(2g) (Eq. 33), i.e. minimise −J;
 * controls 0 ≤ u ≤ 1 (Eq. 34), w nodal points each plus the free final time t_f (Eq. 24);
 * terminal constraint F_v(t_f) = 0: lift-off (Eq. 35), in body weights;
-* path constraints during ground contact: F_v ≥ 0 (the ground cannot pull) and no joint
-  hyperextension, q_knee ≤ 0 and q_hip ≥ 0 (Fig. 1, step 6; default-model.md §9).
+* path constraints during ground contact: F_v ≥ 0 (the ground cannot pull), every joint inside
+  the URDF's range (the paper's "no hyperextension", q_knee ≤ 0 and q_hip ≥ 0, are two of the
+  range ends) and foot friction |F_h| ≤ μ F_v (:mod:`musclesim.model.limits`).
 
 The dynamics, cost and constraints are written on the model's casadi twin, so the shooting map
 is compiled and differentiated exactly; integration is fixed-step Rosenbrock-W (semi-implicit on
@@ -49,13 +50,15 @@ class CMJ:
 
 
 def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] = (0.3, 2.0),
-                  tf_guess: float = 1.0, hyperextension: bool = True,
+                  tf_guess: float = 1.0, validity: bool = True,
                   control_order: tuple[str, ...] | None = None,
                   path_scale: float = 30.0) -> CMJ:
     """Pose the countermovement jump (Eqs. 33–35) on ``model`` (the shipped jumper by default).
 
     ``control_order`` lists the muscles in the order the problem declares its controls (the
     switching-time parameterisation orders switches by declaration); default: the model's.
+    ``validity``: the model's joint ranges and foot friction as path constraints (default;
+    :meth:`musclesim.model.limits.ValidityLimits.rows`); off only to study what they change.
 
     ``path_scale`` multiplies the path-constraint rows (F_v in body weights, angles in rad)
     before they enter the integral form of Eqs. 12–15, whose value is quadratic in the
@@ -69,8 +72,6 @@ def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] 
     x0 = model.standing_state()
     g = model.description.gravity
     bw = model.body_weight
-    ik = model.state_index("q/" + model.description.joints["knee"])
-    ih = model.state_index("q/" + model.description.joints["hip"])
 
     order = model.muscle_names if control_order is None else tuple(control_order)
     if sorted(order) != sorted(model.muscle_names):
@@ -89,8 +90,8 @@ def build_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] 
 
     def path(t, x):  # ≤ 0 during contact
         rows = [-S.grf(x)[1] / bw]
-        if hyperextension:
-            rows += [x[ik], -x[ih]]
+        if validity:  # joint ranges and friction
+            rows += model.limits.rows(x[:model.nq], S.grf(x), bw)
         return path_scale * ca.vertcat(*rows)
 
     com0 = float(model.center_of_mass(x0)[0][1])
@@ -297,8 +298,8 @@ def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4)
         horizon=r.horizon, nit=r.nit, nfev=r.nfev, ngev=r.ngev, wall_time=r.wall_time,
         max_violation=max(0.0, r.penalty - epsilon), kind=kind, nodes=nodes,
         first_on=tuple(first_on),
-        constraints={"Fv_at_liftoff_bw": 0.0, "hyperextension_integral": r.penalty,
-                     "hyperextension_epsilon": epsilon})
+        constraints={"Fv_at_liftoff_bw": 0.0, "path_constraint_integral": r.penalty,
+                     "path_constraint_epsilon": epsilon})
 
 
 def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="linear",
@@ -465,8 +466,8 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
 
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
     (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
-    the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, hyperextension as an
-    integral constraint (Eqs. 12–15), in four stages (T = 1 s, ≤ 150 iterations, then
+    the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, joint ranges and
+    friction as an integral constraint (Eqs. 12–15), in four stages (T = 1 s, ≤ 150 iterations, then
     T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations; then from
     the best switching-time solution, see :func:`_switching_seeded_stage`; then the nodes
     resampled over 1.15 t_lo of the best so far).
@@ -679,10 +680,10 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
 def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, checkpoint=None,
                     resume: bool = False, verbose: bool = True, max_iter: int | None = None,
                     steps: int | None = None, z0: np.ndarray | None = None) -> CMJResult:
-    """The literal formulation: free t_f, F_v(t_f) = 0, F_v ≥ 0 and hyperextension as integral
-    path constraints, solved by :func:`musclesim.ocp.solve` (SLSQP, exact gradients) from the
-    lift-off-consistent guess. Kept for comparison: from this guess SLSQP tends to move t_f
-    past the first lift-off (see :mod:`musclesim.tasks.liftoff`)."""
+    """The literal formulation: free t_f, F_v(t_f) = 0, F_v ≥ 0, joint ranges and friction as
+    integral path constraints, solved by :func:`musclesim.ocp.solve` (SLSQP, exact gradients)
+    from the lift-off-consistent guess. Kept for comparison: from this guess SLSQP tends to move
+    t_f past the first lift-off (see :mod:`musclesim.tasks.liftoff`)."""
     from ..ocp import solve
 
     cmj = build_problem(model)

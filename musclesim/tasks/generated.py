@@ -196,7 +196,10 @@ def chain_initial_state(model: Model, q: np.ndarray | None = None) -> np.ndarray
 
 def chain_problem(model: Model, x0: np.ndarray | None = None, *, tf_guess: float = 0.3) -> Problem:
     """Maximise the COM height reached (Eq. 33's J) over a free t_f with F_v(t_f) = 0 and
-    F_v ≥ 0 on the way: the jump's structure on a generated model (casadi backend)."""
+    F_v ≥ 0 and the joint ranges on the way: the jump's structure on a generated model (casadi
+    backend)."""
+    import casadi as ca
+
     S = model.symbolic
     x0 = chain_initial_state(model) if x0 is None else x0
     g = model.description.gravity
@@ -211,6 +214,8 @@ def chain_problem(model: Model, x0: np.ndarray | None = None, *, tf_guess: float
         control_names=model.control_names,
         final_time=FreeFinalTime(lower=0.1, upper=1.0, guess=tf_guess),
         terminal_cost=terminal_cost, terminal_equality=lambda tf, xf: S.grf(xf)[1] / bw,
-        path_state_inequality=lambda t, x: -S.grf(x)[1] / bw,
+        # F_v >= 0 and the model's joint ranges (friction where its TOML gives one)
+        path_state_inequality=lambda t, x: ca.vertcat(
+            -S.grf(x)[1] / bw, *model.limits.rows(x[:model.nq], S.grf(x), bw)),
         control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
         name=f"{model.description.name} jump")

@@ -8,9 +8,10 @@ an *event* instead: controls are w nodal values per muscle on a fixed horizon [0
 evaluation integrates the fixed grid (Rosenbrock-W, compiled), finds the first step where F_v
 changes sign, and interpolates the crossing linearly inside that step (DESIGN.md: no
 step-size-dependent event logic). J = Y_c + Ẏ_c²/2g at the crossing (Eq. 33) and the
-hyperextension integral up to it are smooth functions of z as long as the crossing stays in the
-same step and moves continuously between steps; their exact gradients come from one reverse
-sweep each, seeded at the two grid points around the crossing.
+path-constraint integral up to it (joint ranges and foot friction,
+:meth:`musclesim.model.limits.ValidityLimits.rows`) are smooth functions of z as long as the
+crossing stays in the same step and moves continuously between steps; their exact gradients come
+from one reverse sweep each, seeded at the two grid points around the crossing.
 
 The paper's final time t_f is the crossing time t_lo ≤ T; the horizon T plays the part of t_f in
 the normalised time of the control nodes (Eq. 21).
@@ -47,7 +48,8 @@ class LiftoffResult:
 
 
 class LiftoffShooting:
-    """z ↦ lift-off height, hyperextension integral and their exact gradients.
+    """z ↦ lift-off height, path-constraint integral (joint ranges, friction) and their exact
+    gradients.
 
     z = [controls, T]: ``kind="linear"``: w nodal values per muscle on [0, T] (Eq. 23, muscle
     after muscle as in Eq. 24); ``kind="switching"``: two switching times per muscle, as
@@ -69,8 +71,6 @@ class LiftoffShooting:
         nx, nu = model.nx, model.nu
         g = model.description.gravity
         bw = model.body_weight
-        ik = model.state_index("q/" + model.description.joints["knee"])
-        ih = model.state_index("q/" + model.description.joints["hip"])
         y = ca.SX.sym("y", nx + 1)
         u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
         h = ca.SX.sym("h")
@@ -94,7 +94,10 @@ class LiftoffShooting:
         # evaluated there anyway (no extra dynamics evaluation per step for F_v).
         xn, f0 = scheme.step_and_rate(lambda t, x_, u_: S.rhs(x_, u_), 0.0, x, [u0, u1], h,
                                       casadi_namespace())
-        viol = path_scale ** 2 * (ca.fmax(x[ik], 0) ** 2 + ca.fmin(x[ih], 0) ** 2) * h
+        # Eqs. 12-15 integrand: the joint ranges (the paper's knee/hip hyperextension are two of
+        # their ends) and |F_h| <= mu F_v at the toe, at the step's start state (its q̈ known)
+        rows = model.limits.rows(x[:nq], S.grf_from_accelerations(x, f0[nq:2 * nq]), bw)
+        viol = path_scale ** 2 * sum(ca.fmax(r, 0) ** 2 for r in rows) * h
         out = signals(x, f0[nq:2 * nq], y[nx])
         from ..ocp.jit import have_compiler, jit_options
 
@@ -393,10 +396,10 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
                   ) -> tuple[LiftoffResult, LiftoffShooting]:
     """Maximise the lift-off height (Eq. 33 at the F_v = 0 event) by SLSQP with exact gradients.
 
-    z0 = [controls, T] (see :class:`LiftoffShooting`). Constraints: the scaled hyperextension
-    integral up to lift-off ≤ ``epsilon``; switching times ordered. Bounds: 0 ≤ u ≤ 1 (Eq. 34),
-    T in ``horizon_bounds``. Trial points that do not lift off within T are rejected (a large
-    objective, so the line search shortens the step: Fig. 1 step 6).
+    z0 = [controls, T] (see :class:`LiftoffShooting`). Constraints: the scaled path-constraint
+    integral (joint ranges, friction) up to lift-off ≤ ``epsilon``; switching times ordered. Bounds:
+    0 ≤ u ≤ 1 (Eq. 34), T in ``horizon_bounds``. Trial points that do not lift off within T are
+    rejected (a large objective, so the line search shortens the step: Fig. 1 step 6).
 
     ``checkpoint``: every evaluation and gradient is appended (fsync'ed) to a cache and every
     iteration to a JSON file (:class:`musclesim.ocp.checkpoint.Checkpoint`); ``resume`` replays
@@ -500,7 +503,7 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
         history.append(rec)
         if ck is not None:
             ck.add_iteration({**rec, "z": np.asarray(z, float).tolist()})
-        msg = (f"iter {it[0]:4d}  J = {J:.6f} m  hyperextension = {P:.2e}  t_lo = {tlo:.4f} s"
+        msg = (f"iter {it[0]:4d}  J = {J:.6f} m  path violation = {P:.2e}  t_lo = {tlo:.4f} s"
                f"  T = {z[-1]:.4f} s  elapsed = {rec['elapsed']:7.2f} s")
         log.info(msg)
         if verbose:

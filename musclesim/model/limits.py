@@ -1,0 +1,103 @@
+"""Joint ranges, foot-ground friction and passive limit moments: what keeps a motion possible.
+
+The paper constrains only hyperextension of the knee and hip during ground contact (Pandy,
+Anderson & Hull 1992, Fig. 1 step 6). An optimiser that searches hard finds every motion the
+model leaves open, so the model files carry the whole admissible set and every optimal-control
+problem built from a model enforces it:
+
+* **joint ranges**: the URDF's ``<limit lower upper>`` of every joint (rad, q convention), read
+  by :func:`musclesim.model.description.read_urdf`; the paper's hyperextension constraint is two
+  of these range ends (knee upper 0, hip lower 0);
+* **friction**: ``[ground] friction_coefficient`` μ of the model TOML, |F_h| ≤ μ F_v at the toe
+  contact while the foot is on the ground;
+* optionally, **passive limit moments** (``[passive_joint_moments]``): the smooth
+  double-exponential form of Anderson & Pandy (1999), added to the joint torques of Eq. 29.
+
+:func:`validity_rows` gives the path-constraint rows g ≤ 0 of the first two, for the integral
+form of Eqs. 12–15; the audit (:mod:`musclesim.audit`) checks the same quantities on a solution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .backend import NP
+from .description import JointRange, PassiveMomentSpec
+
+#: Margin by which the optimal-control path constraints shrink each joint range (rad). The
+#: integral form of Eqs. 12–15 admits a small violation (∫ max(g, 0)² dt ≤ ε); with the range
+#: shrunk by this margin that slack stays inside the anatomical range the audit checks.
+#: *Our choice*: 0.5°.
+RANGE_MARGIN = math.radians(0.5)
+
+#: The friction rows use (1 − FRICTION_MARGIN) μ for the same reason (*our choice*: 2 %).
+FRICTION_MARGIN = 0.02
+
+
+@dataclass(frozen=True)
+class ValidityLimits:
+    """The admissible set of a model, in the form the path constraints and the audit need.
+
+    ``ranges`` in state order of the joints (rad, q convention), ``friction`` μ or None.
+    """
+
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    friction: float | None
+
+    @classmethod
+    def of(cls, joint_names: tuple[str, ...], ranges: dict[str, JointRange],
+           friction: float | None) -> ValidityLimits:
+        lo = np.array([ranges[j].lower if j in ranges else -np.inf for j in joint_names])
+        up = np.array([ranges[j].upper if j in ranges else np.inf for j in joint_names])
+        return cls(tuple(joint_names), lo, up, friction)
+
+    def row_names(self) -> tuple[str, ...]:
+        """Names of the rows :meth:`rows` returns, in order."""
+        names = [f"{j}: q <= upper" for j, u in zip(self.joint_names, self.upper, strict=True)
+                 if np.isfinite(u)]
+        names += [f"{j}: q >= lower" for j, lo in zip(self.joint_names, self.lower, strict=True)
+                  if np.isfinite(lo)]
+        if self.friction is not None:
+            names += ["friction: F_h <= mu F_v", "friction: -F_h <= mu F_v"]
+        return tuple(names)
+
+    def rows(self, q: Any, grf: Any, body_weight: float, *, margin: bool = True) -> list:
+        """Path-constraint rows g ≤ 0 (rad, and body weights for friction) at one state.
+
+        ``q`` the joint angles, ``grf`` = (F_h, F_v) in N (numbers or casadi expressions).
+        With ``margin`` the ranges are shrunk by :data:`RANGE_MARGIN` and μ by
+        :data:`FRICTION_MARGIN` (the optimiser's rows); without, the plain limits.
+        """
+        d = RANGE_MARGIN if margin else 0.0
+        out = [q[i] - (u - d) for i, u in enumerate(self.upper) if np.isfinite(u)]
+        out += [(lo + d) - q[i] for i, lo in enumerate(self.lower) if np.isfinite(lo)]
+        if self.friction is not None:
+            mu = self.friction * ((1.0 - FRICTION_MARGIN) if margin else 1.0)
+            fh, fv = grf[0] / body_weight, grf[1] / body_weight
+            out += [fh - mu * fv, -fh - mu * fv]
+        return out
+
+
+class PassiveLimitMoments:
+    """Coordinate limit moments τ = k1 e^{k2 (q − θ2)} + k3 e^{k4 (q − θ1)} per joint
+    (Anderson & Pandy 1999), times the bilateral factor ``legs``; zero on joints without
+    constants. Evaluates on numbers (``xp=NP``) or casadi expressions (``xp=CA``)."""
+
+    def __init__(self, spec: PassiveMomentSpec, joint_names: tuple[str, ...], legs: int) -> None:
+        self.joint_names = tuple(joint_names)
+        self.legs = legs
+        self.terms = [(i, spec.constants[j]) for i, j in enumerate(joint_names)
+                      if j in spec.constants]
+
+    def torque(self, q: Any, xp: Any = NP) -> list:
+        """Generalised forces (one entry per joint, N m)."""
+        out: list = [0.0] * len(self.joint_names)
+        for i, ((k1, k2, k3, k4), (th1, th2)) in self.terms:
+            out[i] = self.legs * (k1 * xp.exp(k2 * (q[i] - th2)) + k3 * xp.exp(k4 * (q[i] - th1)))
+        return out
