@@ -64,7 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for name, path in paths.items():
         print(f"  {name:28s} {path}")
-    return 0
+
+    # %% 5. The physical-validity audit (joint ranges, friction, muscles, guards, Radau) decides
+    # the exit status: non-zero, naming the failing checks, unless --allow-invalid
+    return cmj_run.audit_status(paths, allow_invalid=args.allow_invalid,
+                                echo=lambda m: print(f"cmj: {m}", file=sys.stderr))
 
 
 if __name__ == "__main__":

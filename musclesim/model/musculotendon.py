@@ -224,6 +224,26 @@ def tendon_force_rate(
     return xp.where(F_T <= 0.0, xp.maximum(rate, 0.0), rate)
 
 
+def fibre_diagnostics(F_T: np.ndarray, l_MT: np.ndarray, a: np.ndarray,
+                      p: MuscleParameters) -> dict[str, np.ndarray]:
+    """What Eq. 30 does inside, for auditing a trajectory: arrays (..., n) of
+
+    ``l_norm`` (lM / lM0), ``v_norm`` (vM / (vmax lM0), lengthening positive; at the guard's
+    bound where it clips), and the numerical guards' masks: ``velocity_clipped`` (required f_V
+    outside [f_V(−50), f_V(50)], :data:`FIBRE_VELOCITY_LIMIT`), ``projection_guard`` (fibre
+    projection held at :data:`FIBRE_PROJECTION_FLOOR`) and ``slack_tendon`` (F_T ≤ 0: the tendon
+    transmits nothing and the rate is clipped at 0). Same chain as :func:`tendon_force_rate`.
+    """
+    F_T, l_MT, a = (np.asarray(v, dtype=float) for v in (F_T, l_MT, a))
+    F_pos = np.maximum(F_T, 0.0)
+    _, _, cos_alpha, l_norm = fibre_state(F_pos, l_MT, p)
+    f_v = _required_fv(F_pos, a, cos_alpha, l_norm, p, NP)
+    clipped = (f_v < _FV_MIN) | (f_v > _FV_MAX)
+    v_norm = curves.force_velocity_inverse(np.clip(f_v, _FV_MIN, _FV_MAX))
+    return {"l_norm": l_norm, "v_norm": v_norm, "velocity_clipped": clipped,
+            "projection_guard": fibre_guard_active(F_pos, l_MT, p), "slack_tendon": F_T <= 0.0}
+
+
 def tendon_force_rate_dF(
     F_T: np.ndarray, l_MT: np.ndarray, v_MT: np.ndarray, a: np.ndarray, p: MuscleParameters
 ) -> np.ndarray:

@@ -51,6 +51,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "batched on SIMD lanes)")
     p.add_argument("--workers", type=int, default=None,
                    help="processes for the multi-start (default: min(starts, CPUs); 1 = serial)")
+    p.add_argument("--allow-invalid", action="store_true",
+                   help="keep a result that fails its physical-validity audit (exit status 0; "
+                        "summary.json marks it); without it such a run exits with status 3")
 
 
 @dataclass
@@ -138,20 +141,24 @@ def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
         bb = cmj_report.write_cmj_outputs(out / "bang_bang", solved.bang_bang,
                                           comparison=solved.nodal)
         paths.update({f"bang_bang/{k}": v for k, v in bb.items() if not k.startswith("comp")})
-    _add_validation(paths["summary_json"], solved.nodal)
+    allow = bool(getattr(args, "allow_invalid", False))
+    _add_validation(paths["summary_json"], solved.nodal, allow_invalid=allow)
     if solved.bang_bang is not None:
-        _add_validation(paths["bang_bang/summary_json"], solved.bang_bang)
+        _add_validation(paths["bang_bang/summary_json"], solved.bang_bang, allow_invalid=allow)
     return paths
 
 
-def _add_validation(summary_path: Path, result) -> None:
-    """Re-simulate the optimal controls with scipy Radau and store the check in the summary.
+def _add_validation(summary_path: Path, result, *, allow_invalid: bool = False) -> None:
+    """Re-simulate the optimal controls with scipy Radau, audit the motion
+    (:func:`musclesim.audit.audit`) and store both in the summary (``validation_radau``,
+    ``audit``; with ``allow_invalid`` a failed audit is marked as kept on purpose).
 
-    Issue 6 acceptance: the jump height from a fine stiff reference integration of the same
+    The Radau check: the jump height from a fine stiff reference integration of the same
     excitations must match the optimiser's within 5 mm.
     """
     import json
 
+    from ..audit import audit
     from ..tasks.cmj import verify_with_radau
     from .io import write_json
 
@@ -163,7 +170,12 @@ def _add_validation(summary_path: Path, result) -> None:
         check["within_5mm"] = abs(check["difference_at_tf_m"]) <= 0.005
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
     summary["validation_radau"] = check
+    report = audit(result.model, result.trajectory, radau=check)
+    summary["audit"] = report.to_dict()
+    if not report.passed and allow_invalid:
+        summary["audit"]["kept_invalid_on_purpose"] = True
     write_json(summary, summary_path)
+    summary_path.with_name("audit.txt").write_text(report.table() + "\n", encoding="utf-8")
     if "difference_at_tf_m" in check:
         log.info("Radau re-simulation: jump height %.4f m vs %.4f m (difference %.2f mm)",
                  check["jump_height_radau_at_tf_m"], check["jump_height_optimizer_m"],
@@ -171,13 +183,43 @@ def _add_validation(summary_path: Path, result) -> None:
 
 
 def table(paths: dict[str, Path]) -> str:
-    """The summary table of the written results (both solutions with ``--bang-bang``)."""
-    if "comparison_txt" in paths:
-        return paths["comparison_txt"].read_text(encoding="utf-8").rstrip()
+    """The summary table of the written results (both solutions with ``--bang-bang``), then
+    each solution's audit table."""
     import json
 
-    summary = json.loads(paths["summary_json"].read_text(encoding="utf-8"))
-    return cmj_report.comparison_table([(cmj_report.LABELS[summary["kind"]], summary)])
+    if "comparison_txt" in paths:
+        text = paths["comparison_txt"].read_text(encoding="utf-8").rstrip()
+    else:
+        summary = json.loads(paths["summary_json"].read_text(encoding="utf-8"))
+        text = cmj_report.comparison_table([(cmj_report.LABELS[summary["kind"]], summary)])
+    for key in ("summary_json", "bang_bang/summary_json"):
+        if key in paths and paths[key].with_name("audit.txt").is_file():
+            title = "bang-bang (Eq. 31)" if key.startswith("bang") else "nodal (Eq. 32)"
+            text += (f"\n\nPhysical-validity audit, {title} ({paths[key].parent}/audit.txt):\n"
+                     + paths[key].with_name("audit.txt").read_text(encoding="utf-8").rstrip())
+    return text
+
+
+def audit_status(paths: dict[str, Path], *, allow_invalid: bool = False,
+                 echo=print) -> int:
+    """0 when every written solution passed its audit (or ``allow_invalid``), else 3; names the
+    failing checks through ``echo``."""
+    import json
+
+    bad = []
+    for key in ("summary_json", "bang_bang/summary_json"):
+        if key in paths:
+            a = json.loads(paths[key].read_text(encoding="utf-8")).get("audit", {})
+            if not a.get("passed", False):
+                bad.append(f"{paths[key].parent}: {', '.join(a.get('failed', ['no audit']))}")
+    if not bad:
+        return 0
+    if allow_invalid:
+        echo("WARNING: kept on purpose (--allow-invalid), physically invalid: " + "; ".join(bad))
+        return 0
+    echo("the result fails its physical-validity audit: " + "; ".join(bad)
+         + " (outputs written for inspection; --allow-invalid keeps such a result)")
+    return 3
 
 
 def run(args: argparse.Namespace, *, echo=print) -> int:
@@ -191,4 +233,4 @@ def run(args: argparse.Namespace, *, echo=print) -> int:
     echo(table(paths))
     for name, p in paths.items():
         echo(f"  {name:28s} {p}")
-    return 0
+    return audit_status(paths, allow_invalid=args.allow_invalid, echo=echo)

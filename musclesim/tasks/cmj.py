@@ -28,6 +28,7 @@ import numpy as np
 from ..model.model import Model, load_model
 from ..ocp import FreeFinalTime, ParameterOptimization, Problem
 from ..ocp.rosenbrock import RosenbrockW2
+from .liftoff import PATH_EPSILON, VIOLATION_TOL
 
 log = logging.getLogger("musclesim.tasks.cmj")
 
@@ -292,7 +293,8 @@ class JumpSolution:
         return out[0] if np.ndim(t) == 0 else out
 
 
-def _jump_solution(r, kind: str, nodes: int, first_on=(), epsilon: float = 1e-4) -> JumpSolution:
+def _jump_solution(r, kind: str, nodes: int, first_on=(),
+                   epsilon: float = PATH_EPSILON) -> JumpSolution:
     return JumpSolution(
         success=bool(r.success), message=r.message, z=r.z, J=-r.J, tf=r.liftoff_time,
         horizon=r.horizon, nit=r.nit, nfev=r.nfev, ngev=r.ngev, wall_time=r.wall_time,
@@ -349,7 +351,7 @@ def _resampled_stage(model, cmj, name, sol, sh, factor, *, nodes, steps, iters, 
     z = _resample(sol.z, model.nu, nodes, sol.horizon, T, nodes)
     new, sh_new, rec = _event_stage(model, cmj, name, z, nodes=nodes, steps=steps, iters=iters,
                                     verbose=verbose, shooting=sh, **ck)
-    if new.J < sol.J - 1e-9 and new.max_violation <= 1e-9:
+    if new.J < sol.J - 1e-9 and new.max_violation <= VIOLATION_TOL:
         return new, sh_new, rec
     return sol, sh, rec
 
@@ -434,7 +436,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     runs = _switching_runs(m31, build_problem(m31), sol, steps=steps, max_iter=150,
                            verbose=False, checkpoint=checkpoint, resume=resume, n_best=3,
                            tag="switching-seed")
-    ok = [r for r in runs if r[0].max_violation <= 1e-9 and np.isfinite(r[0].J)]
+    ok = [r for r in runs if r[0].max_violation <= VIOLATION_TOL and np.isfinite(r[0].J)]
     if not ok:
         return sol, sh
     seed = min(ok, key=lambda r: r[0].J)[0]
@@ -452,7 +454,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     rec3["seed_switching"] = {"z": seed.z.tolist(), "first_on": list(seed.first_on),
                               "horizon_s": float(seed.horizon), "tf_s": float(seed.tf)}
     stages.append(rec3)
-    if sol3.J < sol.J - 1e-9 and sol3.max_violation <= 1e-9:
+    if sol3.J < sol.J - 1e-9 and sol3.max_violation <= VIOLATION_TOL:
         return sol3, sh3
     return sol, sh
 
@@ -503,11 +505,14 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
             runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k, "sh": sh_k})
     records = []
     for k, r in enumerate(runs):
-        last = r["stages"][-1] if r["stages"][-1]["max_violation"] <= 1e-9 else r["stages"][0]
-        best_st = max(r["stages"], key=lambda s: s["J_m"] if s["max_violation"] <= 1e-9 else -9)
+        def feasible(st):
+            return st["max_violation"] <= VIOLATION_TOL
+
+        last = r["stages"][-1] if feasible(r["stages"][-1]) else r["stages"][0]
+        best_st = max(r["stages"], key=lambda s: s["J_m"] if feasible(s) else -9)
         records.append({"start": k, "J_m": best_st["J_m"],
                         "jump_height_m": best_st["jump_height_m"], "tf_s": best_st["tf_s"],
-                        "feasible": best_st["max_violation"] <= 1e-9, "stages": r["stages"],
+                        "feasible": feasible(best_st), "stages": r["stages"],
                         "last": last["stage"]})
     k_best = max(range(len(runs)), key=lambda k: records[k]["J_m"]
                  if records[k]["feasible"] else -9)
@@ -589,7 +594,7 @@ def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter:
                 zc[i] = [0.0, 1.0] if first_on[i] else [1.0, 1.0]
         z_c = np.array([v for pair in zc for v in pair] + [T])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= 1e-4:
+        if np.isfinite(J) and P <= PATH_EPSILON:
             seeds.append((J, z_c))
     # ... and a seeded random search over onsets and durations (200 candidates, ~20 ms each):
     # the thresholded nodal switches alone often start the bang-bang solve from a collapse.
@@ -602,7 +607,7 @@ def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter:
                 zc[i] = [rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)]
         z_c = np.concatenate([zc.ravel(), [T]])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= 1e-4:
+        if np.isfinite(J) and P <= PATH_EPSILON:
             seeds.append((J, z_c))
     # SLSQP from the three best seeds (a single start can slide into a collapse whose F_v = 0
     # 'lift-off' is a flat local optimum); keep the best result.
@@ -657,7 +662,7 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     # turned into a crash).
     results = []
     for sol_k, sh_k, rec_k in runs:
-        if sol_k.max_violation > 1e-9 or not np.isfinite(sol_k.J):
+        if sol_k.max_violation > VIOLATION_TOL or not np.isfinite(sol_k.J):
             continue
         res_k = CMJResult(model=model31, cmj=cmj31, solution=sol_k,
                           trajectory=liftoff_trajectory(model31, sh_k, sol_k.z),

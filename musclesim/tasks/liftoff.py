@@ -27,6 +27,12 @@ import numpy as np
 
 log = logging.getLogger("musclesim.tasks.liftoff")
 
+#: ε of the integral path constraint (Eqs. 12–15): 900 ∫ max(g, 0)² dt ≤ ε (g in rad and BW).
+PATH_EPSILON = 1e-4
+#: A solution is feasible when its path integral exceeds ε by at most this (1 % of ε): SLSQP
+#: stops with an active constraint a hair above its bound.
+VIOLATION_TOL = 1e-2 * PATH_EPSILON
+
 
 @dataclass
 class LiftoffResult:
@@ -390,7 +396,7 @@ class _CasadiControls:
 def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
                   kind: str = "linear", first_on: tuple[bool, ...] | None = None,
                   horizon_bounds: tuple[float, float] = (0.3, 2.0), max_iter: int = 200,
-                  epsilon: float = 1e-4, verbose: bool = True, ftol: float = 1e-7,
+                  epsilon: float = PATH_EPSILON, verbose: bool = True, ftol: float = 1e-7,
                   checkpoint: str | None = None, resume: bool = False,
                   shooting: LiftoffShooting | None = None, gradient: str = "exact",
                   ) -> tuple[LiftoffResult, LiftoffShooting]:
@@ -518,7 +524,7 @@ def solve_liftoff(model, z0: np.ndarray, *, nodes: int = 21, steps: int = 4200,
         if ck is not None:
             ck.close()
     J, P, tlo, _, _ = point(res.x)
-    ok = np.isfinite(J) and P <= epsilon * 1.01
+    ok = np.isfinite(J) and P <= epsilon + VIOLATION_TOL
     result = LiftoffResult(z=res.x, horizon=float(res.x[-1]), nodes=nodes, J=J,
                            liftoff_time=tlo, penalty=P, success=bool(res.success) and ok,
                            message=str(res.message), nit=it[0], nfev=sh.nfev - nfev0,

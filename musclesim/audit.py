@@ -1,0 +1,264 @@
+"""The physical-validity audit of a motion: is this something a person could do?
+
+An optimiser finds every hole a model leaves open, and an integrator check (Radau) cannot see a
+motion that is integrated accurately but impossible. :func:`audit` looks at a solution the way a
+biomechanist would and returns named checks, each with its value, its limit and pass/fail:
+
+* ``joint_range/<joint>``: every joint angle inside the URDF's range (the model's q convention,
+  :attr:`musclesim.model.model.Model.joint_ranges`), from the first sample to lift-off;
+* ``friction``: the friction coefficient the motion needs, max |F_h| / F_v over the contact
+  samples with F_v ≥ :data:`FRICTION_MIN_FV_BW`, against the model's μ; and
+  ``friction_excess``: the fore-aft velocity change the ground could not have supplied,
+  ∫ max(|F_h| − μ F_v, 0) dt / m over the whole contact, against :data:`FRICTION_EXCESS_MS`.
+  Near lift-off F_v → 0 and the ratio is 0/0; there the excess says whether the last
+  milliseconds needed more friction than μ for long enough to matter (where the peak excess
+  was and how long it lasted are reported too);
+* ``vertical_force_nonnegative``: F_v ≥ 0 before lift-off (the ground cannot pull);
+* ``heel_penetration``: depth of the heel point below the floor, against the depth at the
+  contact hinge's lower range end;
+* ``fibre_length/<muscle>``: normalised fibre length lM/lM0 inside :data:`FIBRE_LENGTH_RANGE`;
+* ``fibre_velocity/<muscle>``: |vM| ≤ vmax (normalised |ṽ| ≤ 1);
+* ``guard/fibre_velocity_clip``, ``guard/fibre_projection``: the numerical guards of Eq. 30
+  (:mod:`musclesim.model.musculotendon`) never entered, with where and for how long they were;
+  ``guard/slack_tendon``: reported (status ``info``): a slack tendon is physical (it transmits
+  nothing), but the muscle code clips the force rate there;
+* ``radau``: the Radau re-simulation of the same controls agrees within 5 mm of jump height.
+
+The same quantities are the path constraints of every optimal-control problem built from a
+model (:mod:`musclesim.model.limits`); there they are imposed on ranges shrunk by a small
+margin, here they are checked against the plain limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .model.musculotendon import fibre_diagnostics
+
+#: Friction ratios are taken where F_v ≥ this (BW); below it the excess check covers them.
+FRICTION_MIN_FV_BW = 0.05
+#: Limit of the friction excess (m/s): a fore-aft velocity change below 0.2 % of a take-off
+#: speed of 2.5 m/s, under what a force plate resolves. *Our choice*.
+FRICTION_EXCESS_MS = 0.005
+#: Admissible normalised fibre lengths: where the active force–length curve (De Groote et al.
+#: 2016) has fallen to about 2 % of its peak at the short end, and where the passive curve
+#: (Thelen 2003, f_PE(1.6) = 1) reaches the muscle's isometric force at the long end. *Our
+#: choice*: a fibre outside is either useless or stretched beyond what passive tissue bears.
+FIBRE_LENGTH_RANGE = (0.4, 1.6)
+#: Tolerances of the comparisons: round-off of the interpolated lift-off state only.
+ANGLE_TOL = 1e-9  # rad
+FORCE_TOL_BW = 1e-6
+RADAU_TOL_M = 0.005
+
+
+@dataclass
+class Check:
+    """One named check: ``value`` against ``limit`` (numbers or [low, high]), ``status``
+    "pass", "fail", "info" (reported, never fails) or "skip" (not applicable, ``note`` says
+    why); ``where_s``: the time of the worst sample; ``duration_s``: time spent outside."""
+
+    name: str
+    value: Any
+    limit: Any
+    unit: str
+    status: str
+    where_s: float | None = None
+    duration_s: float | None = None
+    note: str = ""
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "fail"
+
+
+@dataclass
+class Audit:
+    """The checks of one solution; ``passed`` when none failed."""
+
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def passed(self) -> bool:
+        return not any(c.failed for c in self.checks)
+
+    @property
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if c.failed]
+
+    def __getitem__(self, name: str) -> Check:
+        for c in self.checks:
+            if c.name == name:
+                return c
+        raise KeyError(f"no check '{name}'; checks: {', '.join(c.name for c in self.checks)}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``audit`` block of ``summary.json``."""
+        return {"passed": self.passed, "failed": [c.name for c in self.failures],
+                "checks": [asdict(c) for c in self.checks]}
+
+    def table(self) -> str:
+        """A plain-text table of the checks (angles in degrees)."""
+        rows = [("check", "value", "limit", "status")]
+        for c in self.checks:
+            rows.append((c.name, _fmt(c.value, c.unit), _fmt(c.limit, c.unit),
+                         c.status.upper() + (f" at {c.where_s:.3f} s" if c.failed and
+                                             c.where_s is not None else "")))
+        w = [max(len(r[i]) for r in rows) for i in range(4)]
+        lines = ["  ".join(v.ljust(w[i]) for i, v in enumerate(r)).rstrip() for r in rows]
+        lines.insert(1, "-" * len(lines[0]))
+        verdict = "audit: PASSED" if self.passed else \
+            "audit: FAILED (" + ", ".join(c.name for c in self.failures) + ")"
+        return "\n".join([*lines, verdict])
+
+
+def _fmt(v: Any, unit: str) -> str:
+    if v is None:
+        return "-"
+    scale, u = (180.0 / math.pi, "deg") if unit == "rad" else (1.0, unit)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(f"{scale * x:.4g}" for x in v) + f"] {u}"
+    return f"{scale * v:.4g} {u}"
+
+
+def _dt(t: np.ndarray) -> np.ndarray:
+    """Time each sample stands for (half the intervals on either side)."""
+    if t.size < 2:
+        return np.zeros_like(t)
+    d = np.diff(t)
+    return 0.5 * (np.r_[0.0, d] + np.r_[d, 0.0])
+
+
+def _outside(name: str, t, dt, values, lo, hi, unit: str, tol: float, note: str = "") -> Check:
+    """A range check of a sampled signal: value = [min, max], limit = [lo, hi]."""
+    below, above = values < lo - tol, values > hi + tol
+    bad = below | above
+    excess = np.maximum(lo - values, values - hi)
+    k = int(np.argmax(excess))
+    return Check(name, [float(values.min()), float(values.max())], [float(lo), float(hi)], unit,
+                 "fail" if bad.any() else "pass", where_s=float(t[k]),
+                 duration_s=float(dt[bad].sum()), note=note)
+
+
+def _guard(name: str, t, dt, mask: np.ndarray, muscles, *, info: bool = False,
+           note: str = "") -> Check:
+    """A guard check: value = time inside (s, summed over muscles), and which muscles when."""
+    per = []
+    for i, m in enumerate(muscles):
+        on = mask[:, i]
+        if on.any():
+            per.append(f"{m}: from {t[on][0]:.3f} s for {dt[on].sum() * 1e3:.1f} ms")
+    total = float(sum(dt[mask[:, i]].sum() for i in range(mask.shape[1])))
+    status = "info" if info else ("fail" if mask.any() else "pass")
+    where = float(t[np.flatnonzero(mask.any(axis=1))[0]]) if mask.any() else None
+    text = "; ".join(per) if per else "never entered"
+    return Check(name, total, 0.0, "s", status, where_s=where, duration_s=total,
+                 note=f"{text}{'. ' + note if note else ''}")
+
+
+def friction_checks(t: np.ndarray, fh: np.ndarray, fv: np.ndarray, mu: float,
+                    gravity: float) -> list[Check]:
+    """``friction`` and ``friction_excess`` (module doc) of fore-aft and vertical ground forces
+    ``fh``, ``fv`` in body weights sampled at ``t``; ``gravity`` converts BW·s to m/s."""
+    dt = _dt(t)
+    loaded = fv >= FRICTION_MIN_FV_BW
+    ratio = np.where(loaded, np.abs(fh) / np.maximum(fv, 1e-12), 0.0)
+    k = int(np.argmax(ratio))
+    ratio_check = Check("friction", float(ratio.max()), float(mu), "",
+                        "fail" if ratio.max() > mu * (1 + 1e-9) else "pass", where_s=float(t[k]),
+                        duration_s=float(dt[ratio > mu].sum()),
+                        note=f"max |F_h|/F_v where F_v >= {FRICTION_MIN_FV_BW} BW")
+    excess = np.abs(fh) - mu * np.maximum(fv, 0.0)  # BW
+    k = int(np.argmax(excess))
+    dv = float(np.sum(np.maximum(excess, 0.0) * dt) * gravity)  # m/s
+    excess_check = Check("friction_excess", dv, FRICTION_EXCESS_MS, "m/s",
+                         "fail" if dv > FRICTION_EXCESS_MS else "pass", where_s=float(t[k]),
+                         duration_s=float(dt[excess > 0].sum()),
+                         note=f"integral of max(|F_h| - mu F_v, 0) / m; peak excess "
+                              f"{excess.max():.3g} BW")
+    return [ratio_check, excess_check]
+
+
+def audit(model, traj, *, radau: dict | None = None) -> Audit:
+    """Audit a motion on the ground: ``traj`` (``t``, ``x``; standing to lift-off, the last
+    sample the lift-off state) of ``model``; ``radau`` the dict of
+    :func:`musclesim.tasks.cmj.verify_with_radau` (its ``difference_at_tf_m``), if run.
+
+    Returns an :class:`Audit`; see the module doc for the checks.
+    """
+    t = np.asarray(traj.t, float)
+    X = np.asarray(traj.x, float)
+    if t.ndim != 1 or X.ndim != 2 or X.shape[0] != t.size or t.size < 2:
+        raise ValueError(f"audit: traj must hold >= 2 samples of t (N,) and x (N, {model.nx}); "
+                         f"got t {t.shape}, x {X.shape}")
+    if X.shape[1] != model.nx:
+        raise ValueError(f"audit: x has {X.shape[1]} columns, the model has {model.nx} states")
+    dt = _dt(t)
+    nq = model.nq
+    Q = X[:, :nq]
+    checks: list[Check] = []
+    lim = model.limits
+    for i, j in enumerate(model.joint_names):
+        checks.append(_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i],
+                               "rad", ANGLE_TOL))
+    bw = model.body_weight
+    G = np.array([model.ground_reaction(x) for x in X]) / bw  # (N, 2): F_h, F_v in BW
+    fh, fv = G[:, 0], G[:, 1]
+    contact = slice(0, t.size - 1)  # the last sample is the lift-off state (F_v = 0)
+    k = int(np.argmin(fv[contact]))
+    checks.append(Check("vertical_force_nonnegative", float(fv[contact].min()), 0.0, "BW",
+                        "fail" if fv[contact].min() < -FORCE_TOL_BW else "pass",
+                        where_s=float(t[k]), duration_s=float(dt[contact][fv[contact] < 0].sum()),
+                        note="min F_v before lift-off"))
+    if lim.friction is None:
+        checks.append(Check("friction", None, None, "", "skip",
+                            note="the model file gives no [ground] friction_coefficient"))
+    else:
+        checks += friction_checks(t, fh, fv, lim.friction, model.description.gravity)
+    c = model.contact_index
+    heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
+    depth = -heel[:, 2]
+    lo_c = lim.lower[c]
+    if np.isfinite(lo_c):
+        heel_r = float(np.hypot(*np.asarray(model.description.heel.point)[[0, 2]]))
+        allowed = heel_r * math.sin(-lo_c) if lo_c < 0 else 0.0
+        k = int(np.argmax(depth))
+        checks.append(Check("heel_penetration", float(depth.max()), allowed, "m",
+                            "fail" if depth.max() > allowed + 1e-9 else "pass",
+                            where_s=float(t[k]), duration_s=float(dt[depth > allowed].sum()),
+                            note=f"depth at the {model.joint_names[c]} range's lower end"))
+    s = model.slices
+    A, F = X[:, s["activation"]], X[:, s["tendon_force"]]
+    L = np.array([model.musculotendon_lengths(q) for q in Q])
+    diag = fibre_diagnostics(F, L, A, model.muscles)
+    lo, hi = FIBRE_LENGTH_RANGE
+    for i, m in enumerate(model.muscle_names):
+        checks.append(_outside(f"fibre_length/{m}", t, dt, diag["l_norm"][:, i], lo, hi,
+                               "lM0", 0.0))
+    for i, m in enumerate(model.muscle_names):
+        v = np.abs(diag["v_norm"][:, i])
+        kk = int(np.argmax(v))
+        checks.append(Check(f"fibre_velocity/{m}", float(v.max()), 1.0, "vmax",
+                            "fail" if v.max() > 1.0 else "pass", where_s=float(t[kk]),
+                            duration_s=float(dt[v > 1.0].sum()), note="max |vM| / vmax"))
+    names = model.muscle_names
+    checks.append(_guard("guard/fibre_velocity_clip", t, dt, diag["velocity_clipped"], names,
+                         note="required f_V clipped to [f_V(-50), f_V(50)] in Eq. 30"))
+    checks.append(_guard("guard/fibre_projection", t, dt, diag["projection_guard"], names,
+                         note="fibre projection held at 0.1 lM0"))
+    checks.append(_guard("guard/slack_tendon", t, dt, diag["slack_tendon"], names, info=True,
+                         note="F_T <= 0: no force, the rate clipped at 0 (physical; reported)"))
+    if radau is None or "difference_at_tf_m" not in radau:
+        why = "not run" if radau is None else f"failed: {radau.get('error', '?')}"
+        checks.append(Check("radau", None, RADAU_TOL_M, "m", "skip" if radau is None else "fail",
+                            note=f"Radau re-simulation {why}"))
+    else:
+        d = float(radau["difference_at_tf_m"])
+        checks.append(Check("radau", abs(d), RADAU_TOL_M, "m",
+                            "fail" if not abs(d) <= RADAU_TOL_M else "pass",
+                            note="|jump height (Radau, rtol "
+                                 f"{radau.get('rtol', 0):g}) - jump height (optimiser)|"))
+    return Audit(checks)
