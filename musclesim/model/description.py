@@ -298,6 +298,7 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, J
         raise ModelFileError(str(file), f"the URDF does not parse: {exc.msg}", row=line,
                              field=tag.group(1) if tag else _xml_element_at(file, line, col),
                              valid="well-formed URDF XML") from None
+    ranges = _joint_ranges(file, tree)  # before yourdfpy, which fails on limits unnamed
     try:
         robot = yourdfpy.URDF.load(str(file), load_meshes=False, build_scene_graph=False,
                                    build_collision_scene_graph=False)
@@ -314,7 +315,7 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, J
         if j.type not in ("revolute", "continuous", "fixed"):
             raise ModelFileError(str(file), f"joint '{j.name}' has type '{j.type}'",
                                  field="joint", valid="revolute, continuous (planar model)")
-    return links, joints, _joint_ranges(file, tree)
+    return links, joints, ranges
 
 
 def _joint_ranges(file: Path, tree) -> dict[str, JointRange]:
@@ -505,7 +506,7 @@ def _check_standing_in_range(file: Path, standing: StandingSpec, joints: dict[st
         if r is not None and not r.contains(q):
             lo, up = math.degrees(r.lower), math.degrees(r.upper)
             if role == "knee":  # the TOML gives flexion: the range in flexion degrees
-                lo, up = -up, -lo
+                lo, up = 0.0 - up, 0.0 - lo
             raise ModelFileError(str(file), f"the standing posture {key} = "
                                  f"{abs(math.degrees(q)):g} is outside joint '{r.joint}''s "
                                  f"range in {urdf.name}",

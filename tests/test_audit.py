@@ -1,0 +1,168 @@
+"""The physical-validity audit (musclesim.audit): each check against a case with a known value,
+and the pre-range CMJ optimum (hip flexed 275 deg) flagged on the hip range and on friction."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import musclesim as ms
+from musclesim.audit import FRICTION_EXCESS_MS, audit, friction_checks
+from musclesim.model.musculotendon import FIBRE_VELOCITY_LIMIT
+from musclesim.results.trajectory import Trajectory
+
+FIXTURE = Path(__file__).parent / "data" / "cmj_invalid_hip_flexion.json"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ms.load_model()
+
+
+def held(model, x, n=201, duration=0.2, **columns) -> Trajectory:
+    """n copies of state x on [0, duration]; ``columns`` = name -> (n,) overrides."""
+    X = np.tile(x, (n, 1))
+    for name, values in columns.items():
+        X[:, model.state_index(name)] = values
+    return Trajectory(np.linspace(0.0, duration, n), X, np.zeros((n, model.nu)),
+                      model.state_names, model.control_names)
+
+
+def test_standing_still_passes_every_check(model):
+    x0 = model.standing_state()
+    report = audit(model, held(model, x0), radau={"difference_at_tf_m": 0.001, "rtol": 1e-9})
+    assert report.passed, report.table()
+    assert report["vertical_force_nonnegative"].value == pytest.approx(1.0, abs=1e-9)  # 1 BW
+    assert report["friction"].value == pytest.approx(0.0, abs=1e-9)  # no fore-aft force
+    for m in model.muscle_names:  # static equilibrium: isometric fibres (Eq. 30, dF/dt = 0)
+        assert report[f"fibre_velocity/{m}"].value < 1e-8
+    assert report["guard/fibre_projection"].value == 0.0
+
+
+def test_joint_beyond_its_range_by_a_known_amount(model):
+    n = 301
+    q_knee = np.linspace(-0.2, 0.1, n)  # 0.1 rad past the knee's upper end (0: no hyperextension)
+    report = audit(model, held(model, model.standing_state(), n=n, duration=1.0,
+                               **{"q/knee": q_knee}))
+    c = report["joint_range/knee"]
+    assert c.status == "fail" and "joint_range/knee" in [f.name for f in report.failures]
+    assert c.value == pytest.approx([-0.2, 0.1], abs=1e-12)
+    assert c.limit == pytest.approx([math.radians(-140.0), 0.0], abs=1e-5)
+    assert c.where_s == pytest.approx(1.0)
+    assert c.duration_s == pytest.approx(1.0 / 3.0, abs=1.5 / (n - 1))  # q > 0 for t > 2/3
+    assert report["joint_range/hip"].status == "pass"
+
+
+def test_friction_checks_with_known_ratios():
+    t = np.linspace(0.0, 1.0, 1001)
+    fv = 1.0 - t  # unloading to lift-off at t = 1
+    over = friction_checks(t, 0.9 * fv, fv, 0.8, 9.81)  # needs mu = 0.9 throughout
+    ratio, excess = over
+    assert ratio.status == "fail" and ratio.value == pytest.approx(0.9, rel=1e-12)
+    # excess 0.1 (1 - t) BW: integral 0.05 BW s = 0.05 * 9.81 m/s (trapezoid exact for a line)
+    assert excess.status == "fail" and excess.value == pytest.approx(0.05 * 9.81, rel=1e-9)
+    ok_ratio, ok_excess = friction_checks(t, -0.5 * fv, fv, 0.8, 9.81)
+    assert ok_ratio.status == "pass" and ok_ratio.value == pytest.approx(0.5, rel=1e-12)
+    assert ok_excess.value == 0.0 and ok_excess.status == "pass"
+    # a constant 0.05 BW fore-aft force while F_v -> 0: 0/0 at lift-off, so the ratio is taken
+    # where F_v >= 0.05 BW (there it reaches 1.0), and the excess integrates what mu cannot give
+    r, e = friction_checks(t, np.full_like(t, 0.05), fv, 0.8, 9.81)
+    assert r.value == pytest.approx(1.0, rel=1e-9) and r.status == "fail"
+    exact = (0.05 * 0.0625 - 0.8 * 0.0625 ** 2 / 2) * 9.81  # excess > 0 for t > 1 - 0.0625
+    assert e.value == pytest.approx(exact, rel=1e-3)
+    assert e.status == ("fail" if exact > FRICTION_EXCESS_MS else "pass")
+
+
+def test_heel_penetration_known_depth(model):
+    x0 = model.standing_state()
+    heel = np.asarray(model.description.heel.point)
+    r = float(np.hypot(heel[0], heel[2]))
+    ok = audit(model, held(model, x0, **{"q/mtp": -0.02}))["heel_penetration"]
+    assert ok.value == pytest.approx(r * math.sin(0.02), rel=1e-9)
+    assert ok.limit == pytest.approx(r * math.sin(math.radians(3.0)), rel=1e-5)
+    assert ok.status == "pass"
+    bad = audit(model, held(model, x0, **{"q/mtp": -0.06}))["heel_penetration"]
+    assert bad.status == "fail" and bad.value == pytest.approx(r * math.sin(0.06), rel=1e-9)
+
+
+def test_muscle_guards_entered_where_and_for_how_long(model):
+    x0 = model.standing_state()
+    p = model.muscles
+    n = 201
+    i = model.muscle_names.index("VAS")
+    # VAS at a_min holding 60 % of F0: the required f_V is far beyond the force-velocity curve's
+    # range, so Eq. 30 clips it (the fibre-velocity guard) on samples 100..149 only
+    F = np.full(n, x0[model.state_index("tendon_force/VAS")])
+    F[100:150] = 0.6 * p.F0[i]
+    a = np.full(n, x0[model.state_index("activation/VAS")])
+    a[100:150] = model.activation.a_min
+    report = audit(model, held(model, x0, n=n, **{"tendon_force/VAS": F, "activation/VAS": a}))
+    clip = report["guard/fibre_velocity_clip"]
+    assert clip.status == "fail" and clip.where_s == pytest.approx(0.1)
+    assert clip.duration_s == pytest.approx(50 * 0.001, rel=1e-9)  # 50 samples of 1 ms
+    assert "VAS: from 0.100 s" in clip.note
+    v = report["fibre_velocity/VAS"]  # clipped at the guard's bound, lengthening
+    assert v.status == "fail" and v.value == pytest.approx(FIBRE_VELOCITY_LIMIT, rel=1e-9)
+    # GAS with its tendon stretched so far that the fibre projection falls below 0.1 lM0
+    g = model.muscle_names.index("GAS")
+    l_mt = model.musculotendon_lengths(x0[:model.nq])[g]
+    F_guard = p.kT[g] * (l_mt - p.lTs[g] - 0.05 * p.lM0[g])
+    Fg = np.full(n, x0[model.state_index("tendon_force/GAS")])
+    Fg[:20] = F_guard
+    proj = audit(model, held(model, x0, n=n, **{"tendon_force/GAS": Fg}))["guard/fibre_projection"]
+    assert proj.status == "fail" and proj.where_s == 0.0
+    assert proj.duration_s == pytest.approx(19.5 * 0.001, rel=1e-9)  # first sample: half a step
+
+
+def test_radau_check():
+    m = ms.load_model()
+    tr = held(m, m.standing_state(), n=11)
+    assert audit(m, tr, radau={"difference_at_tf_m": -0.003})["radau"].status == "pass"
+    assert audit(m, tr, radau={"difference_at_tf_m": 0.006})["radau"].status == "fail"
+    assert audit(m, tr, radau={"error": "boom"})["radau"].status == "fail"
+    assert audit(m, tr)["radau"].status == "skip"
+
+
+def test_bad_trajectory_shape_is_named(model):
+    with pytest.raises(ValueError, match="columns"):
+        audit(model, Trajectory(np.arange(3.0), np.zeros((3, 5)), np.zeros((3, 8)),
+                                tuple("abcde"), model.control_names))
+
+
+def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
+    """The optimum musclesim shipped before joint ranges and friction (tests/data): the hip
+    flexes to 275 deg, the trunk through the thighs, and the toe needs mu > 2."""
+    from musclesim.tasks.liftoff import LiftoffShooting, liftoff_trajectory
+
+    d = json.loads(FIXTURE.read_text())
+    sh = LiftoffShooting(model, nodes=d["nodes"], steps=d["steps"])
+    z = np.asarray(d["z"])
+    J, P, t_lo, _ = sh.evaluate(z)
+    assert t_lo == pytest.approx(d["liftoff_time_s"], abs=1e-6)
+    traj = liftoff_trajectory(model, sh, z)
+    report = audit(model, traj)
+    failed = {c.name for c in report.failures}
+    assert {"joint_range/hip", "friction"} <= failed, report.table()
+    hip = report["joint_range/hip"]
+    assert math.degrees(hip.value[1]) > 270.0 and hip.limit[1] == pytest.approx(
+        math.radians(120.0), abs=1e-5)
+    assert report["friction"].value > 2.0
+    assert {"joint_range/knee", "joint_range/ankle", "joint_range/mtp"}.isdisjoint(failed)
+    # the shooting's path integral (Eqs. 12-15, casadi twin) is the quadrature of the same
+    # rows on Pinocchio's numbers: 900 * sum of max(row, 0)^2 h over the steps before lift-off
+    X, _ = (np.asarray(v, float) for v in sh.states(z))
+    h = d["horizon_s"] / d["steps"]
+    k = int(np.floor(t_lo / h))  # lift-off inside step k: its start state weighs the fraction s
+    s = t_lo / h - k
+
+    def integrand(x):
+        rows = model.limits.rows(x[:model.nq], model.ground_reaction(x), model.body_weight)
+        return 900.0 * sum(max(r, 0.0) ** 2 for r in rows)
+
+    P_ref = h * (sum(integrand(X[:, i]) for i in range(k)) + s * integrand(X[:, k]))
+    assert P == pytest.approx(P_ref, rel=1e-6)
+    assert P > 100.0  # far beyond the bound 1e-4 the optimiser now imposes
