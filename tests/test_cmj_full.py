@@ -1,4 +1,4 @@
-"""The full default jump solve (4 stages, 169 variables) and the bang-bang comparator.
+"""The full default jump solve (3 stages, 169 variables) and the bang-bang comparator.
 
 Affordable in the default run since the native sweeps (about 20 s warm, 45 s with compilation).
 Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
@@ -11,8 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from musclesim.audit import audit
 from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks.cmj import solve_bang_bang_event, solve_cmj, verify_with_radau
+from musclesim.tasks.liftoff import VIOLATION_TOL
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(),
                                 reason="the full solve takes minutes in the casadi VM")
@@ -26,11 +28,10 @@ def nodal():
 def test_full_solve_converges_and_radau_confirms_it(nodal):
     sol = nodal.solution
     assert sol.success, sol.message
-    assert sol.max_violation <= 1e-9
+    assert sol.max_violation <= VIOLATION_TOL
     names = [st["stage"] for st in nodal.stages]
-    assert names == ["event-1", "event-2", "event-3", "event-4"]
-    assert nodal.stages[2]["seeded_from"] and "seed_switching" in nodal.stages[2]
-    feasible = [st["J_m"] for st in nodal.stages if st["max_violation"] <= 1e-9]
+    assert names == ["event-1", "event-2", "event-3"]
+    feasible = [st["J_m"] for st in nodal.stages if st["max_violation"] <= VIOLATION_TOL]
     assert -sol.J == pytest.approx(max(feasible), abs=1e-12)
     assert sol.tf < sol.horizon  # lift-off inside the horizon, not bounded by it
     check = verify_with_radau(nodal)
@@ -42,12 +43,16 @@ def test_full_solve_converges_and_radau_confirms_it(nodal):
     assert check["jump_height_optimizer_m"] == pytest.approx(
         -sol.J - nodal.cmj.standing_com_height, abs=2e-5)
     assert 0.30 < check["jump_height_optimizer_m"] < 0.60
+    # and the jump is one a person could do: inside every joint range, within friction, ...
+    report = audit(nodal.model, nodal.trajectory, radau=check)
+    assert report.passed, report.table()
 
 
 def test_bang_bang_comparator_is_confirmed_by_radau(nodal):
     bb = solve_bang_bang_event(nodal.model, nodal, verbose=False)
     assert bb.parameterization == "switching"
-    assert bb.solution.max_violation <= 1e-9 and np.isfinite(bb.solution.J)
+    assert bb.solution.max_violation <= VIOLATION_TOL and np.isfinite(bb.solution.J)
     check = verify_with_radau(bb)
     assert abs(check["difference_at_tf_m"]) <= 0.005
-    assert any(st["stage"] == "bang-bang-seed" for st in bb.stages)
+    report = audit(bb.model, bb.trajectory, radau=check)
+    assert report.passed, report.table()

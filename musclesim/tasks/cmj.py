@@ -357,13 +357,14 @@ def _resampled_stage(model, cmj, name, sol, sh, factor, *, nodes, steps, iters, 
 
 
 def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
-                 checkpoint=None, resume=False, gradient="exact"):
+                 checkpoint=None, resume=False, gradient="exact", switching_seed=False,
+                 prebuild_eq31=False):
     prof = _perturbed_profile(model, rng)
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
     z0 = countermovement_guess(model, w, horizon, profile=prof)
     ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient)
-    prebuild = None if quick else _prebuild_eq31_kernel(model)
+    prebuild = _prebuild_eq31_kernel(model) if prebuild_eq31 and not quick else None
     sol, sh, rec = _event_stage(model, cmj, "event-1", z0, nodes=w, steps=n_steps,
                                 iters=max_iter or (400 if quick else 150), verbose=verbose,
                                 **ck)
@@ -375,11 +376,13 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
         stages.append(rec)
         if prebuild is not None:
             _wait(prebuild)
-        sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w, steps=n_steps,
-                                          max_iter=max_iter, verbose=verbose, **ck)
-        # stage 4: over the contact phase of the best solution again (stage 3's horizon leaves
-        # ~20 % of the nodes after lift-off); 1.15 t_lo of room, as stage 3 moves lift-off
-        sol, sh, rec = _resampled_stage(model, cmj, "event-4", sol, sh, 1.15, **kw)
+        if switching_seed:  # optional: a nodal solve seeded by the bang-bang timing search
+            sol, sh = _switching_seeded_stage(model, cmj, sol, sh, stages, nodes=w,
+                                              steps=n_steps, max_iter=max_iter, verbose=verbose,
+                                              **ck)
+        # stage 3: over the contact phase of the best solution again (1.15 t_lo of room: the
+        # lift-off moves, and the horizon bounds it from above)
+        sol, sh, rec = _resampled_stage(model, cmj, "event-3", sol, sh, 1.15, **kw)
         stages.append(rec)
     return sol, sh, stages
 
@@ -445,7 +448,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
     T3 = min(2.0, 1.25 * float(seed.tf))
     A = seed.controls(np.linspace(0.0, T3, nodes))  # (nodes, nu) bang-bang values
     z3 = np.concatenate([A.T.ravel(), [T3]])
-    sol3, sh3, rec3 = _event_stage(model, cmj, "event-3", z3, nodes=nodes, steps=steps,
+    sol3, sh3, rec3 = _event_stage(model, cmj, "event-switching", z3, nodes=nodes, steps=steps,
                                    iters=max_iter or 400, verbose=verbose, shooting=sh,
                                    checkpoint=checkpoint, resume=resume, gradient=gradient)
     rec3["seeded_from"] = [{k: r[2][k] for k in ("stage", "J_m", "jump_height_m", "tf_s",
@@ -463,16 +466,20 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
               bang_bang: bool = False, starts: int = 1, seed: int = 0,
               checkpoint: str | None = None, resume: bool = False, verbose: bool = True,
               executor=None, max_iter: int | None = None, steps: int | None = None,
-              formulation: str = "event", gradient: str = "exact") -> CMJResult:
+              formulation: str = "event", gradient: str = "exact",
+              switching_seed: bool = False) -> CMJResult:
     """Solve the maximum-height countermovement jump (Eqs. 33–35) by parameter optimisation.
 
     ``formulation="event"`` (default, :mod:`musclesim.tasks.liftoff`): w nodal values per muscle
     (Eq. 23) on a horizon T, the final time being the lift-off event F_v = 0 (Eq. 35) found on
     the fixed grid; maximise Eq. 33 there with SLSQP and exact gradients, joint ranges and
-    friction as an integral constraint (Eqs. 12–15), in four stages (T = 1 s, ≤ 150 iterations, then
-    T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations; then from
-    the best switching-time solution, see :func:`_switching_seeded_stage`; then the nodes
-    resampled over 1.15 t_lo of the best so far).
+    friction as an integral constraint (Eqs. 12–15), in three stages (T = 1 s, ≤ 150
+    iterations; T = 1.1 t_lo with the nodes resampled over the contact phase, ≤ 400 iterations;
+    the nodes resampled over 1.15 t_lo of the best so far). ``switching_seed`` adds, before the
+    last stage, a nodal solve seeded by the best switching-time solution
+    (:func:`_switching_seeded_stage`); under the joint ranges and friction its search finds
+    almost no feasible bang-bang pattern and it did not improve the shipped jump (README), so
+    it is off by default.
     ``quick``: one stage, 11 nodes, 2100 steps, up to 400 iterations. ``formulation="paper"``: the
     literal free-t_f problem through :func:`musclesim.ocp.solve` (:func:`solve_cmj_paper`).
 
@@ -490,7 +497,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         return solve_cmj_paper(model, nodes=nodes, quick=quick, checkpoint=checkpoint,
                                resume=resume, verbose=verbose, max_iter=max_iter, steps=steps)
     kw = dict(nodes=nodes, quick=quick, verbose=verbose, steps=steps, max_iter=max_iter,
-              gradient=gradient)
+              gradient=gradient, switching_seed=switching_seed)
     rngs = [None] + [np.random.default_rng(seed + k) for k in range(1, starts)]
     if starts > 1 and executor is not None:
         futures = [executor.submit(_event_worker, str(model.description.file), k, seed,
@@ -501,7 +508,8 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         for k, rng in enumerate(rngs):
             ck = None if checkpoint is None else f"{checkpoint}.start{k}"
             sol_k, sh_k, st_k = _solve_event(model, cmj, rng=rng, checkpoint=ck,
-                                             resume=resume, **kw)
+                                             resume=resume, **kw, prebuild_eq31=k == 0 and (
+                                                 bang_bang or switching_seed))
             runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k, "sh": sh_k})
     records = []
     for k, r in enumerate(runs):
