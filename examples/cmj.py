@@ -29,9 +29,14 @@ def main(argv: list[str] | None = None) -> int:
     cmj_run.add_arguments(parser)
     args = parser.parse_args(argv)
 
-    # %% 1. Build: the shipped jumper, standing still, and the problem of Eqs. 33-35 ----------
-    model = ms.load_model()
-    cmj = build_problem(model)
+    # %% 1. Build: the jumper (--model, default the shipped one), standing still, and the
+    # problem of Eqs. 33-35 (joint ranges and friction from the model files as path constraints)
+    try:
+        model = ms.load_model(args.model)
+        cmj = build_problem(model)
+    except ms.MusclesimError as exc:
+        print(f"cmj: {exc}", file=sys.stderr)
+        return 2
     print(f"model {model.description.name}: {len(model.muscle_names)} muscles, body weight "
           f"{model.body_weight:.1f} N, standing COM height {cmj.standing_com_height:.3f} m")
     print(f"problem: {len(model.muscle_names)} x {args.nodes} nodes + t_f = "

@@ -80,6 +80,16 @@ class Audit:
     """The checks of one solution; ``passed`` when none failed."""
 
     checks: list[Check] = field(default_factory=list)
+    #: the optimiser's path-constraint rows (ranges shrunk, μ reduced: musclesim.model.limits)
+    #: along the motion: row name -> {"integral": 900 ∫ max(g, 0)² dt (the Eqs. 12–15 measure),
+    #: "max_g": the largest value of g (rad or BW; > 0: violated, near 0: active)}
+    constraints: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    @property
+    def active(self) -> list[str]:
+        """Rows that reach their bound (max g > −1e-3) or contribute to the integral."""
+        return [n for n, v in self.constraints.items()
+                if v["max_g"] > -1e-3 or v["integral"] > 0.0]
 
     @property
     def passed(self) -> bool:
@@ -98,7 +108,8 @@ class Audit:
     def to_dict(self) -> dict[str, Any]:
         """The ``audit`` block of ``summary.json``."""
         return {"passed": self.passed, "failed": [c.name for c in self.failures],
-                "checks": [asdict(c) for c in self.checks]}
+                "checks": [asdict(c) for c in self.checks],
+                "path_constraints": self.constraints, "active_path_constraints": self.active}
 
     def table(self) -> str:
         """A plain-text table of the checks (angles in degrees)."""
@@ -112,7 +123,9 @@ class Audit:
         lines.insert(1, "-" * len(lines[0]))
         verdict = "audit: PASSED" if self.passed else \
             "audit: FAILED (" + ", ".join(c.name for c in self.failures) + ")"
-        return "\n".join([*lines, verdict])
+        act = ", ".join(f"{n} (max g = {self.constraints[n]['max_g']:.2g}, integral "
+                        f"{self.constraints[n]['integral']:.2g})" for n in self.active)
+        return "\n".join([*lines, verdict, f"active path constraints: {act or 'none'}"])
 
 
 def _fmt(v: Any, unit: str) -> str:
@@ -261,4 +274,9 @@ def audit(model, traj, *, radau: dict | None = None) -> Audit:
                             "fail" if not abs(d) <= RADAU_TOL_M else "pass",
                             note="|jump height (Radau, rtol "
                                  f"{radau.get('rtol', 0):g}) - jump height (optimiser)|"))
-    return Audit(checks)
+    names = lim.row_names()
+    G_rows = np.array([lim.rows(q, g * bw, bw) for q, g in zip(Q, G, strict=True)])
+    w = np.where(np.arange(t.size) < t.size - 1, dt, 0.0)  # the contact phase, as integrated
+    constraints = {n: {"integral": float(900.0 * np.sum(np.maximum(G_rows[:, i], 0.0) ** 2 * w)),
+                       "max_g": float(G_rows[:-1, i].max())} for i, n in enumerate(names)}
+    return Audit(checks, constraints)

@@ -312,3 +312,24 @@ def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, mo
     assert "replayed" in main["notes"]["nodal_solution"]
     table = cmj_run.table(paths)
     assert "123" in table and "bang-bang, Eq. 31" in table
+
+
+def test_audit_decides_the_exit_status(tmp_path):
+    """A result that fails its audit exits 3 naming the failing checks; --allow-invalid keeps
+    it (status 0) with a warning; the CLI and the example take the flag."""
+    (tmp_path / "bang_bang").mkdir()
+    good = {"audit": {"passed": True, "failed": []}}
+    bad = {"audit": {"passed": False, "failed": ["joint_range/hip", "friction"]}}
+    io.write_json(good, tmp_path / "summary.json")
+    io.write_json(bad, tmp_path / "bang_bang" / "summary.json")
+    paths = {"summary_json": tmp_path / "summary.json",
+             "bang_bang/summary_json": tmp_path / "bang_bang" / "summary.json"}
+    said: list[str] = []
+    assert cmj_run.audit_status(paths, echo=said.append) == 3
+    assert "joint_range/hip, friction" in said[0] and "bang_bang" in said[0]
+    said.clear()
+    assert cmj_run.audit_status(paths, allow_invalid=True, echo=said.append) == 0
+    assert said[0].startswith("WARNING: kept on purpose")
+    assert cmj_run.audit_status({"summary_json": tmp_path / "summary.json"}) == 0
+    args = build_parser().parse_args(["cmj", "--allow-invalid", "--model", "m.toml"])
+    assert args.allow_invalid and args.model == "m.toml"

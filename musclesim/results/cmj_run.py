@@ -32,6 +32,8 @@ log = logging.getLogger("musclesim.results.cmj_run")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The jump's command-line options (shared by ``musclesim cmj`` and ``examples/cmj.py``)."""
+    p.add_argument("--model", default=None, metavar="TOML",
+                   help="model file (default: the shipped jumper, assets/jumper.toml)")
     p.add_argument("--out", default="results/cmj", metavar="DIR",
                    help="output folder (default results/cmj)")
     p.add_argument("--nodes", type=int, default=21,
@@ -228,7 +230,9 @@ def run(args: argparse.Namespace, *, echo=print) -> int:
         ", with the bang-bang comparator" if args.bang_bang else "")
     echo(f"solving the countermovement jump ({args.nodes} nodes per muscle{extras}, "
          f"{args.starts} start(s)); outputs in {args.out}")
-    solved = solve(args)
+    from ..model.model import load_model
+
+    solved = solve(args, load_model(getattr(args, "model", None)))
     paths = write(args, solved)
     echo(table(paths))
     for name, p in paths.items():

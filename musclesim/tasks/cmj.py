@@ -525,15 +525,21 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     k_best = max(range(len(runs)), key=lambda k: records[k]["J_m"]
                  if records[k]["feasible"] else -9)
     best = runs[k_best]
-    if "sol" not in best:  # from a worker: rebuild the solution in-process (one evaluation)
-        sol, sh, rec = _event_stage(model, cmj, "rebuild", np.asarray(best["z"]),
-                                    nodes=(len(best["z"]) - 1) // model.nu,
-                                    steps=best["stages"][-1]["steps"], iters=1, verbose=False)
-        last = best["stages"][-1]  # report the worker's solve, not this one-iteration rebuild
-        sol = replace(sol, success=bool(last["success"]), message=last["message"],
-                      nit=int(last["iterations"]), nfev=int(last["function_evaluations"]),
-                      ngev=int(last["gradient_evaluations"]),
-                      wall_time=float(sum(st["wall_time_s"] for st in best["stages"])))
+    if "sol" not in best:  # from a worker: rebuild its kept solution by one evaluation at z
+        from .liftoff import LiftoffResult, LiftoffShooting
+
+        z = np.asarray(best["z"], float)
+        kept = max((st for st in best["stages"] if st["max_violation"] <= VIOLATION_TOL),
+                   key=lambda st: st["J_m"], default=best["stages"][0])
+        nodes_b = (len(z) - 1) // model.nu
+        sh = LiftoffShooting(model, nodes=nodes_b, steps=int(kept["steps"]))
+        J, P, t_lo, _ = sh.evaluate(z)
+        sol = _jump_solution(LiftoffResult(
+            z=z, horizon=float(z[-1]), nodes=nodes_b, J=J, liftoff_time=t_lo, penalty=P,
+            success=bool(kept["success"]), message=kept["message"],
+            nit=int(kept["iterations"]), nfev=int(kept["function_evaluations"]),
+            ngev=int(kept["gradient_evaluations"]),
+            wall_time=float(sum(st["wall_time_s"] for st in best["stages"]))), "linear", nodes_b)
         best = {**best, "sol": sol, "sh": sh}
     sol, sh, stages = best["sol"], best["sh"], best["stages"]
     # counts of the whole solve (all stages), not of its last stage only; the wall time of this
