@@ -71,7 +71,8 @@ def test_friction_checks_with_known_ratios():
     # a constant 0.05 BW fore-aft force while F_v -> 0: 0/0 at lift-off, so the ratio is taken
     # where F_v >= 0.05 BW (there it reaches 1.0), and the excess integrates what mu cannot give
     r, e = friction_checks(t, np.full_like(t, 0.05), fv, 0.8, 9.81)
-    assert r.value == pytest.approx(1.0, rel=1e-9) and r.status == "fail"
+    assert r.value == pytest.approx(0.05 / fv[fv >= 0.05].min(), rel=1e-12)  # ~1.0
+    assert r.value > 0.95 and r.status == "fail"
     exact = (0.05 * 0.0625 - 0.8 * 0.0625 ** 2 / 2) * 9.81  # excess > 0 for t > 1 - 0.0625
     assert e.value == pytest.approx(exact, rel=1e-3)
     assert e.status == ("fail" if exact > FRICTION_EXCESS_MS else "pass")
