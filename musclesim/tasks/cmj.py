@@ -568,6 +568,12 @@ def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
     return {"z": sol.z.tolist(), "stages": stages}
 
 
+def _seed_merit(J: float, P: float) -> float:
+    """A seed's rank: J (m) less its path-constraint excess over ε (1 m per unit of the scaled
+    integral; *our choice*: a 1 ms, 0.1 BW friction excess at lift-off costs ~1 cm)."""
+    return J - max(0.0, P - PATH_EPSILON)
+
+
 def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter: int,
                     verbose: bool, checkpoint: str | None, resume: bool, n_best: int = 3,
                     tag: str = "bang-bang") -> list:
@@ -608,8 +614,8 @@ def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter:
                 zc[i] = [0.0, 1.0] if first_on[i] else [1.0, 1.0]
         z_c = np.array([v for pair in zc for v in pair] + [T])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= PATH_EPSILON:
-            seeds.append((J, z_c))
+        if np.isfinite(J):
+            seeds.append((_seed_merit(J, P), z_c))
     # ... and a seeded random search over onsets and durations (200 candidates, ~20 ms each):
     # the thresholded nodal switches alone often start the bang-bang solve from a collapse.
     rng = np.random.default_rng(0)
@@ -621,10 +627,13 @@ def _switching_runs(model: Model, cmj: CMJ, sol, *, steps: int | None, max_iter:
                 zc[i] = [rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)]
         z_c = np.concatenate([zc.ravel(), [T]])
         J, P, _, _ = sh0.evaluate(z_c)
-        if np.isfinite(J) and P <= PATH_EPSILON:
-            seeds.append((J, z_c))
-    # SLSQP from the three best seeds (a single start can slide into a collapse whose F_v = 0
-    # 'lift-off' is a flat local optimum); keep the best result.
+        if np.isfinite(J):
+            seeds.append((_seed_merit(J, P), z_c))
+    # SLSQP from the three best seeds by merit (a single start can slide into a collapse whose
+    # F_v = 0 'lift-off' is a flat local optimum); keep the best result. Under the joint ranges
+    # and friction almost no bang-bang pattern is feasible as it is (we saw 9 of 200 random
+    # ones, none above 10 cm, and the thresholded nodal optimum 40 times over the bound), so
+    # infeasible seeds compete too and SLSQP restores feasibility from them.
     seeds.sort(key=lambda c: -c[0])
     starts = [c[1] for c in seeds[:n_best]] or [np.array([v for pair in sw for v in pair] + [T])]
     runs = []
