@@ -310,18 +310,33 @@ def _event_stage(model, cmj, name, z0, *, nodes, steps, iters, verbose, kind="li
     from .liftoff import solve_liftoff
 
     T = float(z0[-1])
-    ck = None if checkpoint is None else f"{checkpoint}.{name}.json"
-    r, sh = solve_liftoff(model, z0, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
-                          horizon_bounds=(T, T), max_iter=iters, verbose=verbose,
-                          checkpoint=ck, resume=resume and ck is not None and Path(ck).exists(),
-                          shooting=shooting, gradient=gradient)
+
+    def run(z, suffix=""):
+        ck = None if checkpoint is None else f"{checkpoint}.{name}{suffix}.json"
+        return solve_liftoff(model, z, nodes=nodes, steps=steps, kind=kind, first_on=first_on,
+                             horizon_bounds=(T, T), max_iter=iters, verbose=verbose,
+                             checkpoint=ck,
+                             resume=resume and ck is not None and Path(ck).exists(),
+                             shooting=shooting, gradient=gradient)
+
+    r, sh = run(z0)
+    restarted = False
+    if np.isfinite(r.J) and r.penalty > PATH_EPSILON + VIOLATION_TOL:
+        # ended a little outside the path constraints (SLSQP's iteration limit or line search
+        # from an infeasible start): one restart from there, whose fresh quasi-Newton model
+        # usually restores feasibility (we saw a 31 cm bang-bang jump at 2.5 epsilon become
+        # feasible at 30.9 cm); the restart's counts are added
+        r2, sh = run(r.z, "-restart")
+        r2.nit, r2.nfev, r2.ngev = r.nit + r2.nit, r.nfev + r2.nfev, r.ngev + r2.ngev
+        r2.wall_time += r.wall_time
+        r, restarted = r2, True
     sol = _jump_solution(r, kind, nodes, first_on or ())
     rec = {"stage": name, "nodes": nodes if kind == "linear" else 0, "steps": steps,
            "horizon_s": T, "success": sol.success, "message": sol.message, "J_m": r.J,
            "jump_height_m": r.J - cmj.standing_com_height, "tf_s": r.liftoff_time,
            "iterations": r.nit, "function_evaluations": r.nfev, "gradient_evaluations": r.ngev,
            "wall_time_s": r.wall_time, "max_violation": sol.max_violation,
-           "gradient": gradient}
+           "gradient": gradient, "restarted": restarted}
     return sol, sh, rec
 
 
