@@ -115,12 +115,20 @@ def _finish(fig, axes, curves: Sequence[Curve], title: str, path: Path) -> Path:
     return path
 
 
-def fig5_joint_angles(curves: Sequence[Curve], path: str | Path) -> Path:
-    """Fig. 5: anatomical ankle, knee and hip angles (deg) over the contact phase."""
+def fig5_joint_angles(curves: Sequence[Curve], path: str | Path, *,
+                      ranges: dict[str, tuple[float, float]] | None = None) -> Path:
+    """Fig. 5: anatomical ankle, knee and hip angles (deg) over the contact phase; ``ranges``
+    (:meth:`musclesim.model.model.Model.anatomical_ranges`, rad) are drawn as the joints'
+    admissible band."""
     fig, axes = _figure(3)
     for ax, j in zip(axes[:, 0], JOINTS, strict=True):
         _lines(ax, curves, lambda c, j=j: c.signals[f"angle/{j}_deg"])
         ax.axhline(180.0, color="grey", lw=0.8, ls="--", label="full extension (180°)")
+        if ranges is not None and j in ranges:
+            lo, hi = np.degrees(ranges[j])
+            for v in (lo, hi):
+                ax.axhline(v, color="tab:red", lw=0.9, ls="-.",
+                           label="joint range (URDF)" if v == lo else None)
         ax.set_ylabel(f"{j} angle (deg)")
     axes[0, 0].legend(fontsize=7, loc="best")
     return _finish(fig, axes, curves, "Joint angles (cf. paper Fig. 5)", Path(path))
@@ -384,7 +392,9 @@ def write_figures(model, traj: Trajectory, out_dir: str | Path, *,
     curves = [make_curve(model, traj, label)]
     if comparison is not None:
         curves.append(make_curve(model, comparison[0], comparison[1]))
-    makers = (fig5_joint_angles, fig6_ground_forces, fig7_excitations, fig8_com)
+    ranges = model.anatomical_ranges()
+    makers = (lambda c, p: fig5_joint_angles(c, p, ranges=ranges), fig6_ground_forces,
+              fig7_excitations, fig8_com)
     paths = {name.removesuffix(".png"): make(curves, out_dir / name)
              for name, make in zip(FIGURES[:4], makers, strict=True)}
     stick = FIGURES[4]
