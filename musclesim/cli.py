@@ -6,6 +6,7 @@ status; a :class:`~musclesim.errors.MusclesimError` is reported as one line on s
 
     musclesim replay RESULTS [--html out.html] [--speed S] [--fps F] [--model model.toml]
     musclesim cmj [--out DIR] [--nodes W] [--quick] [--resume] [--bang-bang] [--starts N] [--seed S]
+    musclesim export-osim [--model MODEL.toml] OUT.osim
 """
 
 from __future__ import annotations
@@ -90,12 +91,31 @@ def _cmj(args: argparse.Namespace) -> int:
     return run(args)
 
 
+# --- export-osim -------------------------------------------------------------------------------
+def _export_osim_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("out", metavar="OUT.osim", help="OpenSim 4 model file to write")
+    p.add_argument("--model", metavar="MODEL.toml",
+                   help="model file to export (default: the shipped jumper)")
+
+
+def _export_osim(args: argparse.Namespace) -> int:
+    from .exchange.osim_export import export_osim
+    from .model.model import load_model
+
+    out = export_osim(load_model(args.model), args.out)
+    print(f"wrote {out}; open it in OpenSim 4 (coordinates mtp, ankle, knee, hip equal "
+          "musclesim's q; musclesim.load_model reads it back)")
+    return 0
+
+
 COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None],
                           Callable[[argparse.Namespace], int]]] = {
     "replay": ("replay a trajectory in a browser (meshcat server or self-contained HTML)",
                _replay_arguments, _replay),
     "cmj": ("solve the maximum-height countermovement jump and write its results "
             "(summary.json, CSV/.sto, Figs. 5-8, replay.html)", _cmj_arguments, _cmj),
+    "export-osim": ("write a model as an OpenSim 4 model file (.osim)", _export_osim_arguments,
+                    _export_osim),
 }
 
 

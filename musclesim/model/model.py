@@ -275,6 +275,12 @@ class Model:
 
         return standing_state(self).x
 
+    def to_osim(self, path: str | Path) -> Path:
+        """Write this model as an OpenSim 4 model file (:func:`musclesim.exchange.export_osim`)."""
+        from ..exchange.osim_export import export_osim
+
+        return export_osim(self, path)
+
     @cached_property
     def symbolic(self):
         """The casadi twin of this model (exact derivatives, compiled evaluation)."""
@@ -284,5 +290,10 @@ class Model:
 
 
 def load_model(file: str | Path | None = None) -> Model:
-    """Load a model file (TOML); the shipped jumper when ``file`` is None."""
+    """Load a model file (TOML, or an OpenSim ``.osim``); the shipped jumper when ``file`` is
+    None."""
+    if file is not None and Path(file).suffix.lower() == ".osim":
+        from ..exchange.osim_import import load_osim
+
+        return load_osim(file)
     return Model(load_description(file))

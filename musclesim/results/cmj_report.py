@@ -9,6 +9,9 @@ its fields: ``model``, ``cmj``, ``solution``, ``trajectory``, ``starts``, ``stag
   degrees, percent of contact) in SI (angles: the ``*_deg`` columns);
 * ``trajectories.sto``  the same as an OpenSim Storage file (``q/*`` in degrees, see
   :mod:`musclesim.results.io`);
+* ``jumper.osim``, ``jump_coordinates.mot``, ``jump_states.sto``  the model as an OpenSim 4
+  model, the jump's coordinates as an OpenSim motion (degrees; load it onto the model in the
+  OpenSim GUI) and every state under its OpenSim state path (:mod:`musclesim.exchange`);
 * ``fig5_joint_angles.png`` … ``fig8_com.png`` (:mod:`musclesim.results.plots`);
 * ``replay.html``       the self-contained browser replay (:mod:`musclesim.results.replay`);
 * with ``comparison`` (e.g. the bang-bang solution): ``comparison.json`` and
@@ -201,6 +204,13 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
     paths["trajectories_csv"] = io.write_csv(full, out / "trajectories.csv")
     paths["trajectories_sto"] = io.write_sto(full, out / "trajectories.sto",
                                              name="musclesim countermovement jump")
+    from ..exchange import osim_export, osim_files
+
+    paths["osim_model"] = osim_export.export_osim(model, out / "jumper.osim")
+    paths["jump_coordinates_mot"] = osim_files.write_motion(
+        model, traj, out / "jump_coordinates.mot", name="musclesim countermovement jump")
+    paths["jump_states_sto"] = osim_files.write_states(
+        model, traj, out / "jump_states.sto", name="musclesim countermovement jump states")
 
     other = None
     if comparison is not None:

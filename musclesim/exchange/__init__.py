@@ -1,0 +1,24 @@
+"""Model and motion exchange with OpenSim 4 (``.osim`` models, ``.mot``/``.sto`` files).
+
+* :func:`export_osim` (``Model.to_osim``, ``musclesim export-osim``): a musclesim model as an
+  OpenSim 4 model file (:mod:`.osim_export`).
+* :func:`load_osim` (``musclesim.load_model("x.osim")``) and :func:`convert_osim`: read the
+  OpenSim subset musclesim exports back into a model (:mod:`.osim_import`).
+* :func:`write_motion`, :func:`write_states`: a trajectory as an OpenSim motion file (degrees)
+  and an OpenSim 4 states file (:mod:`.osim_files`).
+* :func:`~.opensim_oracle.opensim_evaluate`: evaluate a model file in OpenSim itself, in a
+  child process (the tests' oracle).
+
+These modules write and read the XML and text formats themselves: none imports ``opensim``.
+Keep it that way in any process that uses casadi: the ``opensim`` 4.6 and ``casadi`` 3.8
+wheels bundle incompatible builds of the same ``libcasadi.so.3.7``, and importing one after
+the other fails (see :mod:`.opensim_oracle`). ``pip install 'musclesim[opensim]'`` installs
+OpenSim for the oracle tests.
+"""
+
+from .osim_export import export_osim
+from .osim_files import state_labels, write_motion, write_states
+from .osim_import import convert_osim, load_osim
+
+__all__ = ["convert_osim", "export_osim", "load_osim", "state_labels", "write_motion",
+           "write_states"]

@@ -1,0 +1,177 @@
+"""Evaluate an OpenSim model file in OpenSim itself, in a separate Python process.
+
+Why a separate process: the PyPI wheels of ``opensim`` (4.6) and ``casadi`` (3.8) each bundle a
+``libcasadi.so.3.7`` built differently, and whichever is loaded first breaks the other
+(``import opensim`` after ``import casadi`` fails with an undefined casadi symbol in
+``libosimMoco.so``, and the reverse in ``casadi/_casadi.so``). musclesim needs casadi (compiled
+simulation, optimisation), so OpenSim runs in a child process that imports no casadi:
+:func:`opensim_evaluate` sends a JSON request to this file run as a script (``python
+opensim_oracle.py``; stdlib and ``opensim`` only) and returns its JSON answer.
+
+Request (all optional but ``model``)::
+
+    {"model": "jumper.osim",
+     "states": [[...], ...],          # musclesim state vectors (q, qdot, a, F_T per leg)
+     "joints": [...], "muscles": [...], "F0": [...],   # names and per-leg F0 for "states"
+     "states_file": "jump_states.sto", "motion_file": "jump_coordinates.mot",
+     "resave": "copy.osim",           # Model.printToXML (OpenSim drops XML comments)
+     "log_level": "warn"}             # OpenSim console log level (no opensim.log is written)
+
+Answer: the model's state-variable names, coordinates (range, default), muscles (properties),
+gravity, total mass, heel force and markers; per state: mass matrix ``M`` (``calcM``),
+``gravity`` (generalized gravity forces as musclesim's g(q) = −applied), ``com``, muscle
+``lengths`` and ``moment_arms`` (``computeMomentArm``), ``heel`` (the
+ExpressionBasedCoordinateForce's value) and ``udot`` (accelerations); for ``states_file`` the
+times, COM and coordinate values of ``StatesTrajectory.createFromStatesTable``; for
+``motion_file`` the columns of ``TableProcessor.processAndConvertToRadians``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def opensim_evaluate(request: dict[str, Any], *, python: str | None = None,
+                     timeout: float = 600.0) -> dict[str, Any]:
+    """Run :func:`evaluate` on ``request`` in a child Python (default: this interpreter).
+
+    Raises RuntimeError with the child's error output if it fails (e.g. opensim is not
+    installed in that interpreter).
+    """
+    proc = subprocess.run([python or sys.executable, str(Path(__file__).resolve())],
+                          input=json.dumps(request), capture_output=True, text=True,
+                          timeout=timeout, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the OpenSim process failed (status {proc.returncode}):\n"
+                           f"{proc.stderr.strip()[-4000:]}")
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    if not lines:
+        raise RuntimeError(f"the OpenSim process gave no answer:\n{proc.stdout[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def _vec(v, n: int) -> list[float]:
+    return [float(v.get(i)) for i in range(n)]
+
+
+def evaluate(request: dict[str, Any]) -> dict[str, Any]:
+    """Evaluate ``request`` with the ``opensim`` package (see the module doc)."""
+    import opensim as osim
+
+    osim.Logger.removeFileSink()  # else OpenSim writes opensim.log into the working directory
+    osim.Logger.setLevelString(str(request.get("log_level", "warn")))
+    om = osim.Model(str(request["model"]))
+    s = om.initSystem()
+    coords = om.getCoordinateSet()
+    nc = coords.getSize()
+    out: dict[str, Any] = {
+        "state_variables": [om.getStateVariableNames().get(i)
+                            for i in range(om.getNumStateVariables())],
+        "coordinates": [{"name": coords.get(i).getName(),
+                         "range": [coords.get(i).getRangeMin(), coords.get(i).getRangeMax()],
+                         "default": coords.get(i).getDefaultValue()} for i in range(nc)],
+        "gravity": _vec(om.getGravity(), 3),
+        "total_mass": om.getTotalMass(s),
+        "muscles": [],
+        "markers": {},
+    }
+    muscles = om.getMuscles()
+    for i in range(muscles.getSize()):
+        m = osim.DeGrooteFregly2016Muscle.safeDownCast(muscles.get(i))
+        if m is None:
+            continue
+        out["muscles"].append({
+            "name": m.getName(), "max_isometric_force": m.get_max_isometric_force(),
+            "optimal_fiber_length": m.get_optimal_fiber_length(),
+            "tendon_slack_length": m.get_tendon_slack_length(),
+            "pennation_angle_at_optimal": m.get_pennation_angle_at_optimal(),
+            "max_contraction_velocity": m.get_max_contraction_velocity(),
+            "tendon_strain_at_one_norm_force": m.get_tendon_strain_at_one_norm_force(),
+            "default_activation": m.get_default_activation(),
+            "default_normalized_tendon_force": m.get_default_normalized_tendon_force()})
+    heel = None
+    forces = om.getForceSet()
+    for i in range(forces.getSize()):
+        f = osim.ExpressionBasedCoordinateForce.safeDownCast(forces.get(i))
+        if f is not None:
+            heel = f
+            out["heel_force"] = {"name": f.getName(), "coordinate": f.get_coordinate(),
+                                 "expression": f.get_expression()}
+    markers = om.getMarkerSet()
+    for i in range(markers.getSize()):
+        mk = markers.get(i)
+        out["markers"][mk.getName()] = {"frame": mk.getParentFrameName(),
+                                        "location": _vec(mk.get_location(), 3)}
+
+    if request.get("states"):
+        joints, names, F0 = request["joints"], request["muscles"], request["F0"]
+        nq, nm = len(joints), len(names)
+        cs = [coords.get(j) for j in joints]
+        ms = [muscles.get(n) for n in names]
+        matter = om.getMatterSubsystem()  # of the system initSystem() built above
+        rows = []
+        for x in request["states"]:
+            for k, c in enumerate(cs):
+                c.setValue(s, x[k], False)
+                c.setSpeedValue(s, x[nq + k])
+            for k, m in enumerate(ms):
+                dg = osim.DeGrooteFregly2016Muscle.safeDownCast(m)
+                dg.setActivation(s, x[2 * nq + k])
+                dg.setNormalizedTendonForce(s, x[2 * nq + nm + k] / F0[k])
+            om.realizeAcceleration(s)
+            M = osim.Matrix()
+            matter.calcM(s, M)
+            mob = osim.Vector()
+            matter.calcTreeEquivalentMobilityForces(s, om.getGravityBodyForces(s), mob)
+            rows.append({
+                "M": [[M.get(i, j) for j in range(nq)] for i in range(nq)],
+                "gravity": [-mob.get(i) for i in range(nq)],
+                "com": _vec(om.calcMassCenterPosition(s), 3),
+                "lengths": [m.getLength(s) for m in ms],
+                "moment_arms": [[m.computeMomentArm(s, c) for c in cs] for m in ms],
+                "heel": None if heel is None else heel.calcExpressionForce(s),
+                "udot": [s.getUDot().get(i) for i in range(nq)]})
+        out["at_states"] = rows
+
+    if request.get("states_file"):
+        table = osim.TimeSeriesTable(str(request["states_file"]))
+        traj = osim.StatesTrajectory.createFromStatesTable(om, table)
+        t, com, q = [], [], []
+        for i in range(traj.getSize()):
+            s = traj.get(i)
+            om.realizePosition(s)
+            t.append(s.getTime())
+            com.append(_vec(om.calcMassCenterPosition(s), 3))
+            q.append([coords.get(k).getValue(s) for k in range(nc)])
+        out["states_file"] = {"t": t, "com": com, "q": q,
+                              "labels": list(table.getColumnLabels())}
+
+    if request.get("motion_file"):
+        table = osim.TableProcessor(str(request["motion_file"])).processAndConvertToRadians(om)
+        labels = list(table.getColumnLabels())
+        out["motion_file"] = {
+            "labels": labels,
+            "t": list(table.getIndependentColumn()),
+            "columns": {lab: [float(v) for v in table.getDependentColumn(lab).to_numpy()]
+                        for lab in labels}}
+
+    if request.get("resave"):
+        om.printToXML(str(request["resave"]))
+        out["resave"] = str(request["resave"])
+    return out
+
+
+def main() -> int:
+    """Read a request (JSON) on stdin, print the answer (JSON, one line) on stdout."""
+    request = json.loads(sys.stdin.read())
+    answer = evaluate(request)
+    sys.stdout.write("\n" + json.dumps(answer) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
