@@ -3,6 +3,8 @@ from the countermovement guess, on the casadi VM and, where a C compiler exists,
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -23,3 +25,13 @@ def liftoff_small() -> SimpleNamespace:
     return SimpleNamespace(model=model, vm=LiftoffShooting(model, compile=False, **kw),
                            native=native, z0=countermovement_guess(model, LIFTOFF_NODES,
                                                                    LIFTOFF_T))
+
+
+@pytest.fixture
+def assets(tmp_path: Path) -> Path:
+    """A copy of the shipped model files (assets/) in tmp_path, to break one thing in."""
+    from _model_files import ASSETS
+
+    dst = tmp_path / "assets"
+    shutil.copytree(ASSETS, dst)
+    return dst

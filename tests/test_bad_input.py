@@ -6,42 +6,13 @@ Rows are file lines (1 = the CSV header); for the TOML, the line of the key.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import pytest
+from _model_files import edit, line_of, load_error
 
 import musclesim as ms
 from musclesim.errors import ModelFileError
-from musclesim.model.description import default_model_file
-
-ASSETS = default_model_file().parent
-
-
-@pytest.fixture
-def assets(tmp_path: Path) -> Path:
-    dst = tmp_path / "assets"
-    shutil.copytree(ASSETS, dst)
-    return dst
-
-
-def edit(path: Path, old: str, new: str) -> None:
-    text = path.read_text(encoding="utf-8")
-    assert text.count(old) == 1, f"{old!r} not unique in {path}"
-    path.write_text(text.replace(old, new), encoding="utf-8")
-
-
-def line_of(path: Path, needle: str) -> int:
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if needle in line:
-            return n
-    raise AssertionError(f"{needle!r} not in {path}")
-
-
-def load_error(assets: Path) -> ModelFileError:
-    with pytest.raises(ModelFileError) as info:
-        ms.load_model(assets / "jumper.toml")
-    return info.value
 
 
 def check(err: ModelFileError, file: Path, row: int, field: str, *words: str) -> None:

@@ -4,47 +4,18 @@ exposed by name, checked for bad input, and turned into the path-constraint rows
 from __future__ import annotations
 
 import math
-import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _model_files import edit, line_of, load_error
 
 import musclesim as ms
-from musclesim.errors import ModelFileError
-from musclesim.model.description import default_model_file
 from musclesim.model.limits import FRICTION_MARGIN, RANGE_MARGIN
 
-ASSETS = default_model_file().parent
 #: The sourced ranges of the shipped URDF (degrees, q convention; comments in the URDF).
 RANGES_DEG = {"mtp": (-3.0, 80.0), "ankle": (-50.0, 40.0), "knee": (-140.0, 0.0),
               "hip": (0.0, 120.0)}
 
-
-@pytest.fixture
-def assets(tmp_path: Path) -> Path:
-    dst = tmp_path / "assets"
-    shutil.copytree(ASSETS, dst)
-    return dst
-
-
-def edit(path: Path, old: str, new: str) -> None:
-    text = path.read_text(encoding="utf-8")
-    assert text.count(old) == 1, f"{old!r} not unique in {path}"
-    path.write_text(text.replace(old, new), encoding="utf-8")
-
-
-def line_of(path: Path, needle: str) -> int:
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if needle in line:
-            return n
-    raise AssertionError(f"{needle!r} not in {path}")
-
-
-def load_error(assets: Path) -> ModelFileError:
-    with pytest.raises(ModelFileError) as info:
-        ms.load_model(assets / "jumper.toml")
-    return info.value
 
 
 def test_ranges_by_name_in_both_conventions():

@@ -21,6 +21,7 @@ import types
 
 import numpy as np
 import pytest
+from _model_files import postures
 
 import musclesim as ms
 from musclesim.exchange import export_osim, state_labels, write_motion, write_states
@@ -41,20 +42,10 @@ def rel(a, b) -> float:
     return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
 
 
-def postures(model, n: int = N_POSTURES) -> list[np.ndarray]:
-    """The standing posture and n − 1 random postures inside the joint ranges."""
-    r = model.joint_ranges
-    lo = np.array([r[j].lower for j in model.joint_names])
-    up = np.array([r[j].upper for j in model.joint_names])
-    rng = np.random.default_rng(20240611)
-    return [model.standing_state()[:4]] + [lo + (up - lo) * rng.uniform(0.02, 0.98, 4)
-                                           for _ in range(n - 1)]
-
-
 def full_states(model) -> list[np.ndarray]:
     """States with velocities, activations and tendon forces; the heel down in half."""
     out = []
-    for seed, q in enumerate(postures(model)):
+    for seed, q in enumerate(postures(model, N_POSTURES, seed=20240611)):
         rng = np.random.default_rng(seed)
         q = q.copy()
         if seed % 2:
@@ -98,7 +89,8 @@ def oracle(model, short_trajectory, tmp_path_factory):
     out = tmp_path_factory.mktemp("osim")
     path = export_osim(model, out / "jumper.osim")
     states = ([model.pack(q, np.zeros(4), np.full(8, 0.05), np.zeros(8))
-               for q in postures(model)] + full_states(model) + heel_states(model))
+               for q in postures(model, N_POSTURES, seed=20240611)]
+              + full_states(model) + heel_states(model))
     answer = opensim_evaluate(request(
         model, path, states,
         states_file=write_states(model, short_trajectory, out / "jump_states.sto"),

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _model_files import postures
 from lxml import etree
 
 import musclesim as ms
@@ -40,15 +41,6 @@ def exported(model, tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def imported(exported, tmp_path_factory):
     return load_osim(exported, tmp_path_factory.mktemp("converted"))
-
-
-def postures(model, n: int = 6) -> list[np.ndarray]:
-    r = model.joint_ranges
-    lo = np.array([r[j].lower for j in model.joint_names])
-    up = np.array([r[j].upper for j in model.joint_names])
-    rng = np.random.default_rng(7)
-    return [model.standing_state()[:4]] + [lo + (up - lo) * rng.uniform(0.02, 0.98, 4)
-                                           for _ in range(n - 1)]
 
 
 # --- round trip --------------------------------------------------------------------------------
