@@ -3,7 +3,7 @@
 Affordable in the default run since the native sweeps (about 20 s warm, 45 s with compilation).
 Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
 jump within 5 mm, F_v ≥ 0 before lift-off), the constraints themselves, and the stage logic
-(the kept solution is the best feasible stage; stage 3 records its switching-time seed).
+(the kept solution is the best feasible stage), and the physical-validity audit of both.
 """
 
 from __future__ import annotations

@@ -403,11 +403,12 @@ def _solve_event(model, cmj, *, nodes, quick, rng, verbose, steps, max_iter, hor
 
 
 def _prebuild_eq31_kernel(model):
-    """Compile the Eq. 31 model's native sweeps (stage 3's seed search) in a child process while
-    this one compiles and solves stages 1–2: on a fresh cache, or after the user edited the
+    """Compile the Eq. 31 model's native sweeps (the bang-bang comparator's or the optional
+    switching-seeded stage's search) in a child process while this one compiles and solves
+    the nodal stages: on a fresh cache, or after the user edited the
     model, the two ~10 s compilations then overlap on two cores. Returns the child (or None
     when there is nothing to compile from, or compilation is off); best effort only — if it
-    fails, stage 3 compiles the kernel itself."""
+    fails, the search compiles the kernel itself."""
     import subprocess
     import sys
 
@@ -438,17 +439,19 @@ def _wait(proc, timeout: float = 300.0) -> None:
 
 def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_iter, verbose,
                             checkpoint=None, resume=False, gradient="exact"):
-    """Stage 3: a global look at the excitation timing, then the nodal solve from it.
+    """Optional stage "event-switching" (``solve_cmj(switching_seed=True)``): a global look at
+    the excitation timing, then the nodal solve from it.
 
     The nodal SLSQP converges to the local optimum nearest its guess (multi-start spreads of
-    several cm). The switching-time problem (two switches per muscle, 16 variables) is cheap to scan
-    (200 random patterns) and to optimise, so it explores timing the nodal solve does not: the
-    bang-bang comparator's search (Eq. 31 activation, SLSQP from its best three patterns) is
-    run from the stage-2 solution and its best solution, sampled at the nodes over
-    T = 1.25 t_lo, starts a third nodal (Eq. 32) solve; the better of stages 2 and 3 is kept.
-    Our choice, measured on the shipped model: the Eq. 31 search seeds a 44.3 cm nodal
-    optimum, the same search on the Eq. 32 model a 40.7 cm one, stage 2 alone 39.8 cm. The
-    search's runs are reported in stage 3's record (``seeded_from``).
+    about a cm). The switching-time problem (two switches per muscle, 16 variables) is cheap to
+    scan (200 random patterns) and to optimise, so it explores timing the nodal solve does not:
+    the bang-bang comparator's search (Eq. 31 activation, SLSQP from its best three patterns)
+    is run from the stage-2 solution and its best solution, sampled at the nodes over
+    T = 1.25 t_lo, starts another nodal (Eq. 32) solve; the better is kept. Before the joint
+    ranges and friction it raised the shipped jump from 39.8 to 44.3 cm (through the hip
+    whip those now exclude); with them it found one feasible pattern (6.7 cm) and an 18.5 cm
+    nodal solve (README), hence off by default. The search's runs are reported in the stage's
+    record (``seeded_from``).
     """
     m31 = model.with_activation("eq31")
     runs = _switching_runs(m31, build_problem(m31), sol, steps=steps, max_iter=150,
@@ -459,7 +462,7 @@ def _switching_seeded_stage(model, cmj, sol, sh, stages, *, nodes, steps, max_it
         return sol, sh
     seed = min(ok, key=lambda r: r[0].J)[0]
     # the horizon bounds the lift-off time from above (no crossing on [0, T]: rejected), and
-    # stage 3 moves lift-off further than stage 2 does: 1.25 t_lo of room (1.1 bound it)
+    # this stage moves lift-off further than stage 2 does: 1.25 t_lo of room (1.1 bound it)
     T3 = min(2.0, 1.25 * float(seed.tf))
     A = seed.controls(np.linspace(0.0, T3, nodes))  # (nodes, nu) bang-bang values
     z3 = np.concatenate([A.T.ravel(), [T3]])
@@ -558,7 +561,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         best = {**best, "sol": sol, "sh": sh}
     sol, sh, stages = best["sol"], best["sh"], best["stages"]
     # counts of the whole solve (all stages), not of its last stage only; the wall time of this
-    # call (compilation, the stage-3 seed search and all starts included)
+    # call (compilation, any seed search and all starts included)
     sol = replace(sol, nit=sum(int(st["iterations"]) for st in stages),
                   nfev=sum(int(st["function_evaluations"]) for st in stages),
                   ngev=sum(int(st["gradient_evaluations"]) for st in stages),
@@ -668,7 +671,8 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
 
     Started from the best of: the nodal (Eq. 32) solution's switches (excitation crossing 0.5),
     variants with the biarticulars/TA left off, and 200 seeded random switch patterns (SLSQP
-    from the best three), and from the switching solution that seeded the nodal stage 3; the
+    from the best three), and from the switching solution that seeded the optional
+    switching-seeded nodal stage, if it ran; the
     best result that a Radau re-simulation confirms within 5 mm is kept. Each search runs on a
     horizon of 1.3 × its seed's lift-off time, in the lift-off formulation with the
     step-averaged bang-bang control.
@@ -680,7 +684,7 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     runs = _switching_runs(model31, cmj31, nodal.solution, steps=steps, max_iter=max_iter,
                            verbose=verbose, checkpoint=checkpoint, resume=resume)
     seed = next((st["seed_switching"] for st in nodal.stages if "seed_switching" in st), None)
-    if seed is not None:  # also from the switching solution that seeded nodal stage 3 (as it
+    if seed is not None:  # also from the switching solution that seeded that stage (as it
         # is: re-thresholding its excitations on a grid moves the switches by ~1 ms, which we
         # saw turn its 42 cm jump into an early 'lift-off' during the countermovement)
         from .liftoff import LiftoffShooting
