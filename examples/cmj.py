@@ -28,6 +28,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cmj_run.add_arguments(parser)
     args = parser.parse_args(argv)
+    try:  # bad options (--nodes 1, an --out that cannot be made, ...) before any work
+        cmj_run.check_arguments(args)
+    except ms.MusclesimError as exc:
+        print(f"cmj: {exc}", file=sys.stderr)
+        return 2
 
     # %% 1. Build: the jumper (--model, default the shipped one), standing still, and the
     # problem of Eqs. 33-35 (joint ranges and friction from the model files as path constraints)

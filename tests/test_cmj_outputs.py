@@ -333,3 +333,21 @@ def test_audit_decides_the_exit_status(tmp_path):
     assert cmj_run.audit_status({"summary_json": tmp_path / "summary.json"}) == 0
     args = build_parser().parse_args(["cmj", "--allow-invalid", "--model", "m.toml"])
     assert args.allow_invalid and args.model == "m.toml"
+
+
+def test_bad_flags_are_named_before_any_work(tmp_path):
+    p = argparse.ArgumentParser()
+    cmj_run.add_arguments(p)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    for argv, words in ((["--nodes", "1"], "--nodes must be at least 2"),
+                        (["--starts", "0"], "--starts must be at least 1"),
+                        (["--workers", "0"], "--workers must be at least 1"),
+                        (["--out", str(blocker / "sub")], "cannot create this folder"),
+                        (["--out", str(blocker)], "is a file, not a folder")):
+        with pytest.raises(ms.MusclesimError, match=words):
+            cmj_run.check_arguments(p.parse_args(["--out", str(tmp_path / "o"), *argv]))
+    said: list[str] = []
+    cmj_run.check_arguments(p.parse_args(["--out", str(tmp_path / "new"), "--resume"]),
+                            echo=said.append)
+    assert said and "no checkpoints" in said[0] and "starting afresh" in said[0]

@@ -82,16 +82,36 @@ def _executor(args: argparse.Namespace) -> Executor | None:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
+def check_arguments(args: argparse.Namespace, *, echo=print) -> None:
+    """Reject bad options before any work, each naming the flag and what is valid: ``--nodes``
+    (>= 2), ``--starts`` (>= 1), ``--workers`` (>= 1), ``--out`` (a folder that can be made);
+    say so when ``--resume`` finds no checkpoint to resume from."""
+    if args.nodes < 2:
+        raise MusclesimError(f"--nodes must be at least 2 (a node at t = 0 and one at t_f), "
+                             f"got {args.nodes}")
+    if args.starts < 1:
+        raise MusclesimError(f"--starts must be at least 1, got {args.starts}")
+    if args.workers is not None and args.workers < 1:
+        raise MusclesimError(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise MusclesimError(f"--out {out}: is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MusclesimError(f"--out {out}: cannot create this folder ({exc.strerror or exc}); "
+                             "give a folder you can write to") from None
+    if args.resume and not any((out / "checkpoints").glob("cmj*.json")):
+        echo(f"--resume: no checkpoints in {out / 'checkpoints'}; starting afresh")
+
+
 def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solved:
     """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc)."""
     from ..tasks import cmj as task
 
     if not hasattr(task, "solve_cmj"):
         raise MusclesimError("musclesim.tasks.cmj.solve_cmj is not available in this version")
-    if args.nodes < 2:
-        raise MusclesimError(f"--nodes must be at least 2, got {args.nodes}")
-    if args.starts < 1:
-        raise MusclesimError(f"--starts must be at least 1, got {args.starts}")
+    check_arguments(args)
     checkpoint = str(Path(args.out) / "checkpoints" / "cmj")
     executor = _executor(args)
     kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
@@ -226,6 +246,7 @@ def audit_status(paths: dict[str, Path], *, allow_invalid: bool = False,
 
 def run(args: argparse.Namespace, *, echo=print) -> int:
     """Solve, write, and ``echo`` the table and the output paths; return the exit status."""
+    check_arguments(args, echo=echo)
     extras = (", quick" if args.quick else "") + (
         ", with the bang-bang comparator" if args.bang_bang else "")
     echo(f"solving the countermovement jump ({args.nodes} nodes per muscle{extras}, "
