@@ -46,6 +46,7 @@ def test_full_solve_converges_and_radau_confirms_it(nodal):
     # and the jump is one a person could do: inside every joint range, within friction, ...
     report = audit(nodal.model, nodal.trajectory, radau=check)
     assert report.passed, report.table()
+    assert nodal.audit.passed and nodal.radau["within_5mm"]  # solve_cmj audits what it returns
 
 
 def test_bang_bang_comparator_is_confirmed_by_radau(nodal):
@@ -56,3 +57,4 @@ def test_bang_bang_comparator_is_confirmed_by_radau(nodal):
     assert abs(check["difference_at_tf_m"]) <= 0.005
     report = audit(bb.model, bb.trajectory, radau=check)
     assert report.passed, report.table()
+    assert bb.audit.passed  # the comparator keeps the best result that passes its audit

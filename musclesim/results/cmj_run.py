@@ -180,19 +180,14 @@ def _add_validation(summary_path: Path, result, *, allow_invalid: bool = False) 
     """
     import json
 
-    from ..audit import audit
-    from ..tasks.cmj import verify_with_radau
+    from ..tasks.cmj import checked
     from .io import write_json
 
-    try:
-        check = verify_with_radau(result)
-    except Exception as exc:  # noqa: BLE001 - a failed check is reported, not fatal
-        check = {"error": f"{type(exc).__name__}: {exc}"}
-    else:
-        check["within_5mm"] = abs(check["difference_at_tf_m"]) <= 0.005
+    if getattr(result, "audit", None) is None:  # solve_cmj returns results already checked
+        result = checked(result)
+    check, report = result.radau, result.audit
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
     summary["validation_radau"] = check
-    report = audit(result.model, result.trajectory, radau=check)
     summary["audit"] = report.to_dict()
     if not report.passed and allow_invalid:
         summary["audit"]["kept_invalid_on_purpose"] = True

@@ -18,6 +18,7 @@ the stiff tendon states, :mod:`musclesim.ocp.rosenbrock`).
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from dataclasses import dataclass, replace
@@ -215,6 +216,26 @@ class CMJResult:
     stages: list[dict]
     starts: list[dict]
     parameterization: str = "linear"
+    #: :func:`verify_with_radau` of the solution and the physical-validity audit
+    #: (:func:`musclesim.audit.audit`, Radau included) — set by :func:`checked`
+    radau: dict | None = None
+    audit: object | None = None
+
+
+def checked(result: CMJResult) -> CMJResult:
+    """``result`` with its Radau re-simulation and its physical-validity audit (joint ranges,
+    friction, muscles, guards, Radau: :mod:`musclesim.audit`), as every solve returns it."""
+    from ..audit import audit
+
+    try:
+        radau = verify_with_radau(result)
+    except Exception as exc:  # noqa: BLE001 - a failed check is reported (the audit fails it)
+        radau = {"error": f"{type(exc).__name__}: {exc}"}
+    else:
+        radau["within_5mm"] = abs(radau["difference_at_tf_m"]) <= 0.005
+    out = copy.copy(result)  # a CMJResult, or any object with its fields
+    out.radau, out.audit = radau, audit(result.model, result.trajectory, radau=radau)
+    return out
 
 
 def _to_trajectory(model: Model, sol, order: tuple[str, ...]):
@@ -574,7 +595,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     if bang_bang:
         return solve_bang_bang_event(model, result, verbose=verbose, steps=steps,
                                      checkpoint=checkpoint, resume=resume)
-    return result
+    return checked(result)
 
 
 def _event_worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
@@ -706,21 +727,24 @@ def solve_bang_bang_event(model: Model, nodal: CMJResult, *, verbose: bool = Tru
     for sol_k, sh_k, rec_k in runs:
         if sol_k.max_violation > VIOLATION_TOL or not np.isfinite(sol_k.J):
             continue
-        res_k = CMJResult(model=model31, cmj=cmj31, solution=sol_k,
-                          trajectory=liftoff_trajectory(model31, sh_k, sol_k.z),
-                          stages=[r[2] for r in runs], starts=[], parameterization="switching")
-        check = verify_with_radau(res_k)
-        rec_k["radau_difference_m"] = check["difference_at_tf_m"]
-        results.append((abs(check["difference_at_tf_m"]) <= 0.005, sol_k.J, res_k))
+        res_k = checked(CMJResult(model=model31, cmj=cmj31, solution=sol_k,
+                                  trajectory=liftoff_trajectory(model31, sh_k, sol_k.z),
+                                  stages=[r[2] for r in runs], starts=[],
+                                  parameterization="switching"))
+        rec_k["radau_difference_m"] = res_k.radau.get("difference_at_tf_m")
+        rec_k["audit_passed"] = res_k.audit.passed
+        results.append((res_k.audit.passed, sol_k.J, res_k))
     if not results:
         sol31, sh, _ = min(runs, key=lambda r: r[0].J)
-        return CMJResult(model=model31, cmj=cmj31, solution=sol31,
-                         trajectory=liftoff_trajectory(model31, sh, sol31.z),
-                         stages=[r[2] for r in runs], starts=[], parameterization="switching")
+        return checked(CMJResult(model=model31, cmj=cmj31, solution=sol31,
+                                 trajectory=liftoff_trajectory(model31, sh, sol31.z),
+                                 stages=[r[2] for r in runs], starts=[],
+                                 parameterization="switching"))
     validated = [r for r in results if r[0]]
     best = min(validated or results, key=lambda r: r[1])
     if not validated:
-        log.warning("no bang-bang result is confirmed by Radau within 5 mm; reporting the best")
+        log.warning("no bang-bang result passes its audit (Radau within 5 mm included); "
+                    "reporting the best")
     return best[2]
 
 
@@ -742,8 +766,8 @@ def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, check
     sol = solve(cmj.problem, meth, z0=z)
     rec = _stage_record("paper", w, meth.steps, sol, cmj)
     traj = _to_trajectory(model, sol, model.muscle_names)
-    return CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj, stages=[rec],
-                     starts=[], parameterization="linear")
+    return checked(CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj,
+                             stages=[rec], starts=[], parameterization="linear"))
 
 
 def verify_with_radau(result: CMJResult, *, rtol: float = 1e-9, atol: float = 1e-9) -> dict:
