@@ -7,13 +7,14 @@
 from musclesim.ocp.controls import NodalControls, SwitchingControls
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.nlp import IterationInfo
-from musclesim.ocp.problem import FreeFinalTime, Problem
+from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
 from musclesim.ocp.solution import Solution, Trajectory
 from musclesim.ocp.solve import evaluate_gradient, solve
 
 __all__ = [
     "ArrayNamespace",
+    "EventTime",
     "ExplicitEuler",
     "FixedStepScheme",
     "FreeFinalTime",

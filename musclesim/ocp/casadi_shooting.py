@@ -109,7 +109,10 @@ class CasadiShooting:
         opts = jit_options() if tr.method.compile else {}
         return ca.Function("step", [y, tau, h, tf, us], [y_next], {**opts, "cse": True})
 
-    def _build(self) -> None:
+    def _grid_graph(self):
+        """(z, tf, A, tau_grid, Ygrid): the parameter symbol, t_f (or the horizon), the nodal
+        values (w, m) (None for switching controls), the normalised grid times (1, N + 1) and
+        the augmented states at every grid point (n_aug, N + 1), as MX (Eq. 22)."""
         import casadi as ca
 
         tr, p = self.tr, self.tr.problem
@@ -120,7 +123,7 @@ class CasadiShooting:
         acc = step.mapaccum("steps", N)
         z = ca.MX.sym("z", tr.nz)
         npar = tr.params.n_params
-        tf = z[tr.nz - 1] if p.free_final_time else ca.MX(float(p.final_time))
+        tf = z[tr.nz - 1] if tr.time_parameter else ca.MX(float(tr.tf(np.zeros(tr.nz))))
         y0 = ca.DM(np.concatenate([p.x0, np.zeros(tr.n_aug - n)]))
         idx_steps = ca.DM(np.arange(N)[None, :])
         if isinstance(tr.params, NodalControls):
@@ -147,6 +150,16 @@ class CasadiShooting:
                 yprev = Ya[:, N - 1]
             tau_grid = ca.horzcat(*taus, ca.DM(1.0))
         Ygrid = ca.horzcat(y0, *columns)
+        return z, tf, (A if isinstance(tr.params, NodalControls) else None), tau_grid, Ygrid
+
+    def _build(self) -> None:
+        import casadi as ca
+
+        tr, p = self.tr, self.tr.problem
+        n = p.n
+        N = tr.steps_per_arc
+        npar = tr.params.n_params
+        z, tf, A, tau_grid, Ygrid = self._grid_graph()
         yf = Ygrid[:, Ygrid.shape[1] - 1]
         J, parts = self.terminal_terms(yf, tf)
         samples = tr.samples

@@ -4,8 +4,8 @@ A :class:`Problem` holds the system ``xdot = f(t, x, u)`` (Eq. 1), the initial s
 performance index ``J = phi(t_f, x_f) + int_0^{t_f} L dt`` (Eq. 6), the terminal equality
 constraints ``psi = 0`` (Eq. 3), terminal inequality constraints ``theta <= 0`` (Eq. 20), the
 control and state path inequality constraints ``C(t, x, u) <= 0`` (Eq. 4) and ``S(t, x) <= 0``
-(Eq. 5), the control bounds and a fixed or free final time. States and controls are named, so that
-bounds and results are addressed by name.
+(Eq. 5), the control bounds and a fixed, free or event-defined (:class:`EventTime`) final time.
+States and controls are named, so that bounds and results are addressed by name.
 
 Call signatures (time first, SI units throughout):
 
@@ -22,6 +22,9 @@ Call signatures (time first, SI units throughout):
   ``batched_path_control_inequality(t, X, U) -> (B, q)``. Rows can sit at different times (the
   final time and switching times are perturbed too). Where a twin is missing the scalar function
   is called once per row.
+* ``EventTime.signal(t, x, u, xdot) -> scalar``: the event signal whose first zero crossing on
+  the integration grid is t_f (``xdot`` is ``f(t, x, u)`` at the same point, so that e.g. a
+  ground force can come from the accelerations); casadi expressions on the casadi backend.
 """
 
 from __future__ import annotations
@@ -57,6 +60,84 @@ class FreeFinalTime:
             )
 
 
+DIRECTIONS = ("falling", "rising")
+
+
+@dataclass(frozen=True)
+class EventTime:
+    """A final time t_f defined by an event: the first zero crossing of ``signal``.
+
+    The paper's free final time (Eq. 24, last entry) with a terminal condition such as
+    ``F_v(t_f) = 0`` (Eq. 19) lets an SQP iterate move t_f past the first zero; here t_f is
+    instead *computed*: the dynamics (Eq. 1) are integrated over the fixed grid of Eq. 22 on
+    [0, horizon], and t_f is the first grid step k in which ``signal(t, x, u, xdot)`` changes
+    sign, interpolated linearly inside the step: with f_{k-1}, f_k the signal at its two grid
+    points, ``s = f_{k-1} / (f_{k-1} - f_k)`` and ``t_f = t_{k-1} + s (t_k - t_{k-1})``.
+
+    At t_f the state (and the running-cost and path-integral states of Eqs. 7-15) is
+    interpolated with the same s, ``x_f = x_{k-1} + s (x_k - x_{k-1})``; the terminal cost
+    (Eq. 6), the terminal constraints (Eqs. 19-20) and the path-constraint integrals (Eqs. 12-15)
+    are taken there, so that integrals stop at the event. J and c remain smooth functions of z
+    while the crossing stays in one step and continuous as it moves between steps. A parameter
+    vector whose trajectory does not cross on the grid is a failed evaluation (rejected, as a
+    failed integration is, by the step-size safeguard of Fig. 1 step 6).
+
+    Parameters:
+        signal: ``signal(t, x, u, xdot) -> scalar`` (s, SI units of the state).
+        direction: "falling" (from > 0 to <= 0) or "rising" (from < 0 to >= 0).
+        horizon: the integration horizon T > 0 (s); it plays the part of t_f in the normalised
+            time of the control nodes (Eq. 21), so nodes are spread over [0, T], not [0, t_f].
+        horizon_bounds: ``None`` (fixed horizon) or (lower, upper): the horizon T becomes the
+            last parameter of z (where a free t_f sits in Eq. 24), within these bounds, starting
+            from ``horizon``; it still plays the part of t_f in the normalised node times.
+        name: a label for reports.
+    """
+
+    signal: Callable[..., Any]
+    direction: str = "falling"
+    horizon: float = 1.0
+    horizon_bounds: tuple[float, float] | None = None
+    name: str = "event"
+
+    def __post_init__(self) -> None:
+        if not callable(self.signal):
+            raise MusclesimError("EventTime: signal must be callable signal(t, x, u, xdot)")
+        if self.direction not in DIRECTIONS:
+            raise MusclesimError(
+                f"EventTime: direction must be 'falling' or 'rising', got '{self.direction}' "
+                f"({closest(str(self.direction), DIRECTIONS)})"
+            )
+        T = float(self.horizon)
+        if not (math.isfinite(T) and T > 0):
+            raise MusclesimError(f"EventTime: horizon must be finite and > 0, got {T}")
+        object.__setattr__(self, "horizon", T)
+        if self.horizon_bounds is not None:
+            try:
+                lo, up = (float(v) for v in self.horizon_bounds)
+            except (TypeError, ValueError):
+                raise MusclesimError(
+                    f"EventTime: horizon_bounds must be (lower, upper), got "
+                    f"{self.horizon_bounds!r}"
+                ) from None
+            if not (math.isfinite(lo) and math.isfinite(up) and 0.0 < lo <= T <= up):
+                raise MusclesimError(
+                    f"EventTime: need 0 < lower <= horizon <= upper, got lower={lo}, "
+                    f"horizon={T}, upper={up}"
+                )
+            object.__setattr__(self, "horizon_bounds", (lo, up))
+
+    def __repr__(self) -> str:
+        """Stable across processes (the signal by name, not address): checkpoint headers."""
+        sig = getattr(self.signal, "__qualname__", type(self.signal).__name__)
+        return (f"EventTime(signal={sig}, direction={self.direction!r}, horizon={self.horizon!r}, "
+                f"horizon_bounds={self.horizon_bounds!r}, name={self.name!r})")
+
+    @property
+    def free_horizon(self) -> bool:
+        """Whether the horizon T is a parameter of the optimisation (last entry of z)."""
+        return self.horizon_bounds is not None
+
+
 @dataclass(frozen=True)
 class Problem:
     """An optimal control problem (Eqs. 1-6); see the module docstring for the call signatures."""
@@ -65,7 +146,7 @@ class Problem:
     x0: Sequence[float] | np.ndarray
     state_names: Sequence[str]
     control_names: Sequence[str]
-    final_time: float | FreeFinalTime = 1.0
+    final_time: float | FreeFinalTime | EventTime = 1.0
     terminal_cost: Callable[..., Any] | None = None
     running_cost: Callable[..., Any] | None = None
     terminal_equality: Callable[..., Any] | None = None
@@ -104,7 +185,7 @@ class Problem:
             raise MusclesimError(f"Problem '{self.name}': x0 must be finite, got {x0}")
         x0.setflags(write=False)
         set_(self, "x0", x0)
-        if not isinstance(self.final_time, FreeFinalTime):
+        if not isinstance(self.final_time, (FreeFinalTime, EventTime)):
             tf = float(self.final_time)
             if not (math.isfinite(tf) and tf > 0):
                 raise MusclesimError(f"Problem '{self.name}': final_time must be > 0, got {tf}")
@@ -175,6 +256,11 @@ class Problem:
     def free_final_time(self) -> bool:
         """Whether t_f is a parameter of the optimisation (Eq. 24)."""
         return isinstance(self.final_time, FreeFinalTime)
+
+    @property
+    def event(self) -> EventTime | None:
+        """The event that defines t_f (:class:`EventTime`), or None."""
+        return self.final_time if isinstance(self.final_time, EventTime) else None
 
     @property
     def control_lower(self) -> np.ndarray:

@@ -64,8 +64,17 @@ def _fingerprint(problem: Problem, tr: Transcription) -> dict:
 
 
 def _build(problem: Problem, method: ParameterOptimization):
-    tf_guess = (problem.final_time.guess if problem.free_final_time
-                else float(problem.final_time))
+    event = problem.event
+    if problem.free_final_time:
+        tf_guess = problem.final_time.guess
+    elif event is not None:
+        tf_guess = event.horizon
+    else:
+        tf_guess = float(problem.final_time)
+    if event is not None:
+        from musclesim.ocp.events import check_event_method
+
+        check_event_method(problem, method)
     if problem.backend == "numpy":
         if method.gradient == "exact":
             raise MusclesimError("gradient='exact' needs backend='casadi' (algorithmic "
@@ -74,10 +83,18 @@ def _build(problem: Problem, method: ParameterOptimization):
             raise MusclesimError("nlp='ipopt' needs backend='casadi'; use 'slsqp' or "
                                  "'trust-constr' with numpy")
         tr = build_transcription(problem, method, probe_dims_numpy(problem, tf_guess))
+        if event is not None:
+            from musclesim.ocp.events import NumpyEventShooting
+
+            return tr, NumpyEventShooting(tr)
         return tr, NumpyShooting(tr)
     from musclesim.ocp.casadi_shooting import CasadiShooting, probe_dims_casadi
 
     tr = build_transcription(problem, method, probe_dims_casadi(problem))
+    if event is not None:
+        from musclesim.ocp.events import CasadiEventShooting
+
+        return tr, CasadiEventShooting(tr)
     return tr, CasadiShooting(tr)
 
 
@@ -156,7 +173,8 @@ def solve(problem: Problem, method: ParameterOptimization | None = None,
         if z_init.size != tr.nz:
             raise MusclesimError(f"z0 has {z_init.size} entries; this problem has {tr.nz} "
                                  f"parameters ({tr.params.n_params} control parameters"
-                                 f"{' + t_f' if problem.free_final_time else ''})")
+                                 f"{' + t_f' if problem.free_final_time else ''}"
+                                 f"{' + horizon' if tr.time_parameter and problem.event else ''})")
         clipped = np.clip(z_init, tr.lb, tr.ub)
         if np.any(clipped != z_init):
             log.warning("z0 was clipped into the bounds")
@@ -246,6 +264,9 @@ def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc,
     groups = tr.constraint_groups()
     constraints = {name: rec.c[sl].copy() for name, sl in groups.items()}
     traj = _trajectory(tr, shooting, z) if rec.ok else None
+    extra = {}
+    if tr.problem.event is not None:  # tf is the horizon T; the event time is t_f (EventTime)
+        extra["event_time"] = shooting.event_time(z) if rec.ok else float("nan")
     log.info("%s: J = %.10g, max violation %.3e, %d iterations, %d evaluations, %d gradients, "
              "%.2f s", "success" if ok else "FAILED", rec.J, tr.violation(rec.c), nit, ev.nfev,
              ev.ngev, time.perf_counter() - t_start)
@@ -257,5 +278,6 @@ def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc,
         integrations=ev.integrations, wall_time=time.perf_counter() - t_start,
         tf=float(tr.tf(z)), trajectory=traj, history=history, _control_fn=_control_fn(tr, z),
         info={"objective_scale": sJ, "constraint_scale": np.asarray(sc), "variable_scale": ev.D,
-              "steps": tr.n_grid_steps, "replayed": ev.replayed, "rejected": rejected},
+              "steps": tr.n_grid_steps, "replayed": ev.replayed, "rejected": rejected,
+              **extra},
     )

@@ -60,8 +60,14 @@ class Transcription:
 
     @property
     def nz(self) -> int:
-        """Number of parameters, m*w (+1 when t_f is free)."""
-        return self.params.n_params + (1 if self.problem.free_final_time else 0)
+        """Number of parameters, m*w (+1 when t_f, or an event horizon, is free)."""
+        return self.params.n_params + (1 if self.time_parameter else 0)
+
+    @property
+    def time_parameter(self) -> bool:
+        """Whether z ends with a time: a free t_f (Eq. 24) or a free event horizon T."""
+        ev = self.problem.event
+        return self.problem.free_final_time or (ev is not None and ev.free_horizon)
 
     @property
     def n_aug(self) -> int:
@@ -102,10 +108,14 @@ class Transcription:
         return {n: slice(int(edges[i]), int(edges[i + 1])) for i, n in enumerate(names)}
 
     def tf(self, z: np.ndarray) -> np.ndarray:
-        """Final time(s) of parameter vector(s) z (last axis)."""
+        """Final time(s) of parameter vector(s) z (last axis); with an :class:`EventTime`, the
+        integration horizon T (the span of the grid and of the normalised node times)."""
         z = np.asarray(z, float)
-        if self.problem.free_final_time:
+        if self.time_parameter:
             return z[..., -1]
+        event = self.problem.event
+        if event is not None:
+            return np.full(z.shape[:-1], event.horizon)
         return np.full(z.shape[:-1], float(self.problem.final_time))
 
     def violation(self, c: np.ndarray) -> float:
@@ -161,6 +171,12 @@ def build_transcription(
         plb = np.append(plb, ft.lower)
         pub = np.append(pub, ft.upper)
         pg = np.append(pg, ft.guess)
+    elif problem.event is not None and problem.event.free_horizon:
+        ev = problem.event
+        assert ev.horizon_bounds is not None
+        plb = np.append(plb, ev.horizon_bounds[0])
+        pub = np.append(pub, ev.horizon_bounds[1])
+        pg = np.append(pg, ev.horizon)
     n_steps = per_arc * arcs
     n_samp = method.path_points or min(n_steps, DEFAULT_MAX_PATH_POINTS)
     n_samp = min(n_samp, n_steps)
