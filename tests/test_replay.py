@@ -32,15 +32,30 @@ EXTENSORS = ("SOL", "GAS", "VAS", "GMAX")
 
 def screenshot(url: str, out: Path, *, offline: bool = True) -> np.ndarray:
     """Render ``url`` in headless Chromium (software WebGL) and return the RGB image (H, W, 3)."""
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-           "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={out.parent / (out.stem + '-profile')}",
-           f"--screenshot={out}", f"--window-size={W},{H}", "--virtual-time-budget=3000"]
-    if offline:  # anything fetched from the network would fail
-        cmd += ["--proxy-server=http://127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND"]
-    run = subprocess.run([*cmd, url], capture_output=True, text=True, timeout=60)
-    assert out.is_file(), f"no screenshot; chromium said:\n{run.stderr[-2000:]}"
+
+    def command(profile: Path) -> list[str]:
+        cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-quic", "--no-first-run",
+               "--disable-background-networking", "--disable-component-update", "--disable-sync",
+               f"--user-data-dir={profile}", f"--screenshot={out}", f"--window-size={W},{H}",
+               "--virtual-time-budget=3000"]
+        if offline:  # anything fetched from the network would fail
+            cmd += ["--proxy-server=http://127.0.0.1:9", "--host-resolver-rules=MAP * ~NOTFOUND"]
+        return [*cmd, url]
+
+    said = ""
+    for attempt in range(3):  # headless Chromium now and then hangs on a live page (seen once
+        # in five suite runs, 2026-12-16, on the meshcat server case): again, a fresh profile
+        try:
+            run = subprocess.run(command(out.parent / f"{out.stem}-profile{attempt}"),
+                                 capture_output=True, text=True, timeout=60)
+        except subprocess.TimeoutExpired as exc:
+            said = f"(attempt {attempt + 1} timed out after 60 s) {str(exc.stderr)[-1500:]}"
+            continue
+        said = run.stderr[-2000:]
+        if out.is_file():
+            break
+    assert out.is_file(), f"no screenshot; chromium said:\n{said}"
     return imread(out)[..., :3]
 
 
