@@ -13,7 +13,7 @@ problem built from a model enforces it:
 * optionally, **passive limit moments** (``[passive_joint_moments]``): the smooth
   double-exponential form of Anderson & Pandy (1999), added to the joint torques of Eq. 29.
 
-:func:`validity_rows` gives the path-constraint rows g ≤ 0 of the first two, for the integral
+:meth:`ValidityLimits.rows` gives the path-constraint rows g ≤ 0 of the first two, for the integral
 form of Eqs. 12–15; the audit (:mod:`musclesim.audit`) checks the same quantities on a solution.
 """
 

@@ -129,8 +129,8 @@ class Model:
     def anatomical_ranges(self) -> dict[str, tuple[float, float]]:
         """The same ranges in the paper's Fig. 3 angles (rad, π = full extension; ankle: π =
         foot in line with the shank): (smallest, largest) for "ankle", "knee", "hip"."""
-        lo, up = self.limits.lower.copy(), self.limits.upper.copy()
-        a_lo, a_up = self.anatomical_angles(lo), self.anatomical_angles(up)
+        a_lo = self.anatomical_angles(self.limits.lower)
+        a_up = self.anatomical_angles(self.limits.upper)
         names = ("ankle", "knee", "hip")
         return {n: (float(min(a_lo[i], a_up[i])), float(max(a_lo[i], a_up[i])))
                 for i, n in enumerate(names)}

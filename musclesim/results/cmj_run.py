@@ -106,12 +106,12 @@ def check_arguments(args: argparse.Namespace, *, echo=print) -> None:
 
 
 def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solved:
-    """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc)."""
+    """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc);
+    :func:`check_arguments` first (``run`` and ``examples/cmj.py`` call it once, up front)."""
     from ..tasks import cmj as task
 
     if not hasattr(task, "solve_cmj"):
         raise MusclesimError("musclesim.tasks.cmj.solve_cmj is not available in this version")
-    check_arguments(args)
     checkpoint = str(Path(args.out) / "checkpoints" / "cmj")
     executor = _executor(args)
     kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
