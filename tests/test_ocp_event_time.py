@@ -27,7 +27,16 @@ import numpy as np
 import pytest
 
 from musclesim.errors import MusclesimError
-from musclesim.ocp import EventTime, ParameterOptimization, Problem, evaluate_gradient, solve
+from musclesim.ocp import (
+    Adjoint,
+    CentralDifferences,
+    EventTime,
+    ForwardDifferences,
+    ParameterOptimization,
+    Problem,
+    evaluate_gradient,
+    solve,
+)
 
 M, F_MAX, G, L, Y0 = 2.0, 60.0, 9.81, 1.0, 0.6
 ACC = F_MAX / M - G
@@ -79,6 +88,42 @@ def before_event_nodes(horizon: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------- API
+ENGINE_GRADIENTS = [
+    ("loop", Adjoint()), ("loop", ForwardDifferences()), ("loop", CentralDifferences()),
+    ("compiled", Adjoint()), ("compiled", ForwardDifferences()),
+    ("compiled", ForwardDifferences(lanes=8)), ("compiled", ForwardDifferences(lanes=4)),
+]
+
+
+@pytest.mark.parametrize("engine,gradient", ENGINE_GRADIENTS,
+                         ids=[f"{e}-{g.name}{getattr(g, 'lanes', None) or ''}"
+                              for e, g in ENGINE_GRADIENTS])
+def test_push_off_optimum_every_engine(engine, gradient):
+    """The closed form (u = 1, J*, t*) on every engine x gradient of the step map (casadi
+    backend), the horizon free so that the final-time column of the control map is exercised."""
+    if engine == "compiled":
+        pytest.importorskip("musclesim.native.compiled")
+        from musclesim.native.compiled import compilation_enabled
+
+        if not compilation_enabled():
+            pytest.skip("no C compiler / MUSCLESIM_COMPILE=0")
+    prob = push_off("casadi", HORIZON_ALIGNED, horizon_bounds=(0.9 * HORIZON_ALIGNED,
+                                                                1.1 * HORIZON_ALIGNED))
+    z0 = np.append(np.full(NODES, 0.6), HORIZON_ALIGNED)
+    sol = solve(prob, method(gradient=gradient, engine=engine), z0=z0)
+    assert sol.success, sol.message
+    assert -sol.J == pytest.approx(J_STAR, abs=2e-6)
+    np.testing.assert_allclose(sol.z[before_event_nodes(sol.z[-1])], 1.0, atol=1e-6)
+    # the gradient at a common interior point agrees with central differences on numpy
+    z = np.append(np.linspace(0.6, 0.9, NODES), HORIZON_ALIGNED)
+    got = evaluate_gradient(prob, method(gradient=gradient, engine=engine), z)
+    ref = evaluate_gradient(push_off("numpy", HORIZON_ALIGNED, horizon_bounds=(
+        0.9 * HORIZON_ALIGNED, 1.1 * HORIZON_ALIGNED)), method(gradient="central"), z)
+    assert got["J"] == pytest.approx(ref["J"], rel=1e-12)
+    tol = 1e-9 if isinstance(gradient, Adjoint) else 1e-5
+    np.testing.assert_allclose(got["dJ"], ref["dJ"], rtol=tol, atol=tol)
+
+
 def test_event_time_validation():
     with pytest.raises(MusclesimError, match="direction"):
         EventTime(lambda t, x, u, xd: x[0], direction="down", horizon=1.0)
@@ -129,17 +174,25 @@ def test_push_off_optimum_free_horizon(backend, gradient):
 
 
 @pytest.mark.parametrize("backend", ["casadi", "numpy"])
-def test_interpolation_error_bound(backend):
-    """Generic grid (t* inside a step): 0 <= J* - J_e <= a^2 h^2 / (8 g)."""
+def test_event_reads_are_chord_interpolations(backend):
+    """Generic grid (t* inside a step). Rows are read at the event as chords of their grid
+    values with the signal's fraction s. With u = 1, y = y0 + a t^2 / 2 and the apex
+    J(t) = y + ydot^2 / (2g) = y0 + (a / 2)(1 + a / g) t^2 are both quadratic in t, and a
+    chord of t^2 at s is t_lin^2 + s (1 - s) h^2: where the chord of y reaches L, the chord of
+    J equals J* exactly, while the interpolated time t_lin = t_{k-1} + s h lies below t* by
+    t* - t_lin ~ a s (1 - s) h^2 / (2 v) (y is convex: its chord reaches L early)."""
     horizon, steps = 0.5, 44
     h = horizon / steps
-    assert abs(T_STAR / h - round(T_STAR / h)) > 0.2  # really inside a step
-    r = evaluate_gradient(push_off(backend, horizon), method(steps=steps, gradient="central"),
-                          np.ones(NODES))
-    err = J_STAR - (-r["J"])
-    bound = ACC ** 2 * h ** 2 / (8.0 * G)
-    assert -1e-12 <= err <= bound + 1e-12
-    assert err > 1e-3 * bound  # the bound is not vacuous: the interpolation error is visible
+    frac = T_STAR / h - math.floor(T_STAR / h)
+    assert 0.2 < frac < 0.8  # really inside a step
+    m = method(steps=steps, gradient="central")
+    r = evaluate_gradient(push_off(backend, horizon), m, np.ones(NODES))
+    assert -r["J"] == pytest.approx(J_STAR, abs=1e-12)
+    sol = solve(push_off(backend, horizon), method(steps=steps, max_iter=1), z0=np.ones(NODES))
+    v = ACC * T_STAR
+    lag = T_STAR - sol.info["event_time"]
+    expected = ACC * frac * (1 - frac) * h ** 2 / (2 * v)
+    assert lag == pytest.approx(expected, rel=0.05)  # visible, and of the predicted size
 
 
 def test_rising_direction_same_event():

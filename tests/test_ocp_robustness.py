@@ -85,7 +85,7 @@ def test_validation_errors_are_clear() -> None:
         Problem(dynamics=_fragile, x0=[0.0, 1.0], state_names=["x"], control_names=["u"])
     with pytest.raises(MusclesimError, match="lower <= guess <= upper"):
         FreeFinalTime(lower=2.0, upper=1.0, guess=1.5)
-    with pytest.raises(MusclesimError, match="valid: forward, central, exact"):
+    with pytest.raises(MusclesimError, match="one of forward, central, exact"):
         ParameterOptimization(gradient="backward")
     with pytest.raises(MusclesimError, match="finite control_bounds"):
         solve(Problem(dynamics=_fragile, x0=[0.0], state_names=["x"], control_names=["u"],

@@ -6,6 +6,5 @@
   evaluation and the exact gradient of the jump's shooting map;
 * :mod:`.lanes` — SIMD lane kernels: one casadi SX Function on 8 inputs at once (AVX-512);
 * :mod:`.lane_fd` — forward differences with the perturbed trajectories on lanes;
-* :mod:`.batched_fd` — serial, threaded and prefix-sharing differences of the generic
-  ``musclesim.ocp`` shooting map.
+
 """

@@ -70,7 +70,7 @@ CASADI_SYMBOL_EXPORT int ms_lane_block(int N, int s, const int* lp, const int* p
     active += !done[l];
     if (lp[l] >= 0) kc[lp[l]] = -1;
     for (int j = 0; j < NY; ++j) x[j * L + l] = Yb[(size_t)s * NY + j];
-    prev_stop[l] = s > 0 ? Ob[(size_t)(s - 1) * NO + stop] : 0.0;
+    prev_stop[l] = s > 0 && stop >= 0 ? Ob[(size_t)(s - 1) * NO + stop] : 0.0;
     for (int r = 0; r < NREC; ++r)
       prev[r * L + l] = s > 0 ? Ob[(size_t)(s - 1) * NO + REC_ROWS[r]] : 0.0;
   }}
@@ -93,10 +93,11 @@ CASADI_SYMBOL_EXPORT int ms_lane_block(int N, int s, const int* lp, const int* p
     for (int l = 0; l < L; ++l) {{
       if (done[l]) continue;
       int p = lp[l];
-      double f = o[stop * L + l];
+      /* stop < 0: no event; the last step's outputs are recorded */
+      double f = o[(stop >= 0 ? stop : REC_ROWS[0]) * L + l];
       /* a non-finite state reaches the signals (F_v depends on every state) one step later */
       if (!isfinite(f)) {{ done[l] = 1; --active; continue; }}
-      if (k > 0 && prev_stop[l] > 0 && f <= 0) {{
+      if (stop >= 0 ? (k > 0 && prev_stop[l] > 0 && f <= 0) : (k == N - 1)) {{
         kc[p] = k;
         for (int r = 0; r < NREC; ++r) {{
           rec[(size_t)p * 2 * NREC + r] = prev[r * L + l];
@@ -120,15 +121,16 @@ CASADI_SYMBOL_EXPORT int ms_lane_block(int N, int s, const int* lp, const int* p
 
 class LaneFD:
     """Forward-difference sweeps of ``step(y, c) -> (y_next, o)`` on SIMD lanes, each lane
-    stopped at its first sign change (> 0 to ≤ 0) of signal ``stop_row``.
+    stopped at its first sign change (> 0 to ≤ 0) of signal ``stop_row`` (``-1``: no event,
+    every lane runs to the last step, whose outputs are recorded).
 
     :meth:`run` returns, for the base and every perturbation, the crossing grid point and the
     signals ``rec_rows`` at the two grid points around it; the caller interpolates its objective
-    there (as :class:`musclesim.tasks.liftoff.LiftoffShooting` does for J and the penalty).
+    there (as :meth:`musclesim.ocp.step_shooting.StepShooting.lane_differences` does).
     """
 
-    def __init__(self, step: Any, *, lanes: int = 8, stop_row: int = 0,
-                 rec_rows: tuple[int, ...] = (0, 1, 2), threads: int | None = None,
+    def __init__(self, step: Any, *, lanes: int, stop_row: int, rec_rows: tuple[int, ...],
+                 threads: int | None = None,
                  kernel_flags: tuple[str, ...] = KERNEL_FLAGS) -> None:
         import casadi as ca
 

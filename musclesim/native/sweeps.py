@@ -111,7 +111,7 @@ class StepSweeps:
     Raises RuntimeError when the library cannot be built (no compiler, compilation disabled).
     """
 
-    def __init__(self, step: Any, *, nadj: int = 2, flags: tuple[str, ...] = FLAGS) -> None:
+    def __init__(self, step: Any, *, nadj: int, flags: tuple[str, ...] = FLAGS) -> None:
         import casadi as ca
 
         if step.n_in() != 2 or step.n_out() != 2:

@@ -4,7 +4,8 @@
 >>> sol = solve(problem, ParameterOptimization(nodes=21))           # doctest: +SKIP
 """
 
-from musclesim.ocp.controls import NodalControls, SwitchingControls
+from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
+from musclesim.ocp.differentiation import Adjoint, CentralDifferences, ForwardDifferences
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
@@ -13,16 +14,20 @@ from musclesim.ocp.solution import Solution, Trajectory
 from musclesim.ocp.solve import evaluate_gradient, solve
 
 __all__ = [
+    "Adjoint",
     "ArrayNamespace",
+    "CentralDifferences",
     "EventTime",
     "ExplicitEuler",
     "FixedStepScheme",
+    "ForwardDifferences",
     "FreeFinalTime",
     "Heun",
     "IterationInfo",
     "NodalControls",
     "ParameterOptimization",
     "Problem",
+    "PulseControls",
     "RK4",
     "Solution",
     "SwitchingControls",

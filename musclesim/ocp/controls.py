@@ -188,4 +188,68 @@ class SwitchingControls:
         return self.arc_levels()[arc]
 
 
-Parameterization = NodalControls | SwitchingControls
+
+
+@dataclass(frozen=True)
+class PulseControls:
+    """Bang-bang controls with one pulse each: control ``k`` takes its other bound inside the
+    window [on_k, off_k] of normalised time and its first level outside it.
+
+    The parameters are ``z = [on_1, off_1, ..., on_m, off_m]`` (in tau, within [0, 1]), kept in
+    order per control by ``on_k - off_k <= 0``; unlike :class:`SwitchingControls` the windows of
+    different controls are independent, so any activation order can be reached. On the fixed
+    uniform grid a step's control is the bang-bang value *averaged over the step* (the fraction
+    of the step inside the window), which keeps z -> J continuous in the switching times without
+    moving grid points. ``first_upper[k]``: control ``k`` is at its upper bound outside its window.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    first_upper: tuple[bool, ...]
+
+    def __post_init__(self) -> None:
+        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
+            raise MusclesimError(
+                "pulse (bang-bang) controls need finite control_bounds for every control"
+            )
+        if len(self.first_upper) != self.lower.size:
+            raise MusclesimError("first_upper must have one entry per control")
+
+    @property
+    def m(self) -> int:
+        return int(self.lower.size)
+
+    @property
+    def n_params(self) -> int:
+        """Two times (on, off) per control."""
+        return 2 * self.m
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Window edges lie in [0, 1] (normalised time)."""
+        return np.zeros(self.n_params), np.ones(self.n_params)
+
+    def guess(self) -> np.ndarray:
+        """Default guess: every window over the middle half of the horizon."""
+        return np.tile([0.25, 0.75], self.m)
+
+    def ordering(self) -> np.ndarray:
+        """Matrix A of the linear constraints A s <= 0: on_k <= off_k."""
+        A = np.zeros((self.m, self.n_params))
+        for k in range(self.m):
+            A[k, 2 * k], A[k, 2 * k + 1] = 1.0, -1.0
+        return A
+
+    def values(self, s: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Control values at normalised times ``tau`` (pointwise, not step-averaged)."""
+        tau = np.asarray(tau, float).reshape(-1)
+        s = np.asarray(s, float)
+        out = np.empty((tau.size, self.m))
+        for k in range(self.m):
+            inside = (tau >= s[2 * k]) & (tau < s[2 * k + 1])
+            first = self.upper[k] if self.first_upper[k] else self.lower[k]
+            other = self.lower[k] if self.first_upper[k] else self.upper[k]
+            out[:, k] = np.where(inside, other, first)
+        return out
+
+
+Parameterization = NodalControls | SwitchingControls | PulseControls

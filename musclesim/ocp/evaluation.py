@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from musclesim.ocp.checkpoint import Checkpoint, zkey
-from musclesim.ocp.gradients import BatchRunner, finite_difference
+from musclesim.ocp.differentiation import Adjoint
+from musclesim.ocp.gradients import FORWARD_STEP, BatchRunner, FDResult, finite_difference
 from musclesim.ocp.transcription import Transcription
 
 log = logging.getLogger("musclesim.ocp")
@@ -93,6 +94,25 @@ class Evaluator:
         F = np.concatenate([ev.J[:, None], ev.c], axis=1)
         return F, ev.ok.copy()
 
+    def _lane_gradient(self, zhat: np.ndarray, grad) -> FDResult | None:
+        """Forward differences on SIMD lanes (the step rule of :func:`finite_difference`, in
+        scaled variables); None when the lanes miss the base event (serial differences then)."""
+        r = grad.step if grad.step is not None else FORWARD_STEP
+        h = r * np.maximum(1.0, np.abs(zhat))
+        h = np.where(zhat + h > self.ub_hat, -h, h)
+        z = self.z(zhat)
+        hz = (z + h * self.D) - z  # exactly representable in z
+        out = self.shooting.lane_differences(z, hz, grad.lanes)
+        self.integrations += zhat.size + 1
+        if out is None:
+            log.warning("lane differences: the lanes do not see the base event (it grazes "
+                        "zero, or lies on the last grid point); serial differences here")
+            return None
+        gJ, Jc = out
+        failed = [int(i) for i in np.flatnonzero(~np.isfinite(gJ))]
+        return FDResult(gJ=np.nan_to_num(gJ) * self.D, Jc=np.nan_to_num(Jc) * self.D[None, :],
+                        evaluations=zhat.size, failed_columns=failed)
+
     def gradient(self, zhat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """dJ/dzhat (nz,) and dc/dzhat (nc, nz) at zhat (Fig. 1 step 4)."""
         zhat = np.asarray(zhat, float)
@@ -105,16 +125,21 @@ class Evaluator:
                 self.replayed += 1
         if key in self._grads:
             return self._grads[key]
-        method = self.tr.method
-        if method.gradient == "exact":
+        grad = self.tr.method.gradient
+        if isinstance(grad, Adjoint):
             _, _, gJ, Jc = self.shooting.exact(self.z(zhat))
             gJ = gJ * self.D
             Jc = Jc * self.D[None, :]
             self.integrations += 1
         else:
             f0 = np.concatenate([[base.J], base.c])
-            res = finite_difference(self._values, zhat, f0, self.lb_hat, self.ub_hat,
-                                    kind=method.gradient, rel_step=method.fd_step)
+            lanes = getattr(grad, "lanes", None)
+            res = None
+            if lanes:
+                res = self._lane_gradient(zhat, grad)
+            if res is None:
+                res = finite_difference(self._values, zhat, f0, self.lb_hat, self.ub_hat,
+                                        kind=grad.name, rel_step=grad.step)
             if res.failed_columns:
                 log.warning("finite differences: perturbed integrations failed for variables %s;"
                             " their derivatives are set to 0", res.failed_columns)

@@ -1,25 +1,18 @@
-"""Shooting maps whose final time is an event (:class:`~musclesim.ocp.problem.EventTime`).
+"""Event-terminated final time (:class:`~musclesim.ocp.problem.EventTime`): the shared rules and
+the numpy-backend shooting map (the casadi backend reads the same rule off the step map's
+outputs, :mod:`musclesim.ocp.step_shooting`).
 
 The grid of Eq. 22 spans the fixed horizon [0, T]. After the forward integration the event
 signal ``g(t, x, u, f(t, x, u))`` is evaluated at every grid point; the event step k is the first
 one in which g changes sign ("falling": g_{k-1} > 0 >= g_k; "rising": g_{k-1} < 0 <= g_k), and the
-crossing is interpolated linearly inside it,
-
-    s = g_{k-1} / (g_{k-1} - g_k),   y_e = y_{k-1} + s (y_k - y_{k-1}),
-    t_e = t_{k-1} + s (t_k - t_{k-1}),
-
-for the whole augmented state y (Eqs. 7-15: the states, the running-cost state x_{n+1} of Eq. 9
-and the path-constraint integrals of Eq. 13), so the running cost and the path integrals stop at
-the event. J (Eq. 16) and the terminal constraints (Eqs. 19, 20) are evaluated at (t_e, x_e);
-the integral path constraints are ``x_{n+i}(t_e) - epsilon <= 0`` (Eq. 15). No step-size-dependent
+crossing is interpolated linearly inside it, s = g_{k-1} / (g_{k-1} - g_k),
+t_e = t_{k-1} + s (t_k - t_{k-1}). Every quantity read at the event is the same interpolation of
+its values at the two grid points: the augmented state y (Eqs. 7-15: the running-cost state
+x_{n+1} of Eq. 9 and the path-constraint integrals of Eq. 13, which so stop at the event), and
+the terminal cost phi (Eq. 6) and terminal constraints (Eqs. 19, 20),
+phi_e = phi(t_{k-1}, x_{k-1}) + s (phi(t_k, x_k) - phi(t_{k-1}, x_{k-1})). No step-size-dependent
 event logic is used: for a fixed k these are smooth functions of z, and they are continuous when
-the crossing moves into the neighbouring step (y_e is then the grid state at the shared point).
-
-Exact gradients (casadi backend, ``gradient="exact"``): the event step is selected numerically
-and enters the graph as two one-hot vectors e_{k-1}, e_k (constant parameters), so that
-algorithmic differentiation of ``J(y_e(z), t_e(z))`` yields the full chain rule, including the
-dependence of the fraction s on the signal values, ds/dg_{k-1} = -g_k / (g_{k-1} - g_k)^2 and
-ds/dg_k = g_{k-1} / (g_{k-1} - g_k)^2 (the seeds of ``tasks/liftoff.py``, generated here).
+the crossing moves into the neighbouring step.
 
 A parameter vector whose trajectory does not cross on the grid is a failed evaluation
 (``ok = False``): the step-size safeguard (:mod:`musclesim.ocp.nlp`) reports it to the optimiser
@@ -29,13 +22,9 @@ differences reverse (or zero) such a perturbation.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from musclesim.errors import MusclesimError
-from musclesim.ocp.casadi_shooting import CasadiShooting, _col
-from musclesim.ocp.controls import NodalControls
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.shooting import EvalBatch, NumpyShooting, _Columns, _vec, grid_controls, grid_tau
@@ -152,17 +141,23 @@ class NumpyEventShooting(NumpyShooting):
                     continue
                 try:
                     kb, sb = int(k[b]), float(s[b])
-                    ye = Y[kb - 1, :, b] + sb * (Y[kb, :, b] - Y[kb - 1, :, b])
-                    te = float(t[kb - 1, b] + sb * (t[kb, b] - t[kb - 1, b]))
-                    xe = ye[:n].copy()
+                    ya, yb = Y[kb - 1, :, b], Y[kb, :, b]
+                    ta, tb = float(t[kb - 1, b]), float(t[kb, b])
+
+                    def at_event(fn, size, ya=ya, yb=yb, ta=ta, tb=tb, sb=sb):
+                        """fn at the two grid points around the crossing, interpolated."""
+                        fa = _vec(fn(ta, ya[:n].copy()), size)
+                        return fa + sb * (_vec(fn(tb, yb[:n].copy()), size) - fa)
+
+                    ye = ya + sb * (yb - ya)
                     Jb = ye[n] if p.running_cost is not None else 0.0
                     if p.terminal_cost is not None:
-                        Jb = Jb + float(p.terminal_cost(te, xe))
+                        Jb = Jb + float(at_event(p.terminal_cost, 1)[0])
                     if d.p:
-                        c[b, groups["terminal_equality"]] = _vec(p.terminal_equality(te, xe), d.p)
+                        c[b, groups["terminal_equality"]] = at_event(p.terminal_equality, d.p)
                     if d.k:
-                        c[b, groups["terminal_inequality"]] = _vec(
-                            p.terminal_inequality(te, xe), d.k)
+                        c[b, groups["terminal_inequality"]] = at_event(p.terminal_inequality,
+                                                                       d.k)
                     if tr.n_path:
                         off = n + (1 if p.running_cost is not None else 0)
                         c[b, groups["path"]] = ye[off:] - tr.method.path_epsilon
@@ -191,179 +186,3 @@ class NumpyEventShooting(NumpyShooting):
             return float("nan")
         t = G["t"][:, 0]
         return float(t[k[0] - 1] + s[0] * (t[k[0]] - t[k[0] - 1]))
-
-
-class CasadiEventShooting(CasadiShooting):
-    """The compiled shooting map of a casadi-backend problem with an :class:`EventTime`.
-
-    ``grid_fun``: z -> (signal (1, N + 1), y (n_aug, N + 1), t (1, N + 1), sampled path values);
-    ``post``: (y_{k-1}, y_k, g_{k-1}, g_k, t_{k-1}, t_k) -> (J, c without the ordering rows), the
-    interpolation at the crossing; ``event_fun``: (z, e_{k-1}, e_k) -> (J, c) and its
-    derivatives, for the exact gradient (module docstring).
-    """
-
-    def _build(self) -> None:
-        import casadi as ca
-
-        tr, p = self.tr, self.tr.problem
-        n, m = p.n, p.m
-        N = tr.steps_per_arc
-        ev = p.event
-        assert ev is not None
-        z, T, A, tau_grid, Ygrid = self._grid_graph()
-        ncol = tr.n_grid_steps + 1
-        tg = T * tau_grid
-        idx = np.arange(ncol)
-        if isinstance(tr.params, NodalControls):
-            Ug = (ca.DM(tr.params.grid_weights(N)) @ A).T
-        else:
-            arc = np.minimum(idx // N, tr.arcs - 1)
-            Ug = ca.DM(tr.params.arc_levels()[arc].T)
-        ts, xs, us = ca.SX.sym("t"), ca.SX.sym("x", n), ca.SX.sym("u", m)
-        xdot = _col(p.dynamics(ts, xs, us))
-        gexpr = _col(ev.signal(ts, xs, us, xdot))
-        if gexpr.numel() != 1:
-            raise MusclesimError(f"Problem '{p.name}': the event signal must be a scalar, got "
-                                 f"{gexpr.numel()} values")
-        gF = ca.Function("event_signal", [ts, xs, us], [gexpr])
-        sig = gF.map(ncol)(tg, Ygrid[:n, :], Ug)
-        samples = [int(g) for g in tr.samples]
-        sampled = []
-        if tr.dims.r:
-            Sf = self._point_function(p.path_state_inequality, with_u=False)
-            sampled.append(Sf.map(len(samples))(tg[0, samples], Ygrid[:n, samples]))
-        if tr.dims.q:
-            Cf = self._point_function(p.path_control_inequality, with_u=True)
-            sampled.append(Cf.map(len(samples))(tg[0, samples], Ygrid[:n, samples],
-                                                 Ug[:, samples]))
-        P = ca.vertcat(*sampled) if sampled else ca.MX(0, len(samples))
-        self.grid_fun = ca.Function("event_grid", [z], [sig, Ygrid, tg, P])
-        self.traj_fun = ca.Function("trajectory", [z], [Ygrid])
-        self.post = self._post_function()
-        wa, wb = ca.MX.sym("wa", ncol), ca.MX.sym("wb", ncol)
-        Je, ce = self.post(Ygrid @ wa, Ygrid @ wb, sig @ wa, sig @ wb, tg @ wa, tg @ wb)
-        parts = [ce]
-        if tr.n_order:
-            parts.append(ca.DM(tr.params.ordering()) @ z[: tr.params.n_params])
-        c = ca.vertcat(*parts)
-        self._z, self._J, self._c, self._w = z, Je, c, (wa, wb)
-        self.event_fun = ca.Function("event_shoot", [z, wa, wb], [Je, c])
-        self._ncol = ncol
-
-    def _post_function(self):
-        """The interpolation at the crossing and the terminal terms there, as an SX Function."""
-        import casadi as ca
-
-        tr, p = self.tr, self.tr.problem
-        n = p.n
-        ya, yb = ca.SX.sym("ya", tr.n_aug), ca.SX.sym("yb", tr.n_aug)
-        ga, gb, ta, tb = (ca.SX.sym(s) for s in ("ga", "gb", "ta", "tb"))
-        s = ga / (ga - gb)
-        ye = ya + s * (yb - ya)
-        te = ta + s * (tb - ta)
-        xe = ye[:n]
-        J = ca.SX(0.0)
-        if p.running_cost is not None:
-            J = J + ye[n]
-        if p.terminal_cost is not None:
-            J = J + _col(p.terminal_cost(te, xe))
-        parts = []
-        if tr.dims.p:
-            parts.append(_col(p.terminal_equality(te, xe)))
-        if tr.dims.k:
-            parts.append(_col(p.terminal_inequality(te, xe)))
-        if tr.n_path:
-            off = n + (1 if p.running_cost is not None else 0)
-            parts.append(ye[off:] - tr.method.path_epsilon)
-        c = ca.vertcat(*parts) if parts else ca.SX(0, 1)
-        return ca.Function("event_post", [ya, yb, ga, gb, ta, tb], [J, c])
-
-    def _grid_values(self, Z: np.ndarray) -> tuple[np.ndarray, ...]:
-        """signal (ncol, B), y (ncol, n_aug, B), t (ncol, B), sampled path (ns, nP, B)."""
-        B = Z.shape[0]
-        ncol, na = self._ncol, self.tr.n_aug
-        if B == 1:
-            out = self.grid_fun(Z[0])
-        else:
-            if B not in self._maps:
-                self._maps[B] = self.grid_fun.map(B)
-            out = self._maps[B](Z.T)
-        sig, Y, t, P = (np.asarray(v, float) for v in out)
-        ns = int(self.tr.samples.size)
-        return (sig.reshape(B, ncol).T, Y.reshape(na, B, ncol).transpose(2, 0, 1),
-                t.reshape(B, ncol).T, P.reshape(P.shape[0], B, ns).transpose(2, 0, 1))
-
-    def evaluate(self, Z: np.ndarray) -> EvalBatch:
-        """J, c, sampled path maximum (before the event) and success flag for every row of Z."""
-        tr = self.tr
-        Z = np.atleast_2d(np.asarray(Z, float))
-        B, nc = Z.shape[0], tr.nc
-        J, c = np.full(B, np.nan), np.full((B, nc), np.nan)
-        pm = np.full(B, -np.inf)
-        errors: list[str | None] = [None] * B
-        try:
-            sig, Y, t, P = self._grid_values(Z)
-            k, s = first_crossing(sig, tr.problem.event.direction)
-            groups = tr.constraint_groups()
-            n_ev = nc - tr.n_order
-            for b in np.flatnonzero(k > 0):
-                kb = int(k[b])
-                Jb, cb = self.post(Y[kb - 1, :, b], Y[kb, :, b], sig[kb - 1, b], sig[kb, b],
-                                   t[kb - 1, b], t[kb, b])
-                J[b] = float(Jb)
-                c[b, :n_ev] = np.asarray(cb, float).reshape(-1)
-                if tr.n_order:
-                    c[b, groups["ordering"]] = tr.params.ordering() @ Z[b, : tr.params.n_params]
-                before = tr.samples < kb
-                if P.shape[1] and np.any(before):
-                    pm[b] = float(np.max(P[before, :, b]))
-            for b in np.flatnonzero(k < 0):
-                errors[b] = _no_crossing(tr.problem)
-        except Exception as exc:  # noqa: BLE001 - a failed evaluation, never raised
-            J[:] = np.nan
-            errors = [f"{type(exc).__name__}: {exc}"] * B
-        ok = np.isfinite(J) & np.all(np.isfinite(c), axis=1)
-        errors = [None if o else (e or "non-finite value before the event")
-                  for o, e in zip(ok, errors, strict=True)]
-        return EvalBatch(J=J, c=c, path_max=pm, ok=ok, errors=errors)
-
-    def _weights(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        sig, _, _, _ = self._grid_values(np.asarray(z, float)[None, :])
-        k, _ = first_crossing(sig, self.tr.problem.event.direction)
-        if k[0] < 0:
-            return None
-        wa, wb = np.zeros(self._ncol), np.zeros(self._ncol)
-        wa[k[0] - 1] = 1.0
-        wb[k[0]] = 1.0
-        return wa, wb
-
-    def exact(self, z: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-        """J, c, dJ/dz and dc/dz by algorithmic differentiation through the crossing (NaN when
-        z does not reach the event)."""
-        import casadi as ca
-
-        nz, nc = self.tr.nz, self.tr.nc
-        w = self._weights(z)
-        if w is None:
-            return (float("nan"), np.full(nc, np.nan), np.full(nz, np.nan),
-                    np.full((nc, nz), np.nan))
-        if self._jac is None:
-            wa, wb = self._w
-            self._jac = ca.Function("event_jac", [self._z, wa, wb],
-                                    [self._J, self._c, ca.gradient(self._J, self._z),
-                                     ca.jacobian(self._c, self._z)])
-        J, c, g, Jc = self._jac(np.asarray(z, float), *w)
-        return (float(J), np.asarray(c, float).reshape(nc),
-                np.asarray(g, float).reshape(nz), np.asarray(Jc, float).reshape(nc, nz))
-
-    def event_time(self, z: np.ndarray) -> float:
-        """The event time t_e of one z (NaN when there is no crossing)."""
-        sig, _, t, _ = self._grid_values(np.asarray(z, float)[None, :])
-        k, s = first_crossing(sig, self.tr.problem.event.direction)
-        if k[0] < 0:
-            return float("nan")
-        return float(t[k[0] - 1, 0] + s[0] * (t[k[0], 0] - t[k[0] - 1, 0]))
-
-    def symbolic(self) -> Any:
-        raise MusclesimError("an EventTime problem has no single symbolic NLP graph (the event "
-                             "step is chosen numerically); use nlp='slsqp' or 'trust-constr'")

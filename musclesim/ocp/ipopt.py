@@ -80,7 +80,8 @@ def run_ipopt(tr, shooting, ev, progress: Progress, zhat0: np.ndarray, D: np.nda
         progress.prev = zhat0.copy()
         log.info("ipopt: warm start from checkpointed iteration %d", progress.iteration)
     zs = ca.MX.sym("zhat", tr.nz)
-    J, c, _ = shooting.fun(ca.DM(D) * zs)
+    z_sym, J_sym, c_sym = shooting.symbolic()
+    J, c = ca.Function("shoot", [z_sym], [J_sym, c_sym])(ca.DM(D) * zs)
     nlp = {"x": zs, "f": sJ * J, "g": ca.DM(sc) * c}
     cb = _callback_class()(tr.nz, tr.nc, progress)
     opts = {

@@ -9,12 +9,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from musclesim.errors import MusclesimError, closest
+from musclesim.ocp.differentiation import ForwardDifferences, Gradient, as_gradient
 from musclesim.ocp.schemes import FixedStepScheme, get_scheme
 
-PARAMETERIZATIONS = ("linear", "constant", "switching")
-GRADIENTS = ("forward", "central", "exact")
+PARAMETERIZATIONS = ("linear", "constant", "switching", "pulse")
 NLPS = ("slsqp", "trust-constr", "ipopt")
-PATH_MODES = ("integral", "nodes")
+PATH_MODES = ("integral", "summed", "nodes")
+ENGINES = ("loop", "compiled")
 
 
 def _choice(name: str, value: str, valid: tuple[str, ...]) -> None:
@@ -31,8 +32,9 @@ class ParameterOptimization:
 
     Parameters (all keyword-only):
         nodes: nodal points per control, w (Eq. 23); ignored for ``"switching"``.
-        parameterization: "linear" (Eq. 23), "constant" (piecewise constant) or "switching"
-            (bang-bang, parameters = switching times; see :mod:`musclesim.ocp.controls`).
+        parameterization: "linear" (Eq. 23), "constant" (piecewise constant), "switching"
+            (bang-bang, parameters = switching times in a fixed order) or "pulse" (bang-bang,
+            one independent window per control); see :mod:`musclesim.ocp.controls`.
         switches: switching times per control (``"switching"`` only).
         first_level: "upper" or "lower", or a mapping control name -> level: the bound each
             bang-bang control starts at.
@@ -41,14 +43,22 @@ class ParameterOptimization:
             step boundaries. For ``"switching"`` each arc gets ``ceil(steps / arcs)`` steps.
         scheme: "rk4" (default), "heun", "euler" or any
             :class:`~musclesim.ocp.schemes.FixedStepScheme`.
-        gradient: "forward" (default, Fig. 1 step 4), "central" or "exact" (casadi backend:
-            algorithmic differentiation of the shooting graph).
-        fd_step: relative finite-difference step in scaled variables; ``None`` chooses
-            sqrt(eps) (forward) or eps**(1/3) (central), see :mod:`musclesim.ocp.gradients`.
+        gradient: a :mod:`musclesim.ocp.differentiation` object: ``ForwardDifferences()``
+            (default, Fig. 1 step 4; ``lanes=8`` on SIMD lanes with the compiled engine),
+            ``CentralDifferences()`` or ``Adjoint()`` (casadi backend: reverse sweeps of the
+            step map); the names "forward", "central" and "exact" are accepted.
+        fd_step: relative finite-difference step in scaled variables for a gradient given by
+            name; ``None`` chooses sqrt(eps) (forward) or eps**(1/3) (central), see
+            :mod:`musclesim.ocp.gradients`.
+        engine: casadi backend: "loop" (default: the step map run by casadi's virtual machine,
+            JIT-compiled with ``compile``) or "compiled" (forward and reverse sweeps of the step
+            map as C loops, :mod:`musclesim.native.sweeps`; needs a C compiler).
         nlp: "slsqp" (scipy, default; Fig. 1 step 5), "trust-constr" (scipy) or "ipopt"
             (casadi nlpsol; casadi backend only).
-        path_constraints: "integral" (Eqs. 12-15, ``int min^2(-S, 0) dt <= path_epsilon``) or
-            "nodes" (``S <= 0`` at ``path_points`` grid points).
+        path_constraints: "integral" (Eqs. 12-15, ``int min^2(-S, 0) dt <= path_epsilon`` per
+            row), "summed" (one integral of the sum over all rows <= path_epsilon: one
+            constraint and one adjoint however many rows; casadi backend) or "nodes"
+            (``S <= 0`` at ``path_points`` grid points).
         path_epsilon: tolerance of the integral path constraints, in [S]^2 s. The exact
             ``<= 0`` of Eq. 15 is degenerate (the constraint and its gradient vanish wherever it
             holds), so SQP needs a small positive bound; 1e-6 allows an RMS violation of
@@ -82,8 +92,9 @@ class ParameterOptimization:
     first_level: str | Mapping[str, str] = "upper"
     steps: int | None = None
     scheme: str | FixedStepScheme = "rk4"
-    gradient: str = "forward"
+    gradient: str | Gradient = "forward"
     fd_step: float | None = None
+    engine: str = "loop"
     nlp: str = "slsqp"
     path_constraints: str = "integral"
     path_epsilon: float = 1e-6
@@ -102,7 +113,12 @@ class ParameterOptimization:
 
     def __post_init__(self) -> None:
         _choice("parameterization", self.parameterization, PARAMETERIZATIONS)
-        _choice("gradient", self.gradient, GRADIENTS)
+        object.__setattr__(self, "gradient", as_gradient(self.gradient, self.fd_step))
+        _choice("engine", self.engine, ENGINES)
+        g = self.gradient
+        if isinstance(g, ForwardDifferences) and g.lanes is not None and self.engine != "compiled":
+            raise MusclesimError("ParameterOptimization: ForwardDifferences(lanes=...) runs on "
+                                 "the compiled engine; add engine='compiled' or drop lanes")
         _choice("nlp", self.nlp, NLPS)
         _choice("path_constraints", self.path_constraints, PATH_MODES)
         get_scheme(self.scheme)
@@ -158,7 +174,8 @@ class ParameterOptimization:
             else self.first_level,
             "steps": self.steps,
             "scheme": scheme.name,
-            "gradient": self.gradient,
+            "gradient": repr(self.gradient),
+            "engine": self.engine,
             "fd_step": self.fd_step,
             "nlp": self.nlp,
             "path_constraints": self.path_constraints,

@@ -13,6 +13,7 @@ import numpy as np
 from musclesim.errors import MusclesimError
 from musclesim.ocp.checkpoint import Checkpoint
 from musclesim.ocp.controls import NodalControls
+from musclesim.ocp.differentiation import Adjoint
 from musclesim.ocp.evaluation import Evaluator
 from musclesim.ocp.gradients import BatchRunner
 from musclesim.ocp.method import ParameterOptimization
@@ -64,6 +65,8 @@ def _fingerprint(problem: Problem, tr: Transcription) -> dict:
 
 
 def _build(problem: Problem, method: ParameterOptimization):
+    """The transcription and the shooting map: the numpy loop (backend "numpy") or the step map
+    run by the method's engine (backend "casadi", :mod:`musclesim.ocp.step_shooting`)."""
     event = problem.event
     if problem.free_final_time:
         tf_guess = problem.final_time.guess
@@ -76,26 +79,28 @@ def _build(problem: Problem, method: ParameterOptimization):
 
         check_event_method(problem, method)
     if problem.backend == "numpy":
-        if method.gradient == "exact":
-            raise MusclesimError("gradient='exact' needs backend='casadi' (algorithmic "
-                                 "differentiation); use 'forward' or 'central' with numpy")
-        if method.nlp == "ipopt":
-            raise MusclesimError("nlp='ipopt' needs backend='casadi'; use 'slsqp' or "
-                                 "'trust-constr' with numpy")
+        if isinstance(method.gradient, Adjoint):
+            raise MusclesimError("gradient=Adjoint() ('exact') needs backend='casadi' (reverse "
+                                 "sweeps of the step map); use forward or central differences "
+                                 "with numpy")
+        for what, bad in (("nlp='ipopt'", method.nlp == "ipopt"),
+                          ("engine='compiled'", method.engine == "compiled"),
+                          ("path_constraints='summed'", method.path_constraints == "summed"),
+                          ("parameterization='pulse'", method.parameterization == "pulse")):
+            if bad:
+                raise MusclesimError(f"{what} needs backend='casadi' (the step map); the numpy "
+                                     f"backend runs the numpy loop")
         tr = build_transcription(problem, method, probe_dims_numpy(problem, tf_guess))
         if event is not None:
             from musclesim.ocp.events import NumpyEventShooting
 
             return tr, NumpyEventShooting(tr)
         return tr, NumpyShooting(tr)
-    from musclesim.ocp.casadi_shooting import CasadiShooting, probe_dims_casadi
+    from musclesim.ocp.step_shooting import StepShooting
+    from musclesim.ocp.stepmap import probe_dims_casadi
 
     tr = build_transcription(problem, method, probe_dims_casadi(problem))
-    if event is not None:
-        from musclesim.ocp.events import CasadiEventShooting
-
-        return tr, CasadiEventShooting(tr)
-    return tr, CasadiShooting(tr)
+    return tr, StepShooting(tr)
 
 
 def _control_fn(tr: Transcription, z: np.ndarray):
@@ -234,7 +239,7 @@ def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
     progress = Progress(tr, ev, checkpoint, t_start, method.callback, zhat0)
     log.info("parameter optimisation: %d variables, %d constraints (%d equality), %d steps "
              "(%s), nlp=%s, gradient=%s; J(z0) = %.6e, max viol = %.3e", tr.nz, tr.nc, tr.n_eq,
-             tr.n_grid_steps, tr.scheme.name, method.nlp, method.gradient, base.J,
+             tr.n_grid_steps, tr.scheme.name, method.nlp, method.gradient.name, base.J,
              tr.violation(base.c))
     rejected = 0
     if method.nlp == "ipopt":

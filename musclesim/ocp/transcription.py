@@ -18,7 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from musclesim.errors import MusclesimError
-from musclesim.ocp.controls import NodalControls, Parameterization, SwitchingControls
+from musclesim.ocp.controls import (
+    NodalControls,
+    Parameterization,
+    PulseControls,
+    SwitchingControls,
+)
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import FreeFinalTime, Problem
 from musclesim.ocp.schemes import FixedStepScheme, get_scheme
@@ -72,25 +77,28 @@ class Transcription:
     @property
     def n_aug(self) -> int:
         """Size of the augmented state y (Eq. 17)."""
-        extra = 1 if self.problem.running_cost is not None else 0
-        if self.method.path_constraints == "integral":
-            extra += self.dims.r + self.dims.q
-        return self.problem.n + extra
+        return self.problem.n + (1 if self.problem.running_cost is not None else 0) + \
+            (self.n_path if self.integral_mode else 0)
 
     @property
     def integral_mode(self) -> bool:
-        return self.method.path_constraints == "integral"
+        """Path constraints as integrals (Eqs. 12-15): one per row, or one of their sum."""
+        return self.method.path_constraints in ("integral", "summed")
 
     @property
     def n_path(self) -> int:
         d = self.dims
+        rows = d.r + d.q
+        if self.method.path_constraints == "summed":
+            return 1 if rows else 0
         if self.integral_mode:
-            return d.r + d.q
-        return (d.r + d.q) * int(self.samples.size)
+            return rows
+        return rows * int(self.samples.size)
 
     @property
     def n_order(self) -> int:
-        return self.params.ordering().shape[0] if isinstance(self.params, SwitchingControls) else 0
+        ordered = isinstance(self.params, (SwitchingControls, PulseControls))
+        return self.params.ordering().shape[0] if ordered else 0
 
     @property
     def n_eq(self) -> int:
@@ -137,23 +145,31 @@ class Transcription:
         raise MusclesimError("nodal_tau: switching controls have no nodes")
 
 
+def _first_upper(problem: Problem, method: ParameterOptimization) -> tuple[bool, ...]:
+    """Whether each bang-bang control starts at its upper bound (``method.first_level``)."""
+    fl = method.first_level
+    if isinstance(fl, str):
+        return tuple(fl == "upper" for _ in problem.control_names)
+    for key in fl:
+        problem.control_index(key)
+    return tuple(fl.get(c, "upper") == "upper" for c in problem.control_names)
+
+
 def build_transcription(
     problem: Problem, method: ParameterOptimization, dims: Dims
 ) -> Transcription:
     """Lay out z, the grid and c(z) for ``problem`` under ``method``."""
     lo, up = problem.control_lower, problem.control_upper
     if method.parameterization == "switching":
-        fl = method.first_level
-        if isinstance(fl, str):
-            first = tuple(fl == "upper" for _ in problem.control_names)
-        else:
-            for key in fl:
-                problem.control_index(key)
-            first = tuple(fl.get(c, "upper") == "upper" for c in problem.control_names)
-        params: Parameterization = SwitchingControls(method.switches, lo, up, first)
+        params: Parameterization = SwitchingControls(method.switches, lo, up,
+                                                     _first_upper(problem, method))
         arcs = params.arcs
         total = method.steps if method.steps is not None else DEFAULT_MIN_STEPS
         per_arc = max(1, math.ceil(total / arcs))
+    elif method.parameterization == "pulse":
+        params = PulseControls(lo, up, _first_upper(problem, method))
+        arcs = 1
+        per_arc = method.steps if method.steps is not None else DEFAULT_MIN_STEPS
     else:
         params = NodalControls(method.parameterization, method.nodes, lo, up)
         arcs = 1

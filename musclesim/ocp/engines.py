@@ -1,0 +1,113 @@
+"""Engines that run the step map ``(y, c) -> (y_next, o)`` (:mod:`musclesim.ocp.stepmap`).
+
+Each engine implements only the two loops of any fixed-step map, for any problem,
+
+    forward:  y_{k+1}, o_k = step(y_k, c_k), k = 0 .. R-1 (optionally stopped after the first
+              fall of output row ``stop_row`` through zero: nothing after an event is needed);
+    reverse:  λ_k = (∂y_{k+1}/∂y_k)ᵀ λ_{k+1} + (∂o_k/∂y_k)ᵀ ō_k,
+              c̄_k = (∂y_{k+1}/∂c_k)ᵀ λ_{k+1} + (∂o_k/∂c_k)ᵀ ō_k   for seeds ō_k,
+
+and knows nothing of J, c, events or tasks (:mod:`musclesim.ocp.step_shooting` reads them):
+
+* :class:`LoopEngine` — casadi's ``mapaccum`` of the step in its virtual machine (the step
+  JIT-compiled with ``ParameterOptimization(compile=True)``); the reverse loop is casadi's
+  reverse mode of the same graph;
+* :class:`CompiledEngine` — both loops as C (:class:`musclesim.native.sweeps.StepSweeps`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class LoopEngine:
+    """The step map in casadi's virtual machine (module docstring)."""
+
+    name = "loop"
+
+    def __init__(self, step: Any, rows: int, nadj: int) -> None:
+        import casadi as ca
+
+        self.step, self.R, self.nadj = step, rows, nadj
+        self.ny, self.nc, self.no = step.nnz_in(0), step.nnz_in(1), step.nnz_out(1)
+        acc = step.mapaccum("steps", rows)
+        y0 = ca.MX.sym("y0", self.ny)
+        C = ca.MX.sym("C", self.nc, rows)
+        Y, O = acc(y0, C)
+        self._fwd = ca.Function("forward", [y0, C], [Y, O])
+        seeds = ca.MX.sym("seeds", self.no * rows, nadj)
+        self._rev = ca.Function("reverse", [y0, C, seeds],
+                                [ca.jtimes(ca.vec(O), ca.vec(C), seeds, True)])
+        self._step_rev = None
+
+    def forward(self, y0: np.ndarray, C: np.ndarray, stop_row: int = -1
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+        """(Y (R + 1, ny) with Y[0] = y0, O (R, no), rows done); a non-finite state ends the
+        rows done (later rows are meaningless)."""
+        Y, O = self._fwd(y0, np.asarray(C, float).T)
+        Y = np.vstack([np.asarray(y0, float)[None, :], np.asarray(Y, float).T])
+        O = np.asarray(O, float).T
+        bad = ~(np.isfinite(Y[1:]).all(axis=1) & np.isfinite(O).all(axis=1))
+        done = int(np.argmax(bad)) + 1 if bad.any() else self.R
+        if stop_row >= 0:
+            f = O[:done, stop_row]
+            hit = np.flatnonzero((f[:-1] > 0) & (f[1:] <= 0))
+            if hit.size:
+                done = int(hit[0]) + 2
+        return Y, O, done
+
+    def reverse(self, Y: np.ndarray, C: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """C̄ (n, nc, nadj) for seeds (n, no, nadj) on the first n rows' outputs."""
+        seeds = np.asarray(seeds, float)
+        n = seeds.shape[0]
+        if np.isfinite(Y).all():
+            full = np.zeros((self.R, self.no, self.nadj))
+            full[:n] = seeds
+            vec = full.transpose(0, 1, 2).reshape(self.R * self.no, self.nadj)
+            out = np.asarray(self._rev(Y[0], np.asarray(C, float).T, vec), float)
+            return out.reshape(self.R, self.nc, self.nadj)[:n]
+        # states past the seeded rows are not finite (after an event): the reverse of the whole
+        # graph would spread 0 * NaN, so only the seeded rows are swept, step by step
+        return self._reverse_steps(Y, C, seeds)
+
+    def _reverse_steps(self, Y: np.ndarray, C: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        import casadi as ca
+
+        if self._step_rev is None:
+            y, c = ca.SX.sym("y", self.ny), ca.SX.sym("c", self.nc)
+            yn, o = self.step(y, c)
+            ly, lo = ca.SX.sym("ly", self.ny, self.nadj), ca.SX.sym("lo", self.no, self.nadj)
+            out = ca.jtimes(ca.vertcat(yn, o), ca.vertcat(y, c), ca.vertcat(ly, lo), True)
+            self._step_rev = ca.Function("step_reverse", [y, c, ly, lo], [out])
+        n = seeds.shape[0]
+        lam = np.zeros((self.ny, self.nadj))
+        Cbar = np.zeros((n, self.nc, self.nadj))
+        for k in range(n - 1, -1, -1):
+            g = np.asarray(self._step_rev(Y[k], C[k], lam, seeds[k]), float)
+            lam, Cbar[k] = g[:self.ny], g[self.ny:]
+        return Cbar
+
+
+class CompiledEngine:
+    """The step map's forward and reverse loops in C (module docstring)."""
+
+    name = "compiled"
+
+    def __init__(self, step: Any, rows: int, nadj: int) -> None:
+        from musclesim.native.sweeps import StepSweeps
+
+        self.R, self.nadj = rows, nadj
+        self.sweeps = StepSweeps(step, nadj=nadj)
+        self.ny, self.nc, self.no = self.sweeps.ny, self.sweeps.nc, self.sweeps.no
+
+    def forward(self, y0: np.ndarray, C: np.ndarray, stop_row: int = -1
+                ) -> tuple[np.ndarray, np.ndarray, int]:
+        """As :meth:`LoopEngine.forward`; rows beyond those done are uninitialised."""
+        return self.sweeps.forward(y0, C, stop_row=stop_row)
+
+    def reverse(self, Y: np.ndarray, C: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+        """As :meth:`LoopEngine.reverse`."""
+        Cbar, _ = self.sweeps.reverse(Y, C, seeds)
+        return Cbar

@@ -1,0 +1,288 @@
+"""The one step contract of every engine: ``(y_k, c_k) -> (y_{k+1}, o_k)`` and the control map.
+
+A casadi-backend problem (Eqs. 1-6) under a method (Fig. 1) becomes, on the fixed grid of Eq. 22,
+the loop ``y_{k+1}, o_k = step(y_k, c_k)``, k = 0 .. N, where
+
+* ``y`` is the augmented state (Eqs. 7-15): the states x, then the running-cost state x_{n+1}
+  (Eq. 9) when there is a running cost, then the path-constraint integrals x_{n+i} (Eq. 13: one
+  per path row, or one for their sum in ``path_constraints="summed"``);
+* ``c_k = [t_k, h_k, u(t_k + c_1 h_k), ..., u(t_k + c_S h_k)]`` the time, the step length and the
+  controls at the scheme's stage fractions (:mod:`musclesim.ocp.schemes`), all given by the
+  *control map* z -> C (:class:`ControlMap`, with its adjoint and its sparse columns); the last
+  row k = N has ``h_N = 0``: a zero-length step, so that the outputs of the final grid point
+  come out of the same loop;
+* ``o_k`` the outputs at the step's *start* (t_k, y_k): ``rows["signal"]`` the event signal of
+  an :class:`~musclesim.ocp.problem.EventTime` (negated for "rising" events, so that every
+  crossing is a fall through zero), evaluated with ``xdot = f(t_k, x_k, u(t_k))``, the rate the
+  scheme evaluates anyway (casadi's common-subexpression elimination merges the two);
+  ``rows["cost"]`` the terminal cost phi(t_k, x_k) (Eq. 6); ``rows["equality"]`` and
+  ``rows["inequality"]`` the terminal constraints (Eqs. 19, 20); ``rows["aug"]`` the augmented
+  states y_k[n:]; ``rows["path"]`` the path rows S and C themselves (Eqs. 4, 5; the safeguard's
+  samples and the ``"nodes"`` mode).
+
+Every quantity of J and c is then a linear interpolation of two output rows: at the event
+crossing (grid points k-1, k, fraction s of the step), or at the final grid point N (s = 1).
+Engines (:mod:`musclesim.ocp.engines`) run this one map: the casadi virtual machine, compiled C
+forward and reverse sweeps, and SIMD-lane forward differences; they know no task.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from musclesim.errors import MusclesimError
+from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
+from musclesim.ocp.problem import Problem
+from musclesim.ocp.schemes import casadi_namespace
+from musclesim.ocp.transcription import Dims, Transcription
+
+
+def _col(value: Any):
+    """A casadi column from an expression, a list of expressions or numbers."""
+    import casadi as ca
+
+    if isinstance(value, (list, tuple)):
+        return ca.vertcat(*value) if value else ca.SX(0, 1)
+    if isinstance(value, (int, float, np.ndarray)):
+        return ca.SX(ca.DM(np.asarray(value, float).reshape(-1, 1)))
+    out = value
+    if out.shape[1] != 1:
+        out = ca.reshape(out, out.numel(), 1)
+    return out
+
+
+def probe_dims_casadi(problem: Problem) -> Dims:
+    """Sizes p, k, r, q by calling the functions on casadi symbols."""
+    import casadi as ca
+
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", problem.n)
+    u = ca.SX.sym("u", problem.m)
+
+    def size(fn, *args) -> int:
+        return 0 if fn is None else int(_col(fn(*args)).numel())
+
+    try:
+        nx = size(problem.dynamics, t, x, u)
+    except Exception as exc:  # noqa: BLE001
+        raise MusclesimError(
+            f"Problem '{problem.name}': backend='casadi' calls dynamics(t, x, u) with casadi "
+            f"symbols, which failed ({type(exc).__name__}: {exc}); write it with casadi "
+            f"operations (ca.vertcat, ca.sin, ...)"
+        ) from exc
+    if nx != problem.n:
+        raise MusclesimError(f"Problem '{problem.name}': dynamics returned {nx} derivatives for "
+                             f"{problem.n} states")
+    return Dims(p=size(problem.terminal_equality, t, x), k=size(problem.terminal_inequality, t, x),
+                r=size(problem.path_state_inequality, t, x),
+                q=size(problem.path_control_inequality, t, x, u))
+
+
+@dataclass(frozen=True)
+class StepMap:
+    """The step Function and the layout of its outputs (module docstring).
+
+    ``step``: casadi SX Function (y (ny), c (nc)) -> (y_next (ny), o (no)); ``rows``: slices of
+    o by name ("signal", "cost", "equality", "inequality", "aug", "path"); ``y0``: the initial
+    augmented state (Eqs. 2, 8, 14).
+    """
+
+    step: Any
+    rows: dict[str, slice]
+    y0: np.ndarray
+    ny: int
+    nc: int
+    no: int
+
+
+def build_step_map(tr: Transcription) -> StepMap:
+    """The step map of a casadi-backend transcription (module docstring)."""
+    import casadi as ca
+
+    p = tr.problem
+    n, m = p.n, p.m
+    S = len(tr.scheme.stage_fractions)
+    y = ca.SX.sym("y", tr.n_aug)
+    c = ca.SX.sym("c", 2 + S * m)
+    t, h = c[0], c[1]
+    us = [c[2 + s * m: 2 + (s + 1) * m] for s in range(S)]
+    summed = tr.method.path_constraints == "summed"
+
+    def path_rows(t_, x_, u_):
+        parts = []
+        if tr.dims.r:
+            parts.append(_col(p.path_state_inequality(t_, x_)))
+        if tr.dims.q:
+            parts.append(_col(p.path_control_inequality(t_, x_, u_)))
+        return ca.vertcat(*parts) if parts else ca.SX(0, 1)
+
+    def rhs(t_, y_, u_):
+        x_ = y_[:n]
+        parts = [_col(p.dynamics(t_, x_, u_))]
+        if p.running_cost is not None:
+            parts.append(_col(p.running_cost(t_, x_, u_)))
+        if tr.integral_mode and tr.dims.r + tr.dims.q:
+            viol = ca.fmin(-path_rows(t_, x_, u_), 0) ** 2  # Eq. 13
+            parts.append(ca.sum1(viol) if summed else viol)
+        return ca.vertcat(*parts)
+
+    y_next = tr.scheme.step(rhs, t, y, us, h, casadi_namespace())
+    x = y[:n]
+    out, rows = [], {}
+
+    def add(name: str, expr) -> None:
+        start = sum(int(e.numel()) for e in out)
+        out.append(expr)
+        rows[name] = slice(start, start + int(expr.numel()))
+
+    ev = p.event
+    if ev is not None:
+        xdot = _col(p.dynamics(t, x, us[0]))
+        g = _col(ev.signal(t, x, us[0], xdot))
+        if g.numel() != 1:
+            raise MusclesimError(f"Problem '{p.name}': the event signal must be a scalar, got "
+                                 f"{g.numel()} values")
+        add("signal", g if ev.direction == "falling" else -g)
+    add("cost", _col(p.terminal_cost(t, x)) if p.terminal_cost is not None else ca.SX(1, 1))
+    if tr.dims.p:
+        add("equality", _col(p.terminal_equality(t, x)))
+    if tr.dims.k:
+        add("inequality", _col(p.terminal_inequality(t, x)))
+    add("aug", y[n:])
+    add("path", path_rows(t, x, us[0]))
+    o = ca.densify(ca.vertcat(*out))  # dense: engines address rows by position
+    from musclesim.ocp.jit import jit_options
+
+    opts = jit_options() if tr.method.compile and tr.method.engine == "loop" else {}
+    # cse: common subexpressions merged (the signal's xdot is the scheme's first rate; a model
+    # twin repeats sin/cos of the joint angles in every frame)
+    step = ca.Function(f"step_{_slug(p.name)}", [y, c], [ca.densify(y_next), o],
+                       {**opts, "cse": True})
+    y0 = np.concatenate([np.asarray(p.x0, float), np.zeros(tr.n_aug - n)])
+    return StepMap(step=step, rows=rows, y0=y0, ny=tr.n_aug, nc=2 + S * m,
+                   no=int(o.numel()))
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in name)[:40] or "problem"
+
+
+class ControlMap:
+    """z -> C ((N + 1, nc): the step inputs of every grid step, module docstring), its adjoint
+    and the sparse columns of its Jacobian.
+
+    Built once as a casadi MX expression of z for every parameterisation. Nodal controls with
+    any final time are affine in z (u = W a, t_k = k T / N, h = T / N), so their map is kept as
+    a sparse matrix and every call is a product; the others (switching and pulse times) are
+    evaluated by casadi.
+    """
+
+    def __init__(self, tr: Transcription) -> None:
+        import casadi as ca
+
+        self.tr = tr
+        m = tr.problem.m
+        fractions = np.asarray(tr.scheme.stage_fractions, float)
+        S = fractions.size
+        self.nc = 2 + S * m
+        z = ca.MX.sym("z", tr.nz)
+        T = z[tr.nz - 1] if tr.time_parameter else ca.MX(float(tr.tf(np.zeros(tr.nz))))
+        npar = tr.params.n_params
+        prm = tr.params
+        if isinstance(prm, NodalControls):
+            N = tr.steps_per_arc
+            A = ca.reshape(z[:npar], prm.nodes, m)  # column j: control j's nodal values
+            Ws = ca.DM(prm.stage_weights(N, tuple(fractions)))  # (N S, w)
+            U = ca.reshape((Ws @ A).T, S * m, N)  # column k: stages of step k
+            Ue = ca.repmat((ca.DM(prm.weights(np.array([1.0]))) @ A).T, S, 1)
+            k = ca.DM(np.arange(N + 1)[None, :])
+            tk = T * k / N
+            hk = ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1))
+            C = ca.vertcat(tk, hk, ca.horzcat(U, Ue))
+        elif isinstance(prm, SwitchingControls):
+            N = tr.steps_per_arc
+            levels = prm.arc_levels()
+            edges = ca.vertcat(0, z[:npar], 1)
+            cols_t, cols_h, cols_u = [], [], []
+            i = ca.DM(np.arange(N)[None, :])
+            for a in range(tr.arcs):
+                h = (edges[a + 1] - edges[a]) / N
+                cols_t.append(T * (edges[a] + h * i))
+                cols_h.append(ca.repmat(T * h, 1, N))
+                cols_u.append(ca.DM(np.tile(levels[a], S)[:, None]) @ ca.DM.ones(1, N))
+            cols_t.append(T)
+            cols_h.append(ca.MX(1, 1))
+            cols_u.append(ca.DM(np.tile(levels[-1], S)[:, None]))
+            C = ca.vertcat(ca.horzcat(*cols_t), ca.horzcat(*cols_h), ca.horzcat(*cols_u))
+        elif isinstance(prm, PulseControls):
+            N = tr.steps_per_arc
+            k = ca.DM(np.arange(N)[None, :])
+            rows = []
+            for j in range(m):
+                s1, s2 = z[2 * j] * N, z[2 * j + 1] * N  # in steps
+                inside = ca.fmax(0, ca.fmin(k + 1, s2) - ca.fmax(k, s1))  # fraction of step k
+                on, off = (prm.lower[j], prm.upper[j]) if prm.first_upper[j] else \
+                    (prm.upper[j], prm.lower[j])
+                rows.append(off + (on - off) * inside)
+            Ustep = ca.vertcat(*rows)  # (m, N): each step's average
+            U = ca.repmat(Ustep, S, 1)
+            Ue = U[:, N - 1]
+            kk = ca.DM(np.arange(N + 1)[None, :])
+            C = ca.vertcat(T * kk / N, ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1)),
+                           ca.horzcat(U, Ue))
+        else:  # pragma: no cover - the transcription builds only these
+            raise MusclesimError(f"no control map for {type(prm).__name__}")
+        self.rows = int(C.shape[1])  # N + 1
+        Ct = C.T  # (N + 1, nc)
+        self._f = ca.Function("control_map", [z], [Ct])
+        jac = ca.Function("control_map_jac", [z], [ca.jacobian(ca.vec(Ct), z)])
+        self.affine = isinstance(prm, NodalControls)
+        if self.affine:
+            import scipy.sparse as sp
+
+            self._M = sp.csc_matrix(jac(np.zeros(tr.nz)).tocsc())
+            self._b = np.asarray(self._f(np.zeros(tr.nz)), float).T.ravel()  # vec: col-major
+            self._MT = self._M.T.tocsr()
+        else:
+            self._jac = jac
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        """C (N + 1, nc) at z."""
+        z = np.asarray(z, float)
+        if self.affine:
+            return (self._M @ z + self._b).reshape(self.nc, self.rows).T.copy()
+        return np.asarray(self._f(z), float)
+
+    def vjp(self, z: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
+        """z̄ (nz, nadj) for adjoints C̄ (n, nc, nadj) of the first n rows (the rest zero)."""
+        Cbar = np.asarray(Cbar, float)
+        n, _, nadj = Cbar.shape
+        full = np.zeros((self.rows, self.nc, nadj))
+        full[:n] = Cbar
+        vec = full.transpose(1, 0, 2).reshape(self.rows * self.nc, nadj)  # col-major vec(C)
+        if self.affine:
+            return np.asarray(self._MT @ vec)
+        return self._jacobian(z).T @ vec
+
+    def _jacobian(self, z: np.ndarray):
+        import scipy.sparse as sp
+
+        if self.affine:
+            return self._M
+        return sp.csc_matrix(self._jac(np.asarray(z, float)).tocsc())
+
+    def columns(self, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For each z_i: (rows k, columns j, values) of the nonzeros of ∂C/∂z_i."""
+        Jc = self._jacobian(z)
+        out = []
+        for i in range(Jc.shape[1]):
+            lo, hi = Jc.indptr[i], Jc.indptr[i + 1]
+            idx = np.asarray(Jc.indices[lo:hi], int)
+            val = np.asarray(Jc.data[lo:hi], float)
+            keep = val != 0
+            idx, val = idx[keep], val[keep]
+            out.append((idx % self.rows, idx // self.rows, val))  # vec is column-major
+        return out
