@@ -20,7 +20,7 @@ import sys
 import time
 
 import musclesim as ms
-from musclesim.results import cmj_run
+from musclesim.tasks.cmj import run as cmj_run
 from musclesim.tasks.cmj import build_problem
 
 

@@ -80,13 +80,13 @@ def _replay(args: argparse.Namespace) -> int:
 
 # --- cmj ---------------------------------------------------------------------------------------
 def _cmj_arguments(p: argparse.ArgumentParser) -> None:
-    from .results.cmj_run import add_arguments
+    from .tasks.cmj.run import add_arguments
 
     add_arguments(p)
 
 
 def _cmj(args: argparse.Namespace) -> int:
-    from .results.cmj_run import run
+    from .tasks.cmj.run import run
 
     return run(args)
 

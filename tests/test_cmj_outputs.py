@@ -17,9 +17,11 @@ from scipy.integrate import solve_ivp
 
 import musclesim as ms
 from musclesim.cli import build_parser
-from musclesim.results import cmj_report, cmj_run, io
-from musclesim.results.plots import FIGURES
-from musclesim.results.summary import (
+from musclesim.results import io
+from musclesim.tasks.cmj import report as cmj_report
+from musclesim.tasks.cmj import run as cmj_run
+from musclesim.tasks.cmj.plots import FIGURES
+from musclesim.tasks.cmj.summary import (
     ONSET_THRESHOLD,
     contact_phase,
     jump_summary,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.results.plots import (
+from musclesim.tasks.cmj.plots import (
     FIGURES,
     STICK_POINTS,
     fig_stick_figures,
@@ -16,7 +16,7 @@ from musclesim.results.plots import (
     stick_points,
     write_figures,
 )
-from musclesim.results.summary import contact_phase
+from musclesim.tasks.cmj.summary import contact_phase
 from musclesim.results.trajectory import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -11,7 +11,7 @@ from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
 from musclesim.ocp.solution import Solution, Trajectory
-from musclesim.ocp.solve import evaluate_gradient, solve
+from musclesim.ocp.solve import evaluate, evaluate_gradient, solution_at, solve
 
 __all__ = [
     "Adjoint",
@@ -32,6 +32,8 @@ __all__ = [
     "Solution",
     "SwitchingControls",
     "Trajectory",
+    "evaluate",
     "evaluate_gradient",
+    "solution_at",
     "solve",
 ]

@@ -35,10 +35,10 @@ def check_event_method(problem: Problem, method: ParameterOptimization) -> None:
     """Reject the method settings that the event shooting does not support (yet)."""
     if problem.event is None:
         return
-    if method.path_constraints != "integral":
+    if method.path_constraints == "nodes":
         raise MusclesimError(
             f"Problem '{problem.name}': an EventTime final time needs "
-            f"path_constraints='integral' (Eqs. 12-15, stopped at the event); 'nodes' would "
+            f"integral path constraints (Eqs. 12-15, stopped at the event); 'nodes' would "
             f"need a varying number of sampled rows"
         )
     if method.nlp == "ipopt":

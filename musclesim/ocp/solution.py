@@ -20,7 +20,8 @@ class Solution:
     "terminal_inequality" <= 0, "path" <= 0, "ordering" <= 0), ``max_violation``, ``nit``,
     ``nfev`` (distinct points integrated for the NLP), ``ngev`` (gradients), ``integrations``
     (all forward integrations including finite-difference perturbations), ``wall_time`` (s),
-    ``tf``, ``trajectory`` and ``history`` (one dict per iteration).
+    ``tf`` (the final time: with an EventTime the event time, the horizon being
+    ``info["horizon"]``), ``trajectory`` (up to t_f) and ``history`` (one dict per iteration).
     """
 
     success: bool
@@ -43,5 +44,5 @@ class Solution:
     def controls(self, t: float | np.ndarray) -> np.ndarray:
         """The optimal control history u(t): shape (m,) for scalar t, else (len(t), m)."""
         arr = np.asarray(t, float)
-        out = self._control_fn(np.atleast_1d(arr) / self.tf)
+        out = self._control_fn(np.atleast_1d(arr))
         return out[0] if arr.ndim == 0 else out

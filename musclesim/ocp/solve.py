@@ -104,11 +104,14 @@ def _build(problem: Problem, method: ParameterOptimization):
 
 
 def _control_fn(tr: Transcription, z: np.ndarray):
+    """u(t) at absolute times t; the nodes and switching times are in the normalised time of the
+    grid, t / t_f (Eq. 21), whose span with an EventTime is the horizon T."""
     npar = tr.params.n_params
     params = tr.params
+    span = float(tr.tf(z))
 
-    def fn(tau: np.ndarray) -> np.ndarray:
-        return params.values(z[:npar], np.clip(tau, 0.0, 1.0))
+    def fn(t: np.ndarray) -> np.ndarray:
+        return params.values(z[:npar], np.clip(np.asarray(t, float) / span, 0.0, 1.0))
 
     return fn
 
@@ -124,8 +127,9 @@ def _trajectory(tr: Transcription, shooting, z: np.ndarray) -> Trajectory:
         col += 1
     for i in range(col, tr.n_aug):
         extra[f"path_integral_{i - col}"] = y[:, i]
+    events = {p.event.name: shooting.event_time(z)} if p.event is not None else {}
     return Trajectory(t=data["t"], x=y[:, : p.n], u=data["u"], state_names=p.state_names,
-                      control_names=p.control_names, extra=extra)
+                      control_names=p.control_names, extra=extra, events=events)
 
 
 def _message(tr: Transcription, out: NLPOutcome, c: np.ndarray, sc: np.ndarray,
@@ -224,6 +228,36 @@ def evaluate_gradient(
             "integrations": ev.integrations}
 
 
+def evaluate(problem: Problem, method: ParameterOptimization, Z: np.ndarray
+             ) -> dict[str, np.ndarray | list]:
+    """J, c and success of every row of Z (physical units; one shooting map built for all),
+    e.g. to rank candidate initial guesses. Returns ``J`` (B,), ``c`` (B, nc), ``ok`` (B,),
+    ``errors`` (B,)."""
+    tr, shooting = _build(problem, method)
+    Z = np.atleast_2d(np.asarray(Z, float))
+    if Z.shape[1] != tr.nz:
+        raise MusclesimError(f"evaluate: rows of Z have {Z.shape[1]} entries; this problem has "
+                             f"{tr.nz} parameters")
+    ev = shooting.evaluate(Z)
+    return {"J": ev.J, "c": ev.c, "ok": ev.ok, "errors": ev.errors}
+
+
+def solution_at(problem: Problem, method: ParameterOptimization, z: np.ndarray, *,
+                message: str = "evaluated at the given z (not optimised)") -> Solution:
+    """The :class:`Solution` (J, constraints, trajectory, controls) at a given z, without
+    optimising (a point found elsewhere: another process, a file)."""
+    t_start = time.perf_counter()
+    tr, shooting = _build(problem, method)
+    z = np.asarray(z, float).reshape(-1)
+    if z.size != tr.nz:
+        raise MusclesimError(f"solution_at: z has {z.size} entries; this problem has {tr.nz}")
+    D = np.ones(tr.nz)
+    ev = Evaluator(tr, shooting, BatchRunner(shooting, None), D)
+    rec = ev.point(z)
+    return _finish(tr, shooting, ev, z, bool(rec.ok), message if rec.ok else str(rec.error), 0,
+                   t_start, (), 1.0, np.ones(tr.nc))
+
+
 def _solve(tr, shooting, method, z_init, D, checkpoint, t_start) -> Solution:
     runner = BatchRunner(shooting, method.executor)
     ev = Evaluator(tr, shooting, runner, D, checkpoint)
@@ -270,8 +304,10 @@ def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc,
     constraints = {name: rec.c[sl].copy() for name, sl in groups.items()}
     traj = _trajectory(tr, shooting, z) if rec.ok else None
     extra = {}
-    if tr.problem.event is not None:  # tf is the horizon T; the event time is t_f (EventTime)
-        extra["event_time"] = shooting.event_time(z) if rec.ok else float("nan")
+    tf = float(tr.tf(z))
+    if tr.problem.event is not None:  # t_f is the event time; the grid spans the horizon T
+        extra["horizon"] = tf
+        extra["event_time"] = tf = shooting.event_time(z) if rec.ok else float("nan")
     log.info("%s: J = %.10g, max violation %.3e, %d iterations, %d evaluations, %d gradients, "
              "%.2f s", "success" if ok else "FAILED", rec.J, tr.violation(rec.c), nit, ev.nfev,
              ev.ngev, time.perf_counter() - t_start)
@@ -281,7 +317,7 @@ def _finish(tr, shooting, ev, zhat, ok, msg, nit, t_start, history, sJ, sc,
         success=ok, message=msg, z=z, J=rec.J, constraints=constraints,
         max_violation=tr.violation(rec.c), nit=nit, nfev=ev.nfev, ngev=ev.ngev,
         integrations=ev.integrations, wall_time=time.perf_counter() - t_start,
-        tf=float(tr.tf(z)), trajectory=traj, history=history, _control_fn=_control_fn(tr, z),
+        tf=tf, trajectory=traj, history=history, _control_fn=_control_fn(tr, z),
         info={"objective_scale": sJ, "constraint_scale": np.asarray(sc), "variable_scale": ev.D,
               "steps": tr.n_grid_steps, "replayed": ev.replayed, "rejected": rejected,
               **extra},

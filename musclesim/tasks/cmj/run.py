@@ -24,10 +24,10 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..errors import MusclesimError
-from . import cmj_report
+from ...errors import MusclesimError
+from . import report as cmj_report
 
-log = logging.getLogger("musclesim.results.cmj_run")
+log = logging.getLogger("musclesim.tasks.cmj.run")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -108,7 +108,7 @@ def check_arguments(args: argparse.Namespace, *, echo=print) -> None:
 def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solved:
     """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc);
     :func:`check_arguments` first (``run`` and ``examples/cmj.py`` call it once, up front)."""
-    from ..tasks import cmj as task
+    from .. import cmj as task
 
     if not hasattr(task, "solve_cmj"):
         raise MusclesimError("musclesim.tasks.cmj.solve_cmj is not available in this version")
@@ -180,8 +180,8 @@ def _add_validation(summary_path: Path, result, *, allow_invalid: bool = False) 
     """
     import json
 
-    from ..tasks.cmj import checked
-    from .io import write_json
+    from ...results.io import write_json
+    from .strategy import checked
 
     if getattr(result, "audit", None) is None:  # solve_cmj returns results already checked
         result = checked(result)
@@ -246,7 +246,7 @@ def run(args: argparse.Namespace, *, echo=print) -> int:
         ", with the bang-bang comparator" if args.bang_bang else "")
     echo(f"solving the countermovement jump ({args.nodes} nodes per muscle{extras}, "
          f"{args.starts} start(s)); outputs in {args.out}")
-    from ..model.model import load_model
+    from ...model.model import load_model
 
     solved = solve(args, load_model(getattr(args, "model", None)))
     paths = write(args, solved)

@@ -32,6 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from ...results.trajectory import Trajectory
 from .summary import (
     JOINTS,
     PAPER,
@@ -41,9 +42,8 @@ from .summary import (
     derived_signals,
     first_below,
 )
-from .trajectory import Trajectory
 
-log = logging.getLogger("musclesim.results.plots")
+log = logging.getLogger("musclesim.tasks.cmj.plots")
 
 FIGURES = ("fig5_joint_angles.png", "fig6_ground_forces.png", "fig7_excitations.png",
            "fig8_com.png", "fig_stick_figures.png")

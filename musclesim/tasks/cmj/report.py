@@ -3,7 +3,7 @@
 :func:`write_cmj_outputs` takes a :class:`~musclesim.tasks.cmj.CMJResult` (or any object with
 its fields: ``model``, ``cmj``, ``solution``, ``trajectory``, ``starts``, ``stages``) and writes
 
-* ``summary.json``      :func:`musclesim.results.summary.jump_summary` plus the solver's outcome,
+* ``summary.json``      :func:`musclesim.tasks.cmj.summary.jump_summary` plus the solver's outcome,
   the multi-start spread and the file list (strict JSON);
 * ``trajectories.csv``  states, excitations and the derived signals (GRF, COM, joint angles in
   degrees, percent of contact) in SI (angles: the ``*_deg`` columns);
@@ -12,7 +12,7 @@ its fields: ``model``, ``cmj``, ``solution``, ``trajectory``, ``starts``, ``stag
 * ``jumper.osim``, ``jump_coordinates.mot``, ``jump_states.sto``  the model as an OpenSim 4
   model, the jump's coordinates as an OpenSim motion (degrees; load it onto the model in the
   OpenSim GUI) and every state under its OpenSim state path (:mod:`musclesim.exchange`);
-* ``fig5_joint_angles.png`` … ``fig8_com.png`` (:mod:`musclesim.results.plots`);
+* ``fig5_joint_angles.png`` … ``fig8_com.png`` (:mod:`musclesim.tasks.cmj.plots`);
 * ``replay.html``       the self-contained browser replay (:mod:`musclesim.results.replay`);
 * with ``comparison`` (e.g. the bang-bang solution): ``comparison.json`` and
   ``comparison.txt``, the table of both solutions next to the paper's and the subjects' values.
@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from . import io, plots
+from ...results import io
+from . import plots
 from .summary import PAPER, SUBJECTS, derived_signals, jump_summary, solver_info
 
-log = logging.getLogger("musclesim.results.cmj_report")
+log = logging.getLogger("musclesim.tasks.cmj.report")
 
 LABELS = {"nodal": "parameter optimisation, Eq. 32", "bang_bang": "bang-bang, Eq. 31"}
 
@@ -204,7 +205,7 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
     paths["trajectories_csv"] = io.write_csv(full, out / "trajectories.csv")
     paths["trajectories_sto"] = io.write_sto(full, out / "trajectories.sto",
                                              name="musclesim countermovement jump")
-    from ..exchange import osim_export, osim_files
+    from ...exchange import osim_export, osim_files
 
     paths["osim_model"] = osim_export.export_osim(model, out / "jumper.osim")
     paths["jump_coordinates_mot"] = osim_files.write_motion(
@@ -220,7 +221,7 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
     paths.update(plots.write_figures(model, traj, out, label=label, comparison=other))
 
     if replay_html:
-        from . import replay
+        from ...results import replay
 
         paths["replay_html"] = replay.write_html(model, traj, out / "replay.html",
                                                  title=f"musclesim countermovement jump: {label}")

@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from .trajectory import Trajectory
+from ...results.trajectory import Trajectory
 
-log = logging.getLogger("musclesim.results.summary")
+log = logging.getLogger("musclesim.tasks.cmj.summary")
 
 #: Threshold (dimensionless, 0..1) an excitation or activation must rise through for an onset.
 ONSET_THRESHOLD = 0.5

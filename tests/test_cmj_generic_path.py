@@ -1,0 +1,44 @@
+"""The jump through the generic front door equals the task-specific lift-off stack it replaced.
+
+``tests/data/liftoff_reference.json`` holds J (Eq. 33 at the lift-off event) and its exact
+gradient at three parameter vectors, computed by ``musclesim/tasks/liftoff.py`` (native C sweeps,
+4200 steps) at the commit named in the file, before that module was deleted: two nodal points
+(21 nodes per muscle, T = 1 s and a perturbed point on T = 0.6 s) and one bang-bang point of the
+Eq. 31 model (one pulse per muscle). The generic path (``tasks.cmj.build_problem``: an EventTime
+problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz to
+1e-10 relative. The path-constraint integral is *not* compared: the old stack summed the
+integrand at each step's start (left rectangle rule), the step map integrates it with the scheme
+like every other augmented state (Eq. 13), and the two differ by O(h) where a violation starts
+or stops (about 10 % on these deliberately infeasible points).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from musclesim.ocp import evaluate_gradient
+from musclesim.tasks import cmj as C
+
+REFERENCE = json.loads((Path(__file__).parent / "data" / "liftoff_reference.json").read_text())
+
+
+@pytest.mark.parametrize("case", REFERENCE["cases"], ids=[c["name"] for c in REFERENCE["cases"]])
+def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
+    z = np.asarray(case["z"], float)
+    if case["kind"] == "linear":
+        m = model
+        meth = C.method(m, nodes=case["nodes"], steps=REFERENCE["steps"], verbose=False)
+    else:
+        m = model.with_activation("eq31")
+        meth = C.method(m, steps=REFERENCE["steps"], parameterization="pulse",
+                        first_level="lower", verbose=False)
+    r = evaluate_gradient(C.build_problem(m).with_horizon(float(z[-1])).problem, meth, z)
+    assert r["ok"]
+    J, gJ = -r["J"], -r["dJ"]  # the problem minimises -J
+    assert J == pytest.approx(case["J"], rel=1e-10)
+    ref = np.asarray(case["gJ"], float)
+    assert np.linalg.norm(gJ - ref) <= 1e-10 * np.linalg.norm(ref)
