@@ -114,3 +114,49 @@ def _subset(p, idx):
     return type(p)(names=tuple(p.names[i] for i in idx), F0=p.F0[idx], lM0=p.lM0[idx],
                    lTs=p.lTs[idx], alpha0=p.alpha0[idx], vmax=p.vmax[idx],
                    tendon_strain=p.tendon_strain[idx])
+
+
+def static_state(model, q: np.ndarray) -> StandingState:
+    """A static state at posture ``q`` (rad; the contact hinge from the heel spring as in
+    :func:`standing_state`) held by the least total squared activation: min Σ aᵢ² over
+    a ∈ [a_min, 1] with every muscle isometric (Eq. 30 at dF_T/dt = 0) and legs · Σᵢ r_ij Fᵢ(a)
+    = g_j(q) − passive_j(q) at the ankle, knee and hip (SLSQP). For postures the paper's
+    standing procedure cannot hold (a deep squat: the fixed uniaxial activations already
+    over-hold a joint and a biarticular force would have to push). Raises EquilibriumError
+    when no admissible activations hold the posture."""
+    from scipy.optimize import minimize
+
+    q = np.array(q, float)
+    c = model.contact_index
+    k = model.heel.stiffness
+    for _ in range(50):
+        g = model.gravity(q) - model.passive_torque(q)
+        q_new = -g[c] / k
+        if abs(q_new - q[c]) < 1e-15:
+            break
+        q[c] = q_new
+    g = model.gravity(q) - model.passive_torque(q)
+    other = [j for j in range(model.nq) if j != c]
+    l_mt = model.musculotendon_lengths(q)
+    r = model.moment_arms(q)
+    p = model.muscles
+    a_min = model.activation.a_min
+    scale = max(1.0, float(np.max(np.abs(g[other]))))
+
+    def held(a):
+        F = isometric_tendon_force(l_mt, a, p)
+        return (model.legs * (r[:, other].T @ F) - g[other]) / scale
+
+    res = minimize(lambda a: float(a @ a), np.full(model.n_muscles, 0.2), jac=lambda a: 2 * a,
+                   method="SLSQP", bounds=[(a_min, 1.0)] * model.n_muscles,
+                   constraints=[{"type": "eq", "fun": held}],
+                   options={"ftol": 1e-12, "maxiter": 500})
+    if not res.success or np.max(np.abs(held(res.x))) > 1e-8:
+        raise EquilibriumError(f"no activations in [{a_min}, 1] hold this posture statically "
+                               f"({res.message}); choose a shallower posture")
+    a = res.x
+    F = isometric_tendon_force(l_mt, a, p)
+    x = model.pack(q, np.zeros(model.nq), a, F)
+    return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
+                         heel_torque=float(-k * q[c]),
+                         residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))
