@@ -20,8 +20,8 @@ import sys
 import time
 
 import musclesim as ms
-from musclesim.tasks.cmj import run as cmj_run
 from musclesim.tasks.cmj import build_problem
+from musclesim.tasks.cmj import run as cmj_run
 
 
 def main(argv: list[str] | None = None) -> int:

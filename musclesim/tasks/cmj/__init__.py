@@ -7,6 +7,7 @@
   folder; :mod:`.run` — the command line (``examples/cmj.py``, ``musclesim cmj``).
 """
 
+from . import report
 from .problem import (
     CMJ,
     DEFAULT_STEPS,
@@ -31,13 +32,15 @@ from .strategy import (
     solve_bang_bang_event,
     solve_cmj,
     solve_cmj_paper,
+    solve_staged,
     verify_with_radau,
 )
 
 __all__ = [
     "CMJ", "CMJResult", "DEFAULT_STEPS", "PATH_EPSILON", "PATH_SCALE", "UNIAXIAL_EXTENSORS",
     "VIOLATION_TOL", "build_paper_problem", "build_problem", "checked", "countermovement_guess",
-    "countermovement_profile", "feasible", "liftoff_guess", "method", "penalty", "resample",
+    "countermovement_profile", "feasible", "liftoff_guess", "method", "penalty", "report", "resample",
     "rosenbrock_scheme", "solve_bang_bang_event", "solve_cmj", "solve_cmj_paper",
+    "solve_staged",
     "verify_with_radau",
 ]

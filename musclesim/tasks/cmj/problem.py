@@ -68,9 +68,10 @@ class CMJ:
 
 
 def build_problem(model: Model | None = None, *, horizon: float = 1.0,
-                  path_scale: float = PATH_SCALE) -> CMJ:
+                  path_scale: float = PATH_SCALE, x0: np.ndarray | None = None) -> CMJ:
     """Pose the countermovement jump (module docstring) on ``model`` (the shipped jumper by
-    default); z = [nodal values muscle after muscle (Eq. 24), T] with T fixed at ``horizon``."""
+    default); z = [nodal values muscle after muscle (Eq. 24), T] with T fixed at ``horizon``;
+    ``x0``: another static initial state than standing (Eq. 2)."""
     import casadi as ca
 
     model = load_model() if model is None else model
@@ -91,7 +92,7 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
         return path_scale * ca.vertcat(*model.limits.rows(x[:nq], grf, bw))
 
-    x0 = model.standing_state()
+    x0 = model.standing_state() if x0 is None else np.asarray(x0, float)
     problem = Problem(
         dynamics=dynamics, x0=x0, state_names=model.state_names,
         control_names=model.control_names,
@@ -100,7 +101,8 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         terminal_cost=height, path_control_inequality=validity,
         control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
         name="countermovement jump")
-    com0 = float(model.center_of_mass(x0)[0][1])
+    # jump heights are counted from standing, whatever the initial state
+    com0 = float(model.center_of_mass(model.standing_state())[0][1])
     return CMJ(model=model, problem=problem, x0=x0, standing_com_height=com0)
 
 

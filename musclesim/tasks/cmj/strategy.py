@@ -163,12 +163,22 @@ def _resampled_stage(cmj, name, sol, factor, *, nodes, **kw):
     return sol, rec
 
 
-def _solve_nodal(cmj, *, nodes, quick, rng, verbose, steps, max_iter, horizon=1.0,
-                 checkpoint=None, resume=False, gradient="exact"):
+def solve_staged(cmj: CMJ, z0: np.ndarray | None = None, *, nodes: int = 21,
+                 quick: bool = False, rng: np.random.Generator | None = None,
+                 verbose: bool = True, steps: int | None = None, max_iter: int | None = None,
+                 horizon: float = 1.0, checkpoint: str | None = None, resume: bool = False,
+                 gradient: str = "exact"):
+    """The staged nodal solve of a jump problem (module docstring) from z0 = [nodal values,
+    T] (default: the countermovement guess, perturbed by ``rng``); returns (solution, stage
+    records). Any jump posed like :func:`.problem.build_problem` (e.g. a squat jump) can use
+    it."""
     model = cmj.model
     w = min(nodes, 11) if quick else nodes
     n_steps = steps or (2100 if quick else DEFAULT_STEPS)
-    z0 = countermovement_guess(model, w, horizon, profile=_perturbed_profile(model, rng))
+    if z0 is None:
+        z0 = countermovement_guess(model, w, horizon, profile=_perturbed_profile(model, rng))
+    else:
+        w = (len(z0) - 1) // model.nu
     ck = dict(checkpoint=checkpoint, resume=resume, gradient=gradient, verbose=verbose,
               steps=n_steps)
     sol, rec = _stage(cmj, "event-1", z0, nodes=w, iters=max_iter or (400 if quick else 150),
@@ -216,7 +226,7 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
         for k in range(starts):
             rng = None if k == 0 else np.random.default_rng(seed + k)
             ck = None if checkpoint is None else f"{checkpoint}.start{k}"
-            sol_k, st_k = _solve_nodal(cmj, rng=rng, checkpoint=ck, resume=resume, **kw)
+            sol_k, st_k = solve_staged(cmj, rng=rng, checkpoint=ck, resume=resume, **kw)
             runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k})
     records = [_start_record(k, r["stages"]) for k, r in enumerate(runs)]
     k_best = max(range(len(runs)), key=lambda k: records[k]["J_m"]
@@ -261,7 +271,7 @@ def _worker(model_file: str, k: int, seed: int, kw: dict) -> dict:
     """One multi-start run in a worker process (picklable in and out)."""
     cmj = build_problem(load_model(model_file))
     rng = None if k == 0 else np.random.default_rng(seed + k)
-    sol, stages = _solve_nodal(cmj, rng=rng, **kw)
+    sol, stages = solve_staged(cmj, rng=rng, **kw)
     return {"z": sol.z.tolist(), "stages": stages}
 
 
