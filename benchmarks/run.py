@@ -28,8 +28,6 @@ Times are medians of ``--repeat`` runs after a warm-up; the core count and the l
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import inspect
 import json
 import os
 import platform
@@ -45,15 +43,9 @@ from bench_model import holding_excitation, table, time_per_call
 from bench_ocp import _leondes_wu
 
 import musclesim as ms
-from musclesim.exact_rosenbrock import ExactRosenbrockW2
 from musclesim.fastsim import FastSimulator, sample_excitation
-from musclesim.native.batched_fd import PrefixShooting, SerialShooting, ThreadedShooting
 from musclesim.native.compiled import compilation_enabled, compile_function
 from musclesim.ocp import ParameterOptimization, solve
-from musclesim.ocp.evaluation import Evaluator
-from musclesim.ocp.gradients import BatchRunner
-from musclesim.ocp.scaling import Scaling
-from musclesim.ocp.solve import _build
 from musclesim.reference import radau_reference
 from musclesim.tasks import cmj as C
 
@@ -183,206 +175,19 @@ def bench_simulation(model, repeat: int, quick: bool) -> None:
 
 
 # ------------------------------------------------------------------ 3. gradients
-def _method(model, steps: int, gradient: str, compile_: bool | None, **kw):
-    extra = {}
-    if compile_ is not None and "compile" in inspect.signature(C.method).parameters:
-        extra["compile"] = compile_
-    m = C.method(model, steps=steps, gradient=gradient, verbose=False, **extra)
-    return dataclasses.replace(m, **kw) if kw else m
-
-
-def _gradient_row(problem, method, z, wrap, repeat: int) -> dict[str, float]:
-    t0 = time.perf_counter()
-    tr, sh = _build(problem, method)
-    ev_sh = wrap(sh)
-    D = Scaling.variables(tr.lb, tr.ub, z, method.scaling)
-    zh = z / D
-
-    def gradient() -> tuple[int, np.ndarray]:
-        ev = Evaluator(tr, ev_sh, BatchRunner(ev_sh, None), D)  # fresh cache
-        ev.point(zh)
-        gJ, _ = ev.gradient(zh)
-        return ev.integrations, gJ / D
-
-    n_int, dJ = gradient()  # warm-up (builds/compiles the derivative graph for "exact")
-    t_build = time.perf_counter() - t0
-    t_grad = median_time(gradient, repeat)
-    t_eval = median_time(lambda: sh.evaluate(z[None, :]), max(3, repeat))
-    J = float(sh.evaluate(z[None, :]).J[0])
-    return {"build_s": t_build, "gradient_s": t_grad, "eval_ms": 1e3 * t_eval,
-            "ratio": t_grad / t_eval, "integrations": n_int, "J": J, "dJ": dJ}
-
-
-def _shooting_reference(model, z: np.ndarray) -> float:
-    """J of the jump at z by Radau (rtol 1e-9) with the same nodal controls (no lift-off stop)."""
-    tf = z[-1]
-    A = z[:-1].reshape(model.nu, -1)
-    tau = np.linspace(0.0, 1.0, A.shape[1])
-
-    def u(t: float) -> np.ndarray:
-        return np.array([np.interp(t / tf, tau, a) for a in A])
-
-    ref = radau_reference(model, model.standing_state(), u, tf, breakpoints=tau * tf,
-                          stop_at_liftoff=False)
-    pos, vel = (np.asarray(v).ravel() for v in model.symbolic.com(ref.x[-1]))
-    return -(pos[1] + vel[1] ** 2 / (2 * model.description.gravity))
-
-
-def bench_gradients(model, repeat: int, steps: int, compile_: bool | None) -> None:
-    section(f"3. one gradient of the jump's shooting map (169 variables, {steps} steps)")
-    task = C.build_problem(model)
-    z = C.liftoff_guess(model, C.countermovement_profile(model))
-    J_ref = _shooting_reference(model, z)
-    m_fd = _method(model, steps, "forward", compile_)
-    m_ex = _method(model, steps, "exact", compile_)
-    print(f"   scheme {m_fd.settings()['scheme']}, compile={getattr(m_fd, 'compile', False)}, "
-          f"threads {os.cpu_count()}; J at z by Radau: {J_ref:.6f} m")
-    cases = [("serial forward differences (one call per z)", m_fd, SerialShooting),
-             ("batched FD: casadi Function.map (as solve)", m_fd, lambda s: s),
-             ("batched FD: Function.map(B, 'thread')", m_fd, ThreadedShooting),
-             ("batched FD: prefix sharing + threads", m_fd, PrefixShooting),
-             ("exact (AD of the shooting graph)", m_ex, lambda s: s)]
-    n_exact = max(400, steps // 4)
-    m_exj = _method(model, n_exact, "exact", compile_, scheme=ExactRosenbrockW2(model))
-    cases.append((f"exact AD, exact-Jacobian ROS2, {n_exact} steps", m_exj, lambda s: s))
-    out = {}
-    for name, meth, wrap in cases:
-        rep = 1 if "serial" in name or "Function.map" in name else repeat
-        out[name] = _gradient_row(task.problem, meth, z, wrap, rep)
-        print(f"   {name}: {out[name]['gradient_s']:.3f} s", flush=True)
-    ad = out["exact (AD of the shooting graph)"]["dJ"]
-    # one unit for every row on the same map: the median of their (noisy) evaluation timings
-    unit = statistics.median(r["eval_ms"] for n, r in out.items() if "exact-Jacobian" not in n)
-    rows = []
-    for name, r in out.items():
-        same_map = "exact-Jacobian" not in name
-        r["ratio"] = 1e3 * r["gradient_s"] / (unit if same_map else r["eval_ms"])
-        dev = np.linalg.norm(r["dJ"] - ad) / np.linalg.norm(ad) if same_map else float("nan")
-        r["dJ_rel_dev_from_exact"] = float(dev)
-        rows.append([name, f"{r['build_s']:.1f}", f"{r['eval_ms']:.1f}",
-                     f"{r['gradient_s']:.3f}", f"{r['ratio']:.1f}", r["integrations"],
-                     f"{dev:.1e}" if same_map else "other map", f"{1e3 * (r['J'] - J_ref):+.3f}"])
-        r["dJ"] = r["dJ"].tolist()
-    table("gradient cost (median; 'ratio' = gradient / one evaluation of the same map, "
-          f"{unit:.1f} ms for the diagonal-W rows; "
-          "|ΔdJ| = ‖dJ − dJ_AD‖/‖dJ_AD‖; J err = J(z) of the map vs Radau)",
-          ["gradient", "build s", "1 eval ms", "gradient s", "ratio", "integrations",
-           "|ΔdJ|", "J err mm"], rows)
-    RESULTS["gradients"] = {"steps": steps, "J_radau": J_ref, "runs": out}
-
-
-# ------------------------------------------------------------------ 3b. lift-off shooting
-def bench_liftoff_gradients(model, repeat: int, steps: int) -> None:
-    """The map the CMJ solve actually differentiates (musclesim.tasks.liftoff), at stage 1's
-    starting point (countermovement guess, 21 nodes, horizon T = 1 s: nodes after lift-off
-    are idle) and at a stage-2-like point (the same excitations resampled over T = 1.1 t_lo, so
-    every node acts before lift-off, as in the solve's second stage)."""
-    section(f"3b. one gradient of the lift-off shooting map solve_cmj uses (169 variables, "
-            f"{steps} steps)")
+def bench_jump_engines(repeat: int) -> None:
+    """The jump's shooting map on the generic step-map engine (evaluation, exact gradient, lane
+    FD) as ratios to the lift-off stack it replaced: ``benchmarks/jump_engines.py``."""
+    section("3. one gradient of the jump's step map (169 variables, 4200 steps) vs the old "
+            "lift-off stack")
     if not compilation_enabled():
         print("   no C compiler: skipped")
         return
-    nodes, T = 21, 1.0
-    z = C.countermovement_guess(model, nodes, T)
-    RESULTS["liftoff_gradients"] = {}
-    sh = _liftoff_gradient_point(model, repeat, steps, z, "stage-1 guess, T = 1 s")
-    t_lo = RESULTS["liftoff_gradients"]["stage-1 guess, T = 1 s"]["liftoff_s"]
-    z2 = C._resample(z, model.nu, nodes, T, 1.1 * t_lo, nodes)
-    _liftoff_gradient_point(model, repeat, steps, z2, f"stage-2-like, T = {1.1 * t_lo:.3f} s",
-                            sh)
+    from jump_engines import main as jump_main
+
+    RESULTS["jump_engines"] = jump_main(["--skip-solve", "--repeat", str(repeat)])
 
 
-def _liftoff_gradient_point(model, repeat: int, steps: int, z: np.ndarray, label: str,
-                            reuse=None):
-    from musclesim.tasks.liftoff import LiftoffShooting
-
-    nodes = 21
-    t0 = time.perf_counter()
-    nat = LiftoffShooting(model, nodes=nodes, steps=steps) if reuse is None else reuse[0]
-    t_build_native = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    vm = LiftoffShooting(model, nodes=nodes, steps=steps, native=False) if reuse is None \
-        else reuse[1]
-    t_build_vm = time.perf_counter() - t0
-    J, P, t_lo, O = nat.evaluate(z)
-    k_lo = O.shape[1] - 1
-    t_eval = median_time(lambda: nat.evaluate(z), max(5, repeat))
-    t_eval_vm = median_time(lambda: vm.evaluate(z), max(3, repeat))
-    gJ, _ = nat.gradients(z, O)
-    t_rev = median_time(lambda: nat.gradients(z, O), repeat)
-
-    def fresh() -> None:  # forward + reverse, nothing reused
-        nat._last = None
-        nat.gradients(z, nat.evaluate(z)[3])
-
-    t_fresh = median_time(fresh, repeat)
-    Ov = vm.evaluate(z)[3]
-    gJ_vm, _ = vm.gradients(z, Ov)
-    t_vm = median_time(lambda: vm.gradients(z, Ov), max(1, repeat // 2))
-    eps = np.finfo(float).eps ** 0.5
-
-    def serial() -> np.ndarray:
-        g = np.zeros(z.size)
-        for i in range(z.size):
-            h = eps * max(1.0, abs(z[i]))
-            h = -h if z[i] + h > (1.0 if i < z.size - 1 else np.inf) else h
-            zp = z.copy()
-            zp[i] += h
-            g[i] = (nat.evaluate(zp)[0] - J) / ((z[i] + h) - z[i])
-        return g
-
-    t0 = time.perf_counter()
-    g_serial = serial()
-    t_serial = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    g_lane = nat.fd_gradients(z)[0]
-    t_lane_build = time.perf_counter() - t0
-    t_lane = median_time(lambda: nat.fd_gradients(z), repeat)
-    lane_steps = nat.lane_fd.lane_steps
-    threads = nat.lane_fd.threads
-    nat.lane_fd.threads = 1
-    t_lane1 = median_time(lambda: nat.fd_gradients(z), repeat)
-    nat.lane_fd.threads = threads
-
-    def dev(g: np.ndarray) -> float:
-        return float(np.linalg.norm(g - gJ) / np.linalg.norm(gJ))
-
-    unit = t_eval
-    runs = {
-        "evaluation, native C sweep (stops at lift-off)": (t_eval, 1.0, 0.0),
-        "evaluation, casadi mapaccum over the JIT step (full horizon)": (t_eval_vm,
-                                                                         t_eval_vm / unit, 0.0),
-        "exact: reverse sweep, forward states reused (as SLSQP calls it)": (t_rev,
-                                                                             t_rev / unit, 0.0),
-        "exact: forward + reverse sweep": (t_fresh, t_fresh / unit, 0.0),
-        "exact: casadi reverse of mapaccum (previous default)": (t_vm, t_vm / unit,
-                                                                 dev(gJ_vm)),
-        "FD serial: 169 native evaluations": (t_serial, t_serial / unit, dev(g_serial)),
-        "FD on SIMD lanes, prefix sharing, 1 thread": (t_lane1, t_lane1 / unit, dev(g_lane)),
-        f"FD on SIMD lanes, prefix sharing, {threads} threads": (t_lane, t_lane / unit,
-                                                                 dev(g_lane)),
-    }
-    rows = [[n, f"{1e3 * t:.1f}", f"{r:.2f}", f"{d:.1e}" if d else "-"]
-            for n, (t, r, d) in runs.items()]
-    table(f"lift-off map at the {label}: J = {J:.6f} m, lift-off {t_lo:.4f} s (grid point "
-          f"{k_lo} of {steps}); ratio = time / one native evaluation; |ΔdJ| vs the exact "
-          "gradient", ["computation", "ms", "ratio", "|ΔdJ|"], rows)
-    print(f"   builds: native sweeps {t_build_native:.1f} s, casadi JIT map {t_build_vm:.1f} s, "
-          f"lane FD kernel {t_lane_build:.1f} s (first call; compiled libraries are cached per "
-          f"machine); lane FD integrated {lane_steps} lane-steps = "
-          f"{lane_steps / (k_lo + 1):.1f} base integrations' worth")
-    RESULTS["liftoff_gradients"][label] = {
-        "steps": steps, "horizon_s": float(z[-1]), "J": J, "liftoff_s": t_lo,
-        "liftoff_grid_point": k_lo,
-        "build_s": {"native": t_build_native, "casadi_jit": t_build_vm,
-                    "lane_fd_first_call": t_lane_build},
-        "lane_steps": lane_steps, "threads": threads,
-        "runs": {n: {"ms": 1e3 * t, "ratio": r, "dJ_rel_dev_from_exact": d}
-                 for n, (t, r, d) in runs.items()}}
-    return nat, vm
-
-
-# ------------------------------------------------------------------ 4. Leondes-Wu
 def bench_leondes_wu(repeat: int) -> None:
     section("4. Leondes-Wu, 21 linear nodes (examples/leondes_wu.py)")
     lw = _leondes_wu()
@@ -460,19 +265,9 @@ def ratios() -> None:
         if c and ce:
             rows.append(["jump-height error at 0.5 ms: diagonal W / exact Jacobian",
                          abs(c["jump_mm"]) / max(abs(ce["jump_mm"]), 1e-12)])
-    if "gradients" in r:
-        g = r["gradients"]["runs"]
-        names = list(g)
-        serial, prefix, exact = g[names[0]], g[names[3]], g[names[4]]
-        for n in names[1:]:
-            rows.append([f"gradient: serial FD / {n}", serial["gradient_s"] / g[n]["gradient_s"]])
-        rows.append(["gradient: prefix FD / exact AD", prefix["gradient_s"] / exact["gradient_s"]])
-    for label, g in r.get("liftoff_gradients", {}).items():
-        runs = g["runs"]
-        ev = runs["evaluation, native C sweep (stops at lift-off)"]["ms"]
-        for n, v in runs.items():
-            if n.startswith(("exact", "FD")):
-                rows.append([f"lift-off map ({label}): {n} / one evaluation", v["ms"] / ev])
+    for row in r.get("jump_engines", {}).get("ratios", []):
+        rows.append([f"step map / lift-off stack ({row['point'][:18]}): {row['quantity']}",
+                     row["ratio"]])
     if "leondes_wu" in r and "cmj_solve" in r and "wall_s" in r["cmj_solve"]:
         lw = r["leondes_wu"]["numpy, SLSQP, batched forward FD"]["wall_s"]
         rows.append(["CMJ solve / Leondes-Wu solve (numpy)", r["cmj_solve"]["wall_s"] / lw])
@@ -493,7 +288,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--only", default="123456", help="sections to run, e.g. 23")
     args = ap.parse_args(argv)
     repeat = args.repeat or (1 if args.quick else 5)
-    steps = args.steps or getattr(C, "DEFAULT_STEPS", 2000)
+    del args.steps  # the jump map is timed at its default 4200 steps (jump_engines.py)
     try:
         affinity = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -512,8 +307,7 @@ def main(argv: list[str] | None = None) -> dict:
     if "2" in args.only:
         bench_simulation(model, repeat, args.quick)
     if "3" in args.only:
-        bench_liftoff_gradients(model, repeat, steps)
-        bench_gradients(model, repeat, steps, False if args.no_compile else None)
+        bench_jump_engines(repeat)
     if "4" in args.only:
         bench_leondes_wu(repeat)
     if "5" in args.only:

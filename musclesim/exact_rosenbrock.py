@@ -100,7 +100,7 @@ class ExactRosenbrockW2:
 
     The shooting's augmented right-hand side (t_f f, then cost/path integrals) is differentiated
     symbolically inside the step, so the state passed in must be a casadi SX symbol, as in
-    :class:`~musclesim.ocp.casadi_shooting.CasadiShooting`. No slack hold (the shooting map
+    :class:`~musclesim.ocp.step_shooting.StepShooting`. No slack hold (the shooting map
     stays smooth).
     """
 

@@ -1,30 +1,77 @@
-"""Shared fixtures: a small lift-off shooting of the shipped jumper (6 nodes, 800 steps, T = 1 s)
-from the countermovement guess, on the casadi VM and, where a C compiler exists, native."""
+"""Shared fixtures: the shipped jumper model, and the small countermovement-jump problem (6 nodes,
+800 steps, T = 1 s, from the countermovement guess) with a loop-engine method (casadi VM) and,
+where compilation is enabled, a compiled-engine method (C sweeps)."""
 
 from __future__ import annotations
 
 import shutil
+from functools import cached_property
 from pathlib import Path
-from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 import musclesim as ms
 from musclesim.native.compiled import compilation_enabled
-from musclesim.tasks.cmj import countermovement_guess
-from musclesim.tasks.liftoff import LiftoffShooting
+from musclesim.tasks import cmj as C
 
-LIFTOFF_NODES, LIFTOFF_STEPS, LIFTOFF_T = 6, 800, 1.0
+JUMP_NODES, JUMP_STEPS, JUMP_T = 6, 800, 1.0
 
 
 @pytest.fixture(scope="session")
-def liftoff_small() -> SimpleNamespace:
-    model = ms.load_model()
-    kw = dict(nodes=LIFTOFF_NODES, steps=LIFTOFF_STEPS)
-    native = LiftoffShooting(model, native=True, **kw) if compilation_enabled() else None
-    return SimpleNamespace(model=model, vm=LiftoffShooting(model, compile=False, **kw),
-                           native=native, z0=countermovement_guess(model, LIFTOFF_NODES,
-                                                                   LIFTOFF_T))
+def model() -> ms.Model:
+    """The shipped jumper (built once per session; test modules may define their own)."""
+    return ms.load_model()
+
+
+class SmallJump:
+    """The small jump problem, its methods and (built on first use) their step shootings.
+
+    ``problem``: the EventTime problem of :func:`musclesim.tasks.cmj.build_problem` on the
+    horizon T; ``loop`` / ``compiled``: :func:`musclesim.tasks.cmj.method` on each engine
+    (``compiled`` is None without compilation); ``sh_loop`` / ``sh_compiled``: their
+    :class:`musclesim.ocp.step_shooting.StepShooting` (one shared step map per problem).
+    """
+
+    nodes, steps, T = JUMP_NODES, JUMP_STEPS, JUMP_T
+
+    def __init__(self, model: ms.Model) -> None:
+        self.model = model
+        self.cmj = C.build_problem(model).with_horizon(self.T)
+        self.problem = self.cmj.problem
+        self.z0 = C.countermovement_guess(model, self.nodes, self.T)
+        self.loop = self.method("loop")
+        self.compiled = self.method("compiled") if compilation_enabled() else None
+
+    def method(self, engine: str, **kw):
+        """:func:`musclesim.tasks.cmj.method` at this size (quiet) on ``engine``."""
+        return C.method(self.model, nodes=self.nodes, steps=self.steps, verbose=False,
+                        engine=engine, **kw)
+
+    @cached_property
+    def sh_loop(self):
+        from musclesim.ocp.solve import _build
+
+        return _build(self.problem, self.loop)[1]
+
+    @cached_property
+    def sh_compiled(self):
+        from musclesim.ocp.solve import _build
+
+        if self.compiled is None:
+            pytest.skip("needs a C compiler")
+        return _build(self.problem, self.compiled)[1]
+
+    def clipped_z0(self) -> np.ndarray:
+        """z0 with its controls clipped into [0, 1] (a start inside the bounds)."""
+        z = self.z0.copy()
+        z[:-1] = np.clip(z[:-1], 0.0, 1.0)
+        return z
+
+
+@pytest.fixture(scope="session")
+def jump_small(model) -> SmallJump:
+    return SmallJump(model)
 
 
 @pytest.fixture

@@ -13,8 +13,7 @@ import pytest
 
 from musclesim.audit import audit
 from musclesim.native.compiled import compilation_enabled
-from musclesim.tasks.cmj import solve_bang_bang_event, solve_cmj, verify_with_radau
-from musclesim.tasks.liftoff import VIOLATION_TOL
+from musclesim.tasks.cmj import VIOLATION_TOL, solve_bang_bang_event, solve_cmj, verify_with_radau
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(),
                                 reason="the full solve takes minutes in the casadi VM")
@@ -33,7 +32,7 @@ def test_full_solve_converges_and_radau_confirms_it(nodal):
     assert names == ["event-1", "event-2", "event-3"]
     feasible = [st["J_m"] for st in nodal.stages if st["max_violation"] <= VIOLATION_TOL]
     assert -sol.J == pytest.approx(max(feasible), abs=1e-12)
-    assert sol.tf < sol.horizon  # lift-off inside the horizon, not bounded by it
+    assert sol.tf < sol.info["horizon"]  # lift-off inside the horizon, not bounded by it
     check = verify_with_radau(nodal)
     assert check["radau_success"]
     assert abs(check["difference_at_tf_m"]) <= 0.005

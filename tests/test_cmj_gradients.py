@@ -19,10 +19,10 @@ import inspect
 
 import numpy as np
 import pytest
+from musclesim.native.batched_fd import PrefixShooting, fd_gradient
 
 import musclesim as ms
 from musclesim.exact_rosenbrock import ExactRosenbrockW2
-from musclesim.native.batched_fd import PrefixShooting, fd_gradient
 from musclesim.ocp import evaluate_gradient
 from musclesim.tasks import cmj as C
 

@@ -1,8 +1,9 @@
-"""Batched forward differences on SIMD lanes (musclesim.native.lane_fd) of the lift-off shooting.
+"""Forward differences on SIMD lanes (musclesim.native.lane_fd, ``ForwardDifferences(lanes=8)``)
+of the countermovement jump's step map.
 
 Oracle: the exact reverse-sweep gradient (itself checked against central differences in
-test_liftoff.py and against casadi in test_sweeps.py); and exact zeros where a perturbation
-starts after lift-off.
+test_cmj_event_problem.py and against casadi in test_sweeps.py); and exact zeros where a
+perturbation starts after lift-off.
 """
 
 from __future__ import annotations
@@ -10,50 +11,73 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from musclesim.errors import MusclesimError
 from musclesim.native.compiled import compilation_enabled
+from musclesim.native.lane_fd import LaneFD
+from musclesim.ocp import Adjoint, ForwardDifferences, evaluate_gradient, solve
+from musclesim.ocp.solve import _build
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(), reason="needs a C compiler")
 
-NODES, STEPS, T = 6, 800, 1.0
-
 
 @pytest.fixture(scope="module")
-def setup(liftoff_small):
-    return liftoff_small.model, liftoff_small.native, liftoff_small.z0
+def jump(jump_small):
+    return jump_small
 
 
-def test_lane_finite_differences_match_the_exact_gradient(setup):
+def test_lane_finite_differences_match_the_exact_gradient(jump):
     """Forward differences on SIMD lanes (prefix sharing, per-lane lift-off) against the exact
     reverse-sweep gradient: forward-difference error O(h) + O(eps/h) ~ 1e-6 relative."""
-    model, native, z0 = setup
-    J, P, t_lo, O = native.evaluate(z0)
-    gJ, _ = native.gradients(z0, O)
-    fJ, _ = native.fd_gradients(z0)
+    model, z0, NODES, T = jump.model, jump.z0, jump.nodes, jump.T
+    meth = jump.method("compiled", gradient=ForwardDifferences(lanes=8))
+    ex = evaluate_gradient(jump.problem, jump.compiled, z0)
+    fd = evaluate_gradient(jump.problem, meth, z0)
+    assert ex["ok"] and fd["ok"]
+    gJ, fJ = ex["dJ"], fd["dJ"]
     assert np.linalg.norm(fJ - gJ) / np.linalg.norm(gJ) < 1e-4
+    # the path integral (joint ranges, friction): its value carries ~1e-12 of rounding noise (a
+    # sum over the steps of squared violations), which the sqrt(eps) step turns into ~1e-4
+    # relative (measured 8.5e-5 on the lanes, 1.3e-4 by serial forward differences)
+    gP, fP = ex["dc"][0], fd["dc"][0]
+    assert np.linalg.norm(fP - gP) / np.linalg.norm(gP) < 5e-4
+    # the lanes ran: the base point and one lane run of base + nz perturbations (a base event
+    # missed on the lanes falls back to serial differences: nz more integrations)
+    assert fd["integrations"] == z0.size + 2
+    sh = _build(jump.problem, meth)[1]  # the step map and kernels built for meth (cached)
+    lane_fds = [v for v in sh._cache.values() if isinstance(v, LaneFD) and v.lanes == 8]
+    assert len(lane_fds) == 1
+    lanes = lane_fds[0]
     # nodes whose support starts after lift-off change nothing before it: exactly zero
+    t_lo = sh.event_time(z0)
     tau = np.linspace(0.0, 1.0, NODES)
     late = np.flatnonzero(tau[:-1] * T > t_lo + 1e-9) + 1  # node j acts from tau[j-1] on
+    assert late.size
     for j in late:
         assert np.all(fJ[j:NODES * model.nu:NODES] == 0.0)
+        assert np.all(fd["dc"][:, j:NODES * model.nu:NODES] == 0.0)
     # the fast-math kernel is linked without -ffast-math: no flush-to-zero for the process
     assert np.float64(1e-300) * np.float64(1e-10) > 0.0
-    lanes = native.lane_fd
-    assert 0 < lanes.lane_steps < (NODES * model.nu + 2) * STEPS  # prefix sharing saved steps
+    assert 0 < lanes.lane_steps < (NODES * model.nu + 2) * jump.steps  # prefix sharing
 
 
-def test_solve_with_lane_fd_follows_the_exact_gradient_solve(setup):
+def test_solve_with_lane_fd_follows_the_exact_gradient_solve(jump):
     """A few SLSQP iterations with forward differences (the paper's Fig. 1 step 4) take the
-    same path as with the exact gradient, to the FD error."""
-    from musclesim.tasks.liftoff import solve_liftoff
+    same path as with the exact gradient, to the FD error (measured 6e-8 in J after 3).
 
-    model, native, z0 = setup
-    z = z0.copy()
-    z[:-1] = np.clip(z[:-1], 0.0, 1.0)
-    kw = dict(nodes=NODES, steps=STEPS, horizon_bounds=(T, T), max_iter=3, verbose=False,
-              shooting=native)
-    r_ex, _ = solve_liftoff(model, z, **kw)
-    r_fd, _ = solve_liftoff(model, z, gradient="fd", **kw)
-    assert r_fd.J > native.evaluate(z)[0]
-    assert r_fd.J == pytest.approx(r_ex.J, abs=1e-4)
-    with pytest.raises(ValueError, match="gradient"):
-        solve_liftoff(model, z, gradient="central", **kw)
+    The start is the guess with its controls clipped into [0.02, 0.98]: at the guess itself many
+    controls sit exactly on the bound 0 (muscles off before their onset), SLSQP's active set
+    there hinges on near-zero multipliers, and the two runs part after 2 iterations (1.4e-3 in
+    J) although their gradients agree to 1e-4."""
+    z = jump.clipped_z0()
+    z[:-1] = np.clip(z[:-1], 0.02, 0.98)
+    r_ex = solve(jump.problem, jump.method("compiled", gradient=Adjoint(), max_iter=3), z0=z)
+    r_fd = solve(jump.problem, jump.method("compiled", gradient=ForwardDifferences(lanes=8),
+                                           max_iter=3), z0=z)
+    J0 = jump.sh_compiled.evaluate(z).J[0]
+    assert r_fd.nit == r_ex.nit == 3
+    assert r_fd.J < J0 - 0.05  # minimises -height: 5 cm higher than the start
+    assert r_fd.J == pytest.approx(r_ex.J, abs=1e-5)
+    np.testing.assert_allclose(r_fd.z, r_ex.z, rtol=0, atol=1e-4)
+    # the lanes are a kernel of the compiled engine
+    with pytest.raises(MusclesimError, match="compiled"):
+        jump.method("loop", gradient=ForwardDifferences(lanes=8))

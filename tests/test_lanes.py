@@ -130,8 +130,9 @@ def test_two_kernels_in_one_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def jump():
-    import musclesim as ms
     from musclesim.tasks.liftoff import LiftoffShooting
+
+    import musclesim as ms
 
     m = ms.load_model()
     f = LiftoffShooting(m, nodes=21, steps=4200, compile=False).step

@@ -204,8 +204,8 @@ def test_file_resaved_by_opensim_reads_back(oracle, model):
 def test_cmj_outputs_include_the_opensim_files(model, tmp_path):
     """write_cmj_outputs writes jumper.osim, jump_coordinates.mot and jump_states.sto (stand-in
     jump: the countermovement profile simulated to lift-off); OpenSim reads them."""
-    from musclesim.tasks.cmj import report as cmj_report
     from musclesim.tasks.cmj import build_problem, countermovement_profile
+    from musclesim.tasks.cmj import report as cmj_report
 
     cmj = build_problem(model)
     traj = ms.simulate(model, cmj.x0, countermovement_profile(model), 1.5)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import musclesim as ms
+from musclesim.results.trajectory import Trajectory
 from musclesim.tasks.cmj.plots import (
     FIGURES,
     STICK_POINTS,
@@ -17,7 +18,6 @@ from musclesim.tasks.cmj.plots import (
     write_figures,
 )
 from musclesim.tasks.cmj.summary import contact_phase
-from musclesim.results.trajectory import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
