@@ -5,11 +5,9 @@ gradient at three parameter vectors, computed by ``musclesim/tasks/liftoff.py`` 
 4200 steps) at the commit named in the file, before that module was deleted: two nodal points
 (21 nodes per muscle, T = 1 s and a perturbed point on T = 0.6 s) and one bang-bang point of the
 Eq. 31 model (one pulse per muscle). The generic path (``tasks.cmj.build_problem``: an EventTime
-problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz to
-1e-10 relative. The path-constraint integral is *not* compared: the old stack summed the
-integrand at each step's start (left rectangle rule), the step map integrates it with the scheme
-like every other augmented state (Eq. 13), and the two differ by O(h) where a violation starts
-or stops (about 10 % on these deliberately infeasible points).
+problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz, and
+the same path-constraint integral P (Eqs. 12-15, the left rectangle rule of both) and dP/dz,
+to 1e-10 relative (these points are deliberately infeasible, so P is far from zero).
 """
 
 from __future__ import annotations
@@ -42,3 +40,7 @@ def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
     assert J == pytest.approx(case["J"], rel=1e-10)
     ref = np.asarray(case["gJ"], float)
     assert np.linalg.norm(gJ - ref) <= 1e-10 * np.linalg.norm(ref)
+    P, gP = r["c"][0] + C.PATH_EPSILON, r["dc"][0]
+    assert P == pytest.approx(case["P"], rel=1e-10)
+    refP = np.asarray(case["gP"], float)
+    assert np.linalg.norm(gP - refP) <= 1e-10 * np.linalg.norm(refP)

@@ -154,7 +154,8 @@ def test_push_off_optimum(backend, gradient):
     # RK4 exact for constant acceleration and t* on a grid point: J and t_e to rounding level
     assert abs(-sol.J - J_STAR) < 1e-9 * J_STAR
     assert abs(sol.info["event_time"] - T_STAR) < 1e-9
-    assert sol.tf == pytest.approx(HORIZON_ALIGNED)  # tf is the horizon T
+    assert sol.info["horizon"] == pytest.approx(HORIZON_ALIGNED)  # the grid spans T
+    assert sol.tf == sol.info["event_time"]  # the final time is the event
 
 
 @pytest.mark.parametrize("backend,gradient", [("casadi", "exact"), ("numpy", "central")])
@@ -165,7 +166,7 @@ def test_push_off_optimum_free_horizon(backend, gradient):
     sol = solve(p, method(gradient=gradient), z0=np.append(np.full(NODES, 0.6), 0.5))
     assert sol.success, sol.message
     T = sol.z[-1]
-    assert sol.tf == T and 0.4 <= T <= 0.6
+    assert sol.info["horizon"] == T and 0.4 <= T <= 0.6
     np.testing.assert_allclose(sol.z[before_event_nodes(T)], 1.0, atol=1e-8)
     h = T / N_STEPS
     err = J_STAR - (-sol.J)

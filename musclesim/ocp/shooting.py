@@ -166,8 +166,8 @@ class NumpyShooting:
 
     # ---------------------------------------------------------------- integration
     def _rhs(self, tf: np.ndarray) -> Callable[[Any, np.ndarray, np.ndarray], np.ndarray]:
+        """Rates of x and of the running-cost state (Eqs. 1, 7) in normalised time."""
         n = self.tr.problem.n
-        integral = self.tr.integral_mode
 
         def rhs(tau: Any, Y: np.ndarray, U: np.ndarray) -> np.ndarray:
             t = np.broadcast_to(tf * tau, (1, Y.shape[1])).reshape(-1)
@@ -175,13 +175,24 @@ class NumpyShooting:
             parts = [self._f(t, X, U)]
             if self._L is not None:
                 parts.append(self._L(t, X, U))
-            if integral and self._S is not None:
-                parts.append(np.minimum(-self._S(t, X), 0.0) ** 2)
-            if integral and self._C is not None:
-                parts.append(np.minimum(-self._C(t, X, U), 0.0) ** 2)
             return tf * np.vstack(parts)
 
         return rhs
+
+    def _path_rate(self, tf: np.ndarray, tau: Any, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The integrand of Eq. 13 at a grid point (one row per path row, or their sum in
+        "summed" mode), in normalised time: accumulated by the left rectangle rule
+        (:mod:`musclesim.ocp.stepmap`)."""
+        t = np.broadcast_to(tf * tau, (1, X.shape[1])).reshape(-1)
+        parts = []
+        if self._S is not None:
+            parts.append(np.minimum(-self._S(t, X), 0.0) ** 2)
+        if self._C is not None:
+            parts.append(np.minimum(-self._C(t, X, U), 0.0) ** 2)
+        v = np.vstack(parts)
+        if self.tr.method.path_constraints == "summed":
+            v = v.sum(axis=0, keepdims=True)
+        return tf * v
 
     def _arcs(self, Z: np.ndarray):
         """Yield (tau0 (1,B), h (1,B) or float, stage controls fn(i) -> list of (m,B))."""
@@ -230,11 +241,20 @@ class NumpyShooting:
             kept[want[0]] = Y
         rhs = self._rhs(tf)
         step = tr.scheme.step
+        n = tr.problem.n
+        ns = n + (1 if self._L is not None else 0)  # integrated by the scheme
+        path = tr.integral_mode and tr.n_path > 0
         g = 0
         with np.errstate(all="ignore"):
             for tau0, h, stage in self._arcs(Z):
                 for i in range(tr.steps_per_arc):
-                    Y = np.asarray(step(rhs, tau0 + i * h, Y, stage(i), h, self._xp), float)
+                    us = stage(i)
+                    Yn = np.array(Y)
+                    Yn[:ns] = np.asarray(step(rhs, tau0 + i * h, Y[:ns], us, h, self._xp),
+                                         float)
+                    if path:
+                        Yn[ns:] = Y[ns:] + h * self._path_rate(tf, tau0 + i * h, Y[:n], us[0])
+                    Y = Yn
                     g += 1
                     if g in want:
                         kept[want[g]] = Y

@@ -20,6 +20,13 @@ the loop ``y_{k+1}, o_k = step(y_k, c_k)``, k = 0 .. N, where
   states y_k[n:]; ``rows["path"]`` the path rows S and C themselves (Eqs. 4, 5; the safeguard's
   samples and the ``"nodes"`` mode).
 
+The path-constraint integrals (Eq. 13) are accumulated by the left rectangle rule at the grid
+points, x_{n+i}(t_{k+1}) = x_{n+i}(t_k) + h_k min²(−S_i(t_k, x_k), 0) (on both backends): the
+integrand is only C¹ and, at a solution, bounded by ε, so the scheme's order buys nothing, and
+the rule needs the path rows only at the step's start, where the rates are known (rows that use
+accelerations, such as a ground force, cost no second evaluation). The running cost (Eq. 7) is
+integrated by the scheme with the states.
+
 Every quantity of J and c is then a linear interpolation of two output rows: at the event
 crossing (grid points k-1, k, fraction s of the step), or at the final grid point N (s = 1).
 Engines (:mod:`musclesim.ocp.engines`) run this one map: the casadi virtual machine, compiled C
@@ -124,13 +131,16 @@ def build_step_map(tr: Transcription) -> StepMap:
         parts = [_col(p.dynamics(t_, x_, u_))]
         if p.running_cost is not None:
             parts.append(_col(p.running_cost(t_, x_, u_)))
-        if tr.integral_mode and tr.dims.r + tr.dims.q:
-            viol = ca.fmin(-path_rows(t_, x_, u_), 0) ** 2  # Eq. 13
-            parts.append(ca.sum1(viol) if summed else viol)
         return ca.vertcat(*parts)
 
-    y_next = tr.scheme.step(rhs, t, y, us, h, casadi_namespace())
+    ns = n + (1 if p.running_cost is not None else 0)  # integrated by the scheme
     x = y[:n]
+    parts = [tr.scheme.step(rhs, t, y[:ns], us, h, casadi_namespace())]
+    if tr.integral_mode and tr.n_path:
+        # Eq. 13 by the left rectangle rule at the grid points (module docstring)
+        viol = ca.fmin(-path_rows(t, x, us[0]), 0) ** 2
+        parts.append(y[ns:] + h * (ca.sum1(viol) if summed else viol))
+    y_next = ca.vertcat(*parts)
     out, rows = [], {}
 
     def add(name: str, expr) -> None:
@@ -167,7 +177,7 @@ def build_step_map(tr: Transcription) -> StepMap:
 
 
 def _slug(name: str) -> str:
-    return "".join(ch if ch.isalnum() else "_" for ch in name)[:40] or "problem"
+    return "_".join("".join(ch if ch.isalnum() else " " for ch in name).split())[:40] or "problem"
 
 
 class ControlMap:
