@@ -8,9 +8,8 @@ Eq. 31 model (one pulse per muscle). The generic path (``tasks.cmj.build_problem
 problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz, and
 the same path-constraint integral P (Eqs. 12-15, the left rectangle rule of both), to 1e-10
 relative (these points are deliberately infeasible, so P is far from zero), and dP/dz to 1e-8
-(measured: 2e-9, 8e-10 and 1e-15; the two compiled step functions are different C code, and
-dP/dz is a sum over every grid step where a row is violated, whose terms 2 max(g, 0) dg/dz
-pass through zero where a violation starts or stops).
+(measured: 2e-9, 8e-10 and 1e-15, against 1e-12 for dJ/dz; the two step functions are
+different compiled C code; why dP/dz differs more than dJ/dz was not investigated).
 """
 
 from __future__ import annotations
