@@ -254,7 +254,9 @@ class ControlMap:
             import scipy.sparse as sp
 
             self._M = sp.csc_matrix(jac(np.zeros(tr.nz)).tocsc())
+            self._M.eliminate_zeros()  # the weight matrices are dense DMs: keep true nonzeros
             self._b = np.asarray(self._f(np.zeros(tr.nz)), float).T.ravel()  # vec: col-major
+            self._Mr = self._M.tocsr()
             self._MT = self._M.T.tocsr()
         else:
             self._jac = jac
@@ -263,7 +265,7 @@ class ControlMap:
         """C (N + 1, nc) at z."""
         z = np.asarray(z, float)
         if self.affine:
-            return (self._M @ z + self._b).reshape(self.nc, self.rows).T.copy()
+            return (self._Mr @ z + self._b).reshape(self.nc, self.rows).T.copy()
         return np.asarray(self._f(z), float)
 
     def vjp(self, z: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
