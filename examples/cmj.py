@@ -17,66 +17,54 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import musclesim as ms
-from musclesim.tasks.cmj import build_problem
+from musclesim.tasks import cmj as C
 from musclesim.tasks.cmj import run as cmj_run
+
+
+def build(model: ms.Model) -> C.CMJ:
+    """The problem of Eqs. 33-35 (tasks/cmj/problem.py): from standing still, maximise the COM
+    apex at the lift-off event (F_v falls through 0), 0 <= u <= 1, the joint ranges and foot
+    friction of the model files as path constraints."""
+    return C.build_problem(model)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cmj_run.add_arguments(parser)
     args = parser.parse_args(argv)
-    try:  # bad options (--nodes 1, an --out that cannot be made, ...) before any work
+    try:  # bad options (--nodes 1, an --out that cannot be made, a broken model) before work
         cmj_run.check_arguments(args)
-    except ms.MusclesimError as exc:
-        print(f"cmj: {exc}", file=sys.stderr)
-        return 2
-
-    # %% 1. Build: the jumper (--model, default the shipped one), standing still, and the
-    # problem of Eqs. 33-35 (joint ranges and friction from the model files as path constraints)
-    try:
         model = ms.load_model(args.model)
-        cmj = build_problem(model)
+        jump = build(model)
     except ms.MusclesimError as exc:
         print(f"cmj: {exc}", file=sys.stderr)
         return 2
-    print(f"model {model.description.name}: {len(model.muscle_names)} muscles, body weight "
-          f"{model.body_weight:.1f} N, standing COM height {cmj.standing_com_height:.3f} m")
-    print(f"problem: {len(model.muscle_names)} x {args.nodes} nodes + t_f = "
-          f"{len(model.muscle_names) * args.nodes + 1} variables"
-          + (" (--quick: a coarse stage only)" if args.quick else ""))
+    print(f"model {model.description.name}: {model.nu} muscles, body weight "
+          f"{model.body_weight:.1f} N, standing COM height {jump.standing_com_height:.3f} m; "
+          f"{model.nu} x {args.nodes} nodes + T = {model.nu * args.nodes + 1} variables")
 
-    # %% 2. Solve (musclesim.tasks.cmj.solve_cmj; with --bang-bang also Eq. 31) -------------
-    t0 = time.perf_counter()
+    # Solve: solve(problem, method) in stages (tasks/cmj/strategy.py), then the Eq. 31
+    # bang-bang comparator from the nodal solution if asked; checkpoints in --out
     try:
-        solved = cmj_run.solve(args, model)
+        solved = cmj_run.solve(model, out=args.out, nodes=args.nodes, quick=args.quick,
+                               starts=args.starts, seed=args.seed, workers=args.workers,
+                               gradient=args.gradient, bang_bang=args.bang_bang,
+                               resume=args.resume)
     except ms.MusclesimError as exc:
         print(f"cmj: {exc}", file=sys.stderr)
         return 1
-    print(f"solved in {time.perf_counter() - t0:.0f} s wall time")
+    sol = solved.nodal.solution
+    print(f"solved in {solved.wall_times_s['nodal']:.0f} s: jump "
+          f"{100 * (-sol.J - jump.standing_com_height):.1f} cm, lift-off {sol.tf:.3f} s")
 
-    # %% 3. Write: summary.json, CSV/.sto, Figs. 5-8, replay.html (+ bang_bang/, comparison) --
-    paths = cmj_run.write(args, solved)
-
-    # %% 4. Print the summary table (next to the paper's and the subjects' values) and files -
-    print()
+    # Write summary.json, CSV/.sto/.mot, Figs. 5-8, stick figures, replay.html, audit.txt;
+    # the physical-validity audit (ranges, friction, muscles, guards, Radau) sets the status
+    paths = cmj_run.write(args.out, solved, allow_invalid=args.allow_invalid)
     print(cmj_run.table(paths))
-    import json
-
-    check = json.loads(paths["summary_json"].read_text())["validation_radau"]
-    if "difference_at_tf_m" in check:
-        print(f"Radau re-simulation (rtol {check['rtol']:g}) of the optimal excitations: jump "
-              f"height {100 * check['jump_height_radau_at_tf_m']:.2f} cm vs "
-              f"{100 * check['jump_height_optimizer_m']:.2f} cm "
-              f"({1e3 * check['difference_at_tf_m']:+.2f} mm)")
-    print()
     for name, path in paths.items():
         print(f"  {name:28s} {path}")
-
-    # %% 5. The physical-validity audit (joint ranges, friction, muscles, guards, Radau) decides
-    # the exit status: non-zero, naming the failing checks, unless --allow-invalid
     return cmj_run.audit_status(paths, allow_invalid=args.allow_invalid,
                                 echo=lambda m: print(f"cmj: {m}", file=sys.stderr))
 

@@ -283,37 +283,31 @@ def test_quick_solve_converges_and_writes(tmp_path):
     assert result.solution.success, result.solution.message
 
 
-def test_run_with_bang_bang_writes_both_and_replays_the_nodal(jump, tmp_path, monkeypatch):
-    """``--bang-bang``: solve_cmj(bang_bang=True) first, then the nodal one resumed from the
-    same checkpoints; both written (bang-bang in DIR/bang_bang), the table shows the original
-    nodal wall time."""
-    from musclesim.tasks import cmj as task
+def test_run_with_bang_bang_writes_both(jump, tmp_path, monkeypatch):
+    """``--bang-bang``: the nodal solve, then the Eq. 31 comparator started from it; both
+    written (bang-bang in DIR/bang_bang) and tabulated together."""
+    from musclesim.tasks.cmj import strategy
 
     calls = []
-    other = types.SimpleNamespace(**vars(jump.other))
-    other.solution = types.SimpleNamespace(**{**vars(jump.other.solution), "wall_time": 7.0})
 
-    def fake_solve_cmj(model=None, *, bang_bang=False, resume=False, checkpoint=None, **kw):
-        calls.append((bang_bang, resume, checkpoint))
-        return other if bang_bang else jump.result
+    def fake_solve_cmj(model=None, *, checkpoint=None, **kw):
+        calls.append(("nodal", checkpoint))
+        return jump.result
 
-    monkeypatch.setattr(task, "solve_cmj", fake_solve_cmj, raising=False)
-    p = argparse.ArgumentParser()
-    cmj_run.add_arguments(p)
-    args = p.parse_args(["--out", str(tmp_path), "--quick", "--bang-bang"])
-    solved = cmj_run.solve(args, jump.model)
-    assert [c[:2] for c in calls] == [(True, False), (False, True)]
-    assert calls[0][2] == calls[1][2] == str(tmp_path / "checkpoints" / "cmj")
-    assert solved.nodal_replayed and set(solved.wall_times_s) == {"nodal", "bang_bang"}
-    solved.wall_times_s["bang_bang"] = 130.0  # as if the bang-bang call had taken 130 s
-    paths = cmj_run.write(args, solved)
+    def fake_bang_bang(model, nodal, **kw):
+        calls.append(("bang_bang", nodal is jump.result))
+        return jump.other
+
+    monkeypatch.setattr(strategy, "solve_cmj", fake_solve_cmj)
+    monkeypatch.setattr(strategy, "solve_bang_bang_event", fake_bang_bang)
+    solved = cmj_run.solve(jump.model, out=tmp_path, quick=True, bang_bang=True)
+    assert calls == [("nodal", str(tmp_path / "checkpoints" / "cmj")), ("bang_bang", True)]
+    assert set(solved.wall_times_s) == {"nodal", "bang_bang"}
+    paths = cmj_run.write(tmp_path, solved)
     bb = json.loads((tmp_path / "bang_bang" / "summary.json").read_text())
     main = json.loads((tmp_path / "summary.json").read_text())
     assert bb["kind"] == "bang_bang" and main["kind"] == "nodal"
-    assert main["notes"]["original_wall_time_s"] == pytest.approx(123.0)
-    assert "replayed" in main["notes"]["nodal_solution"]
-    table = cmj_run.table(paths)
-    assert "123" in table and "bang-bang, Eq. 31" in table
+    assert "bang-bang, Eq. 31" in cmj_run.table(paths)
 
 
 def test_audit_decides_the_exit_status(tmp_path):

@@ -5,12 +5,9 @@
 ``--nodes``, ``--quick``, ``--resume``, ``--bang-bang``, ``--starts N``, ``--seed``,
 ``--workers``.
 
-With ``--bang-bang`` both solutions are computed: ``solve_cmj(bang_bang=True)`` solves the nodal
-problem first and starts the Eq. 31 comparator from it, so it runs first, and the nodal result
-is then recovered by resuming the same checkpoints (its evaluations replay from the cache
-without integrating; with a multi-start executor, whose workers keep no checkpoints, it is
-solved again). The nodal outputs go to DIR, the bang-bang ones to DIR/bang_bang, and the
-table of both to DIR/comparison.txt (and .json).
+With ``--bang-bang`` the Eq. 31 comparator is solved from the nodal solution
+(:func:`musclesim.tasks.cmj.solve_bang_bang_event`). The nodal outputs go to DIR, the
+bang-bang ones to DIR/bang_bang, and the table of both to DIR/comparison.txt (and .json).
 """
 
 from __future__ import annotations
@@ -60,23 +57,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 @dataclass
 class Solved:
-    """The nodal result and, with ``--bang-bang``, the bang-bang one, with the calls' times.
-
-    ``nodal_replayed``: the nodal result came from resuming the bang-bang call's checkpoints;
-    ``wall_times_s``: wall time of each ``solve_cmj`` call ("nodal", "bang_bang", the latter
-    including its own nodal solve).
-    """
+    """The nodal result and, with ``--bang-bang``, the bang-bang one, with their wall times."""
 
     nodal: object
     bang_bang: object | None = None
-    nodal_replayed: bool = False
     wall_times_s: dict[str, float] = field(default_factory=dict)
 
 
-def _executor(args: argparse.Namespace) -> Executor | None:
-    if args.starts <= 1:
+def _executor(starts: int, workers: int | None) -> Executor | None:
+    if starts <= 1:
         return None
-    workers = args.workers or min(args.starts, os.cpu_count() or 1)
+    workers = workers or min(starts, os.cpu_count() or 1)
     if workers <= 1:
         return None
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
@@ -105,68 +96,48 @@ def check_arguments(args: argparse.Namespace, *, echo=print) -> None:
         echo(f"--resume: no checkpoints in {out / 'checkpoints'}; starting afresh")
 
 
-def solve(args: argparse.Namespace, model=None, *, verbose: bool = True) -> Solved:
-    """Run :func:`musclesim.tasks.cmj.solve_cmj` with the options (see the module doc);
-    :func:`check_arguments` first (``run`` and ``examples/cmj.py`` call it once, up front)."""
-    from .. import cmj as task
+def solve(model, *, out: str | Path, nodes: int = 21, quick: bool = False, starts: int = 1,
+          seed: int = 0, workers: int | None = None, gradient: str = "exact",
+          bang_bang: bool = False, resume: bool = False, verbose: bool = True) -> Solved:
+    """:func:`musclesim.tasks.cmj.solve_cmj` (checkpoints in ``out``/checkpoints, multi-start
+    on ``workers`` processes) and, with ``bang_bang``, the Eq. 31 comparator started from it."""
+    from .strategy import solve_bang_bang_event, solve_cmj
 
-    if not hasattr(task, "solve_cmj"):
-        raise MusclesimError("musclesim.tasks.cmj.solve_cmj is not available in this version")
-    checkpoint = str(Path(args.out) / "checkpoints" / "cmj")
-    executor = _executor(args)
-    kw = dict(nodes=args.nodes, quick=args.quick, starts=args.starts, seed=args.seed,
-              checkpoint=checkpoint, verbose=verbose, executor=executor,
-              gradient=getattr(args, "gradient", "exact"))
+    checkpoint = str(Path(out) / "checkpoints" / "cmj")
+    executor = _executor(starts, workers)
     times: dict[str, float] = {}
-
-    def timed(name: str, **more):
-        t0 = time.perf_counter()
-        result = task.solve_cmj(model, **kw, **more)
-        times[name] = time.perf_counter() - t0
-        return result
-
     try:
-        if not args.bang_bang:
-            return Solved(timed("nodal", resume=args.resume), wall_times_s=times)
-        bang = timed("bang_bang", bang_bang=True, resume=args.resume)
-        if executor is not None:  # multi-start workers keep no checkpoints: nothing to replay
-            return Solved(timed("nodal", resume=False), bang, wall_times_s=times)
-        try:  # the nodal stages are in the checkpoints now: replay them
-            return Solved(timed("nodal", resume=True), bang, nodal_replayed=True,
-                          wall_times_s=times)
-        except MusclesimError as exc:
-            log.warning("could not resume the nodal solution (%s); solving it again", exc)
-            return Solved(timed("nodal", resume=False), bang, wall_times_s=times)
+        t0 = time.perf_counter()
+        nodal = solve_cmj(model, nodes=nodes, quick=quick, starts=starts, seed=seed,
+                          checkpoint=checkpoint, resume=resume, verbose=verbose,
+                          executor=executor, gradient=gradient)
+        times["nodal"] = time.perf_counter() - t0
     finally:
         if executor is not None:
             executor.shutdown()
+    bang = None
+    if bang_bang:
+        t0 = time.perf_counter()
+        bang = solve_bang_bang_event(model, nodal, verbose=verbose, checkpoint=checkpoint,
+                                     resume=resume, steps=2100 if quick else None)
+        times["bang_bang"] = time.perf_counter() - t0
+    return Solved(nodal, bang, wall_times_s=times)
 
 
-def write(args: argparse.Namespace, solved: Solved) -> dict[str, Path]:
-    """Write the outputs (bang-bang ones in DIR/bang_bang); return the paths by name."""
-    out = Path(args.out)
-    notes: dict | None = {"solve_cmj_wall_times_s": solved.wall_times_s} \
-        if solved.wall_times_s else None
-    if solved.nodal_replayed:
-        bb_opt = getattr(getattr(solved.bang_bang, "solution", None), "wall_time", None)
-        total = solved.wall_times_s.get("bang_bang")
-        notes = {**(notes or {}), "nodal_solution": (
-            "replayed from the checkpoints of the bang-bang call, which solved it first "
-            "(cached evaluations, no new integrations): solver.wall_time_s is the replay's; "
-            "original_wall_time_s estimates the original nodal solve as the bang-bang call's "
-            "wall time minus its own optimiser's wall time")}
-        if total is not None and bb_opt is not None:
-            notes["original_wall_time_s"] = max(total - float(bb_opt), 0.0)
+def write(out: str | Path, solved: Solved, *, allow_invalid: bool = False) -> dict[str, Path]:
+    """Write the outputs (bang-bang ones in ``out``/bang_bang); return the paths by name."""
+    out = Path(out)
+    notes = {"solve_cmj_wall_times_s": solved.wall_times_s} if solved.wall_times_s else None
     paths = cmj_report.write_cmj_outputs(out, solved.nodal, comparison=solved.bang_bang,
                                          notes=notes)
     if solved.bang_bang is not None:
         bb = cmj_report.write_cmj_outputs(out / "bang_bang", solved.bang_bang,
                                           comparison=solved.nodal)
         paths.update({f"bang_bang/{k}": v for k, v in bb.items() if not k.startswith("comp")})
-    allow = bool(getattr(args, "allow_invalid", False))
-    _add_validation(paths["summary_json"], solved.nodal, allow_invalid=allow)
+    _add_validation(paths["summary_json"], solved.nodal, allow_invalid=allow_invalid)
     if solved.bang_bang is not None:
-        _add_validation(paths["bang_bang/summary_json"], solved.bang_bang, allow_invalid=allow)
+        _add_validation(paths["bang_bang/summary_json"], solved.bang_bang,
+                        allow_invalid=allow_invalid)
     return paths
 
 
@@ -248,8 +219,10 @@ def run(args: argparse.Namespace, *, echo=print) -> int:
          f"{args.starts} start(s)); outputs in {args.out}")
     from ...model.model import load_model
 
-    solved = solve(args, load_model(getattr(args, "model", None)))
-    paths = write(args, solved)
+    solved = solve(load_model(getattr(args, "model", None)), out=args.out, nodes=args.nodes,
+                   quick=args.quick, starts=args.starts, seed=args.seed, workers=args.workers,
+                   gradient=args.gradient, bang_bang=args.bang_bang, resume=args.resume)
+    paths = write(args.out, solved, allow_invalid=args.allow_invalid)
     echo(table(paths))
     for name, p in paths.items():
         echo(f"  {name:28s} {p}")
