@@ -116,10 +116,12 @@ def _subset(p, idx):
                    tendon_strain=p.tendon_strain[idx])
 
 
-def static_state(model, q: np.ndarray) -> StandingState:
+def static_state(model, q: np.ndarray, a_floor: float | None = None) -> StandingState:
     """A static state at posture ``q`` (rad; the contact hinge from the heel spring as in
     :func:`standing_state`) held by the least total squared activation: min Σ aᵢ² over
-    a ∈ [a_min, 1] with every muscle isometric (Eq. 30 at dF_T/dt = 0) and legs · Σᵢ r_ij Fᵢ(a)
+    a ∈ [a_floor, 1] (default: the standing procedure's uniaxial activation, 0.05 in the
+    shipped model, above the a_min where inverting force-velocity is ill-conditioned) with
+    every muscle isometric (Eq. 30 at dF_T/dt = 0) and legs · Σᵢ r_ij Fᵢ(a)
     = g_j(q) − passive_j(q) at the ankle, knee and hip (SLSQP). For postures the paper's
     standing procedure cannot hold (a deep squat: the fixed uniaxial activations already
     over-hold a joint and a biarticular force would have to push). Raises EquilibriumError
@@ -140,7 +142,8 @@ def static_state(model, q: np.ndarray) -> StandingState:
     l_mt = model.musculotendon_lengths(q)
     r = model.moment_arms(q)
     p = model.muscles
-    a_min = model.activation.a_min
+    a_min = model.description.standing.uniaxial_activation if a_floor is None else a_floor
+    a_min = max(float(a_min), model.activation.a_min)
     scale = max(1.0, float(np.max(np.abs(g[other]))))
 
     def held(a):

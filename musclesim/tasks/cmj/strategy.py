@@ -427,7 +427,7 @@ def verify_with_radau(result: CMJResult, *, rtol: float = 1e-9, atol: float = 1e
         return float(S.grf(y)[1]) / bw
 
     fv.terminal, fv.direction = True, -1
-    x0 = model.standing_state()
+    x0 = np.asarray(result.cmj.x0, float)  # the problem's initial state (Eq. 2)
     out = solve_ivp(f, (0.0, min(2.0, 1.2 * tf)), x0, method="Radau", jac=J, rtol=rtol,
                     atol=atol, dense_output=True, max_step=tf / 400, events=fv)
 
