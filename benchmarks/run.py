@@ -7,8 +7,9 @@
 1. time per ẋ = f(x, u): Pinocchio ``Model.rhs``, the casadi twin per Python call, the twin inside
    casadi (``rhs.map``: no Python), and compiled to C;
 2. a 1.2 s countermovement-jump forward simulation (countermovement excitation, 0.5 ms steps
-   unless stated): ``musclesim.simulate`` (Python loop over the compiled step),
-   :class:`musclesim.fastsim.FastSimulator` in the casadi VM and with the C-compiled step, for
+   unless stated): ``musclesim.integrate.simulate`` (Python loop over the compiled step),
+   :class:`musclesim.integrate.fastsim.FastSimulator` in the casadi VM and with the C-compiled
+   step, for
    the diagonal-W ROS2 and the exact-Jacobian ROS2; each with its error against Radau
    (rtol 1e-9, exact Jacobian) up to lift-off: COM height (max over the contact phase), jump
    height J = y + ẏ²/2g at lift-off, lift-off time;
@@ -43,10 +44,10 @@ from bench_model import holding_excitation, table, time_per_call
 from bench_ocp import _leondes_wu
 
 import musclesim as ms
-from musclesim.fastsim import FastSimulator, sample_excitation
+from musclesim.integrate.fastsim import FastSimulator, sample_excitation
+from musclesim.integrate.reference import radau_reference
 from musclesim.native.compiled import compilation_enabled, compile_function
 from musclesim.ocp import ParameterOptimization, solve
-from musclesim.reference import radau_reference
 from musclesim.tasks import cmj as C
 
 T_SIM = 1.2

@@ -9,9 +9,9 @@ Pandy, Anderson & Hull (1992) and beyond::
 """
 
 from .errors import EquilibriumError, IntegrationError, ModelFileError, MusclesimError
+from .integrate.simulate import simulate
 from .model.model import Model, load_model
-from .results.trajectory import Trajectory
-from .simulate import simulate
+from .trajectory import Trajectory
 
 __all__ = [
     "EquilibriumError",

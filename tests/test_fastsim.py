@@ -1,4 +1,5 @@
-"""Fast forward simulation (musclesim.fastsim): same numbers as ``simulate``, convergence to Radau.
+"""Fast forward simulation (musclesim.integrate.fastsim): same numbers as ``simulate``,
+convergence to Radau.
 
 * the compiled fixed-grid simulation equals ``simulate(..., scheme="rosenbrock")`` at the same
   step, lift-off included (to 1e-9), and the C-compiled step equals the casadi VM step;
@@ -15,11 +16,11 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.exact_rosenbrock import exact_rosenbrock_step
-from musclesim.fastsim import FastSimulator
+from musclesim.integrate.exact_rosenbrock import exact_rosenbrock_step
+from musclesim.integrate.fastsim import FastSimulator
+from musclesim.integrate.reference import radau_reference
+from musclesim.integrate.rosenbrock import GAMMA
 from musclesim.native.compiled import compilation_enabled, compile_function
-from musclesim.ocp.rosenbrock import GAMMA
-from musclesim.reference import radau_reference
 from musclesim.tasks.cmj import countermovement_profile
 
 T_SMOOTH = 0.25

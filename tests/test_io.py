@@ -11,7 +11,7 @@ import pytest
 import musclesim as ms
 from musclesim.errors import ModelFileError
 from musclesim.results import io
-from musclesim.results.trajectory import Trajectory
+from musclesim.trajectory import Trajectory
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from musclesim.ocp import ParameterOptimization, solve
+from musclesim.results.io import write_csv
 
 _spec = importlib.util.spec_from_file_location(
     "leondes_wu", Path(__file__).resolve().parents[1] / "examples" / "leondes_wu.py")
@@ -65,6 +66,6 @@ def test_trajectory_and_controls_by_name(tmp_path) -> None:
     np.testing.assert_allclose(traj["u"], sol.controls(traj.t)[:, 0], atol=1e-12)
     np.testing.assert_allclose(sol.controls(0.0), sol.z[:1])
     assert traj["running_cost"][-1] == pytest.approx(sol.J, rel=1e-12)
-    traj.to_csv(tmp_path / "t.csv")
+    write_csv(traj, tmp_path / "t.csv")
     # one CSV convention for every trajectory (musclesim.results.io): time first, extras last
     assert (tmp_path / "t.csv").read_text().splitlines()[0] == "time,x1,x2,u,running_cost"

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from musclesim.integrate.schemes import FixedStepScheme
 from musclesim.ocp import ParameterOptimization, Problem, evaluate_gradient, solve
-from musclesim.ocp.schemes import FixedStepScheme
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.results.trajectory import Trajectory
 from musclesim.tasks.cmj.plots import (
     FIGURES,
     STICK_POINTS,
@@ -18,6 +17,7 @@ from musclesim.tasks.cmj.plots import (
     write_figures,
 )
 from musclesim.tasks.cmj.summary import contact_phase
+from musclesim.trajectory import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..results.trajectory import Trajectory
+from ..trajectory import Trajectory
 
 log = logging.getLogger("musclesim.exchange.osim_files")
 

@@ -148,10 +148,11 @@ class SymbolicModel:
 
     @property
     def rosenbrock_step(self) -> ca.Function:
-        """One Rosenbrock-W step ``(x, u0, u1, h) -> x⁺`` (:mod:`musclesim.ocp.rosenbrock`)."""
+        """One Rosenbrock-W step ``(x, u0, u1, h) -> x⁺``
+        (:mod:`musclesim.integrate.rosenbrock`)."""
         if getattr(self, "_ros", None) is None:
-            from ..ocp.rosenbrock import RosenbrockW2
-            from ..ocp.schemes import casadi_namespace
+            from ..integrate.rosenbrock import RosenbrockW2
+            from ..integrate.schemes import casadi_namespace
 
             scheme = RosenbrockW2(diagonal=lambda t, x, u: self.stiff_diagonal(x, u))
             x = ca.SX.sym("x", self.nx)

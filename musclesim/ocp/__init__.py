@@ -4,12 +4,12 @@
 >>> sol = solve(problem, ParameterOptimization(nodes=21))           # doctest: +SKIP
 """
 
+from musclesim.integrate.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
 from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
 from musclesim.ocp.differentiation import Adjoint, CentralDifferences, ForwardDifferences
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
-from musclesim.ocp.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
 from musclesim.ocp.solution import Solution, Trajectory
 from musclesim.ocp.solve import evaluate, evaluate_gradient, solution_at, solve
 

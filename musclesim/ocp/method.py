@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from musclesim.errors import MusclesimError, closest
+from musclesim.integrate.schemes import FixedStepScheme, get_scheme
 from musclesim.ocp.differentiation import ForwardDifferences, Gradient, as_gradient
-from musclesim.ocp.schemes import FixedStepScheme, get_scheme
 
 PARAMETERIZATIONS = ("linear", "constant", "switching", "pulse")
 NLPS = ("slsqp", "trust-constr", "ipopt")
@@ -42,7 +42,7 @@ class ParameterOptimization:
             the number of control intervals that is >= 200, so that kinks of the control fall on
             step boundaries. For ``"switching"`` each arc gets ``ceil(steps / arcs)`` steps.
         scheme: "rk4" (default), "heun", "euler" or any
-            :class:`~musclesim.ocp.schemes.FixedStepScheme`.
+            :class:`~musclesim.integrate.schemes.FixedStepScheme`.
         gradient: a :mod:`musclesim.ocp.differentiation` object: ``ForwardDifferences()``
             (default, Fig. 1 step 4; ``lanes=8`` on SIMD lanes with the compiled engine),
             ``CentralDifferences()`` or ``Adjoint()`` (casadi backend: reverse sweeps of the

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from musclesim.integrate.schemes import numpy_namespace
 from musclesim.ocp.controls import NodalControls
 from musclesim.ocp.problem import Problem
-from musclesim.ocp.schemes import numpy_namespace
 from musclesim.ocp.transcription import Dims, Transcription
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from musclesim.results.trajectory import Trajectory
+from musclesim.trajectory import Trajectory
 
 
 @dataclass(frozen=True)

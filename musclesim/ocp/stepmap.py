@@ -7,7 +7,7 @@ the loop ``y_{k+1}, o_k = step(y_k, c_k)``, k = 0 .. N, where
   (Eq. 9) when there is a running cost, then the path-constraint integrals x_{n+i} (Eq. 13: one
   per path row, or one for their sum in ``path_constraints="summed"``);
 * ``c_k = [t_k, h_k, u(t_k + c_1 h_k), ..., u(t_k + c_S h_k)]`` the time, the step length and the
-  controls at the scheme's stage fractions (:mod:`musclesim.ocp.schemes`), all given by the
+  controls at the scheme's stage fractions (:mod:`musclesim.integrate.schemes`), all given by the
   *control map* z -> C (:class:`ControlMap`, with its adjoint and its sparse columns); the last
   row k = N has ``h_N = 0``: a zero-length step, so that the outputs of the final grid point
   come out of the same loop;
@@ -41,9 +41,9 @@ from typing import Any
 import numpy as np
 
 from musclesim.errors import MusclesimError
+from musclesim.integrate.schemes import casadi_namespace
 from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
 from musclesim.ocp.problem import Problem
-from musclesim.ocp.schemes import casadi_namespace
 from musclesim.ocp.transcription import Dims, Transcription
 
 

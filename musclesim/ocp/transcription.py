@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from musclesim.errors import MusclesimError
+from musclesim.integrate.schemes import FixedStepScheme, get_scheme
 from musclesim.ocp.controls import (
     NodalControls,
     Parameterization,
@@ -26,7 +27,6 @@ from musclesim.ocp.controls import (
 )
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import FreeFinalTime, Problem
-from musclesim.ocp.schemes import FixedStepScheme, get_scheme
 
 DEFAULT_MIN_STEPS = 200
 DEFAULT_MAX_PATH_POINTS = 200

@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelFileError, closest
-from .trajectory import Trajectory
+from ..trajectory import Trajectory
 
 log = logging.getLogger("musclesim.results.io")
 

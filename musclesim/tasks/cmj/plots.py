@@ -32,7 +32,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from ...results.trajectory import Trajectory
+from ...trajectory import Trajectory
 from .summary import (
     JOINTS,
     PAPER,

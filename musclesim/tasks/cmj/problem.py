@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...integrate.rosenbrock import RosenbrockW2
 from ...model.model import Model, load_model
 from ...ocp import Adjoint, EventTime, FreeFinalTime, ParameterOptimization, Problem
-from ...ocp.rosenbrock import RosenbrockW2
 
 #: ε of the integral path constraint (Eqs. 12–15): 900 ∫ Σ max(g, 0)² dt ≤ ε (g in rad and BW).
 PATH_EPSILON = 1e-4
@@ -209,7 +209,7 @@ def liftoff_guess(model: Model, profile, *, nodes: int = 21, dt: float = 5e-4,
     """z0 = [nodal values, t_f] of the paper formulation from an absolute-time profile, with
     t_f at its simulated lift-off (the guess then nearly meets Eq. 35 and F_v ≥ 0)."""
     from ...errors import MusclesimError
-    from ...simulate import simulate
+    from ...integrate.simulate import simulate
 
     x0 = model.standing_state()
     traj = simulate(model, x0, profile, t_max, dt=dt)

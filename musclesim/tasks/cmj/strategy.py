@@ -50,7 +50,7 @@ class CMJResult:
     model: Model
     cmj: CMJ
     solution: object  # musclesim.ocp.Solution
-    trajectory: object  # musclesim.results.trajectory.Trajectory, t = 0 .. lift-off
+    trajectory: object  # musclesim.trajectory.Trajectory, t = 0 .. lift-off
     stages: list[dict]
     starts: list[dict]
     parameterization: str = "linear"

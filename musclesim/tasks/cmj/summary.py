@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from ...results.trajectory import Trajectory
+from ...trajectory import Trajectory
 
 log = logging.getLogger("musclesim.tasks.cmj.summary")
 

@@ -1,6 +1,6 @@
 """ROS2 with the exact Jacobian, solved through the model's block structure (no dense solve).
 
-The scheme of :mod:`musclesim.ocp.rosenbrock` (two-stage ROS2, γ = 1 + 1/√2) is second order
+The scheme of :mod:`musclesim.integrate.rosenbrock` (two-stage ROS2, γ = 1 + 1/√2) is second order
 for *any* W; its default W = I − γ h diag(min(D, 0)) keeps only the diagonal of the stiff states.
 On the jumper the error is then dominated by what that diagonal leaves out: the stiff heel spring
 (∂q̈/∂q, ∂q̈/∂q̇ on the contact hinge) and the tendon–skeleton coupling (∂q̈/∂F_T, ∂Ḟ_T/∂q̇). With
@@ -30,8 +30,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .ocp.rosenbrock import GAMMA
-from .ocp.schemes import casadi_namespace
+from .rosenbrock import GAMMA
+from .schemes import casadi_namespace
 
 
 def structured_solver(J: Any, model, c: Any) -> Callable[[Any], Any]:
@@ -95,7 +95,7 @@ def exact_rosenbrock_step(model, *, hold_slack: bool = True, with_grf: bool = Fa
 
 @dataclass(frozen=True)
 class ExactRosenbrockW2:
-    """The exact-Jacobian ROS2 as a :class:`~musclesim.ocp.schemes.FixedStepScheme` (casadi
+    """The exact-Jacobian ROS2 as a :class:`~musclesim.integrate.schemes.FixedStepScheme` (casadi
     backend): ``ParameterOptimization(scheme=ExactRosenbrockW2(model), ...)``.
 
     The shooting's augmented right-hand side (t_f f, then cost/path integrals) is differentiated

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .results.trajectory import Trajectory
+from ..trajectory import Trajectory
 
 
 def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndarray],

@@ -1,7 +1,8 @@
 """Fast forward simulation: the whole fixed-step integration as one casadi Function call.
 
-:func:`musclesim.simulate` drives the compiled Rosenbrock-W step of the casadi twin from a Python
-loop: per step one Function call (~40 µs of call overhead and VM interpretation) plus the
+:func:`musclesim.integrate.simulate` drives the compiled Rosenbrock-W step of the casadi twin
+from a Python loop: per step one Function call (~40 µs of call overhead and VM interpretation)
+plus the
 ground-force check. Here the loop itself is part of the graph: ``mapaccum`` repeats the step
 ``(x, u0, u1, h) -> x⁺`` (:attr:`SymbolicModel.rosenbrock_step`, followed by the slack-tendon
 hold F_T ≥ 0 that ``simulate`` applies after each step) over a fixed grid of N steps, and a
@@ -30,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from .native.compiled import compile_function
-from .results.trajectory import Trajectory
+from ..native.compiled import compile_function
+from ..trajectory import Trajectory
 
-log = logging.getLogger("musclesim.fastsim")
+log = logging.getLogger("musclesim.integrate.fastsim")
 
 
 @dataclass(frozen=True)
@@ -83,8 +84,8 @@ class FastSimulator:
         compiler works); False: VM only
     scheme : "rosenbrock" (the semi-implicit ROS2 with the diagonal stiff Jacobian, as
         ``simulate`` and the CMJ shooting use) or "rosenbrock-exact" (the same ROS2 with the
-        exact Jacobian, :mod:`musclesim.exact_rosenbrock`: ~2.5× the cost per step, ~20× more
-        accurate on the jump)
+        exact Jacobian, :mod:`musclesim.integrate.exact_rosenbrock`: ~2.5× the cost per step,
+        ~20× more accurate on the jump)
     hold_slack : apply ``simulate``'s slack-tendon hold (F_T < 0 set to 0 after each step)
 
     ``function`` maps (x0 (nx,), U (nu, N+1), h) to (X (nx, N+1), F_v (1, N+1)); ``compiled``
@@ -102,8 +103,8 @@ class FastSimulator:
         S = model.symbolic
         nx, nu = model.nx, model.nu
         if scheme == "rosenbrock":
-            from .ocp.rosenbrock import RosenbrockW2
-            from .ocp.schemes import casadi_namespace
+            from .rosenbrock import RosenbrockW2
+            from .schemes import casadi_namespace
 
             x = ca.SX.sym("x", nx)
             u0, u1 = ca.SX.sym("u0", nu), ca.SX.sym("u1", nu)
@@ -159,7 +160,7 @@ class FastSimulator:
 
     def simulate(self, x0: np.ndarray, excitation, t_final: float, *,
                  stop_at_liftoff: bool = True) -> Trajectory:
-        """Like ``musclesim.simulate(model, x0, excitation, t_final, dt=t_final/N)``.
+        """Like ``musclesim.integrate.simulate(model, x0, excitation, t_final, dt=t_final/N)``.
 
         With ``stop_at_liftoff`` the trajectory ends at the interpolated lift-off point (event
         ``"liftoff"``), as ``simulate`` does.
@@ -168,7 +169,7 @@ class FastSimulator:
         if not np.all(np.isfinite(g.x)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(g.x), axis=1))[0])
             if not stop_at_liftoff or (lo := g.liftoff()) is None or lo[0] > bad:
-                from .errors import IntegrationError
+                from ..errors import IntegrationError
 
                 raise IntegrationError(f"non-finite state at t = {g.t[bad]:.5f} s (step {bad}); "
                                        f"use more steps than {self.steps}")

@@ -1,6 +1,6 @@
 """Forward simulation of a model: fixed-step Rosenbrock-W (default) or RK4, with a lift-off event.
 
-The default scheme is the two-stage Rosenbrock-W method of :mod:`musclesim.ocp.rosenbrock`,
+The default scheme is the two-stage Rosenbrock-W method of :mod:`musclesim.integrate.rosenbrock`,
 semi-implicit on the stiff tendon-force states (Eq. 30), evaluated on the model's compiled
 casadi twin; explicit RK4 on the Pinocchio model stays available (``scheme="rk4"``) but needs
 steps ≲ 0.2 ms near standing and fails when a tendon goes slack at low activation.
@@ -18,10 +18,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .errors import IntegrationError
-from .results.trajectory import Trajectory
+from ..errors import IntegrationError
+from ..trajectory import Trajectory
 
-log = logging.getLogger("musclesim.simulate")
+log = logging.getLogger("musclesim.integrate.simulate")
 
 
 def _as_excitation(excitation, nu: int) -> Callable[[float], np.ndarray]:

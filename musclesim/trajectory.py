@@ -34,7 +34,7 @@ class Trajectory:
             return self.extra[name]
         if name in ("time", "t"):
             return self.t
-        from ..errors import closest
+        from .errors import closest
 
         raise KeyError(f"no signal '{name}' {closest(name, self.names)}".strip())
 
@@ -56,12 +56,6 @@ class Trajectory:
     def tf(self) -> float:
         """The final time, t[-1]."""
         return float(self.t[-1])
-
-    def to_csv(self, path) -> None:
-        """Write every signal as a CSV column (:func:`musclesim.results.io.write_csv`)."""
-        from .io import write_csv
-
-        write_csv(self, path)
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every signal as a column, in a stable order (time first)."""
