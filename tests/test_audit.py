@@ -13,14 +13,9 @@ import pytest
 import musclesim as ms
 from musclesim.audit import FRICTION_EXCESS_MS, audit, friction_checks
 from musclesim.model.musculotendon import FIBRE_VELOCITY_LIMIT
-from musclesim.results.trajectory import Trajectory
+from musclesim.trajectory import Trajectory
 
 FIXTURE = Path(__file__).parent / "data" / "cmj_invalid_hip_flexion.json"
-
-
-@pytest.fixture(scope="module")
-def model():
-    return ms.load_model()
 
 
 def held(model, x, n=201, duration=0.2, **columns) -> Trajectory:
@@ -137,14 +132,19 @@ def test_bad_trajectory_shape_is_named(model):
 def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
     """The optimum musclesim shipped before joint ranges and friction (tests/data): the hip
     flexes to 275 deg, the trunk through the thighs, and the toe needs mu > 2."""
-    from musclesim.tasks.liftoff import LiftoffShooting, liftoff_trajectory
+    from musclesim.ocp import solution_at
+    from musclesim.ocp.solve import _build
+    from musclesim.tasks import cmj as C
 
     d = json.loads(FIXTURE.read_text())
-    sh = LiftoffShooting(model, nodes=d["nodes"], steps=d["steps"])
-    z = np.asarray(d["z"])
-    J, P, t_lo, _ = sh.evaluate(z)
+    z = np.asarray(d["z"])  # [8 muscles x 21 nodes, muscle after muscle, T]
+    problem = C.build_problem(model).with_horizon(d["horizon_s"]).problem
+    meth = C.method(model, nodes=d["nodes"], steps=d["steps"], verbose=False)
+    sol = solution_at(problem, meth, z)
+    t_lo = sol.tf
     assert t_lo == pytest.approx(d["liftoff_time_s"], abs=1e-6)
-    traj = liftoff_trajectory(model, sh, z)
+    traj = sol.trajectory
+    assert traj.t[-1] == pytest.approx(t_lo, rel=1e-12)
     report = audit(model, traj)
     failed = {c.name for c in report.failures}
     assert {"joint_range/hip", "friction"} <= failed, report.table()
@@ -153,17 +153,26 @@ def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
         math.radians(120.0), abs=1e-5)
     assert report["friction"].value > 2.0
     assert {"joint_range/knee", "joint_range/ankle", "joint_range/mtp"}.isdisjoint(failed)
-    # the shooting's path integral (Eqs. 12-15, casadi twin) is the quadrature of the same
-    # rows on Pinocchio's numbers: 900 * sum of max(row, 0)^2 h over the steps before lift-off
-    X, _ = (np.asarray(v, float) for v in sh.states(z))
+    # the solution's path integral (Eqs. 12-15, casadi twin) is the quadrature of the same rows
+    # on Pinocchio's numbers: 900 * sum of max(row, 0)^2 h over the steps before lift-off (the
+    # step map's left rectangle rule at the grid points, musclesim.ocp.stepmap), the lift-off
+    # step's start state weighted by the fraction s of the step before the crossing (the
+    # integral state is read on the chord at the crossing, like every output)
+    P = sol.constraints["path"][0] + C.PATH_EPSILON
+    _, sh = _build(problem, meth)
+    Y, _, _ = sh.engine.forward(sh.map.y0, sh.controls.values(z), sh.stop_row)
     h = d["horizon_s"] / d["steps"]
-    k = int(np.floor(t_lo / h))  # lift-off inside step k: its start state weighs the fraction s
-    s = t_lo / h - k
+    k = traj.t.size - 1  # grid points 0 .. k-1, then the crossing inside step k-1 -> k
+    s = t_lo / h - (k - 1)
+    assert 0.0 < s <= 1.0
+    np.testing.assert_array_equal(traj.x[:k], Y[:k, :model.nx])
 
     def integrand(x):
         rows = model.limits.rows(x[:model.nq], model.ground_reaction(x), model.body_weight)
         return 900.0 * sum(max(r, 0.0) ** 2 for r in rows)
 
-    P_ref = h * (sum(integrand(X[:, i]) for i in range(k)) + s * integrand(X[:, k]))
+    g = np.array([integrand(Y[i, :model.nx]) for i in range(k)])
+    P_ref = h * (g[:k - 1].sum() + s * g[k - 1])
     assert P == pytest.approx(P_ref, rel=1e-6)
+    assert traj.extra["path_integral_0"][-1] == pytest.approx(P, rel=1e-12)
     assert P > 100.0  # far beyond the bound 1e-4 the optimiser now imposes

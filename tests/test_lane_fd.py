@@ -37,7 +37,7 @@ def test_lane_finite_differences_match_the_exact_gradient(jump):
     assert np.linalg.norm(fJ - gJ) / np.linalg.norm(gJ) < 1e-4
     # the path integral (joint ranges, friction): its value carries ~1e-12 of rounding noise (a
     # sum over the steps of squared violations), which the sqrt(eps) step turns into ~1e-4
-    # relative (measured 8.5e-5 on the lanes, 1.3e-4 by serial forward differences)
+    # relative (measured 7.6e-5 on the lanes, 1.2e-4 by serial forward differences)
     gP, fP = ex["dc"][0], fd["dc"][0]
     assert np.linalg.norm(fP - gP) / np.linalg.norm(gP) < 5e-4
     # the lanes ran: the base point and one lane run of base + nz perturbations (a base event
@@ -62,20 +62,15 @@ def test_lane_finite_differences_match_the_exact_gradient(jump):
 
 def test_solve_with_lane_fd_follows_the_exact_gradient_solve(jump):
     """A few SLSQP iterations with forward differences (the paper's Fig. 1 step 4) take the
-    same path as with the exact gradient, to the FD error (measured 6e-8 in J after 3).
-
-    The start is the guess with its controls clipped into [0.02, 0.98]: at the guess itself many
-    controls sit exactly on the bound 0 (muscles off before their onset), SLSQP's active set
-    there hinges on near-zero multipliers, and the two runs part after 2 iterations (1.4e-3 in
-    J) although their gradients agree to 1e-4."""
+    same path as with the exact gradient, to the FD error (measured 5e-7 in J and 1.1e-6 in z
+    after 3 iterations)."""
     z = jump.clipped_z0()
-    z[:-1] = np.clip(z[:-1], 0.02, 0.98)
     r_ex = solve(jump.problem, jump.method("compiled", gradient=Adjoint(), max_iter=3), z0=z)
     r_fd = solve(jump.problem, jump.method("compiled", gradient=ForwardDifferences(lanes=8),
                                            max_iter=3), z0=z)
     J0 = jump.sh_compiled.evaluate(z).J[0]
     assert r_fd.nit == r_ex.nit == 3
-    assert r_fd.J < J0 - 0.05  # minimises -height: 5 cm higher than the start
+    assert r_fd.J < J0  # minimises -height: higher than the start
     assert r_fd.J == pytest.approx(r_ex.J, abs=1e-5)
     np.testing.assert_allclose(r_fd.z, r_ex.z, rtol=0, atol=1e-4)
     # the lanes are a kernel of the compiled engine

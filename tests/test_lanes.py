@@ -130,18 +130,24 @@ def test_two_kernels_in_one_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def jump():
-    from musclesim.tasks.liftoff import LiftoffShooting
-
+    """The countermovement jump's step map (y, c) -> (y_next, o) (musclesim.ocp.stepmap) at
+    standing states and mid-range controls: c = [t, h, u(t_k), u(t_k + h)]."""
     import musclesim as ms
+    from musclesim.ocp.solve import _build
+    from musclesim.tasks import cmj as C
 
     m = ms.load_model()
-    f = LiftoffShooting(m, nodes=21, steps=4200, compile=False).step
+    sh = _build(C.build_problem(m).problem,
+                C.method(m, nodes=21, steps=4200, verbose=False, engine="loop"))[1]
+    f = sh.map.step
     rng = np.random.default_rng(7)
     B = 13
-    y0 = np.append(m.standing_state(), 0.0)
+    y0 = sh.map.y0
     Y = y0 + 1e-4 * rng.standard_normal((B, y0.size))
-    P = np.append(np.full(16, 0.3), 0.9 / 4200) + np.c_[1e-2 * rng.standard_normal((B, 16)),
-                                                         np.zeros(B)]
+    h = 1.0 / 4200
+    P = np.c_[h * rng.integers(0, 4200, B), np.full(B, h),
+              0.3 + 1e-2 * rng.standard_normal((B, 2 * m.nu))]
+    assert P.shape[1] == sh.map.nc and y0.size == sh.map.ny
     return f, Y, P, _vm(f, Y, P)
 
 

@@ -134,8 +134,8 @@ def test_exact_gradient_of_the_full_cmj_map_matches_central_differences(model):
     exact reverse-sweep gradient agrees with central differences to 1e-5 relative (measured
     1.6e-8 with a 1e-6 step; a 1e-5 step can straddle the lift-off crossing moving to the next
     grid step, where J's derivative has a kink, and then differs by ~2e-3). The path-integral
-    row's gradient to 5e-5 (measured 8.6e-6): its value carries ~1e-12 of rounding noise (a sum
-    of 4200 steps' squared violations), which a 1e-6 step turns into ~3e-6 per component."""
+    row's gradient to 2e-5 (measured 4.0e-6): its value carries ~1e-12 of rounding noise (a sum
+    of 4200 steps' squared violations), which a 1e-6 step turns into ~2e-6 per component."""
     problem = C.build_problem(model).problem
     meth = C.method(model, nodes=21, steps=4200, verbose=False, engine="compiled")
     z0 = C.countermovement_guess(model, 21, 1.0)
@@ -150,4 +150,4 @@ def test_exact_gradient_of_the_full_cmj_map_matches_central_differences(model):
     c = (ev["J"][:n] - ev["J"][n:]) / (2 * eps)
     cP = (ev["c"][:n, 0] - ev["c"][n:, 0]) / (2 * eps)
     assert np.linalg.norm(c - g) / np.linalg.norm(g) < 1e-5
-    assert np.linalg.norm(cP - gP) / np.linalg.norm(gP) < 5e-5
+    assert np.linalg.norm(cP - gP) / np.linalg.norm(gP) < 2e-5
