@@ -113,7 +113,13 @@ class ParameterOptimization:
 
     def __post_init__(self) -> None:
         _choice("parameterization", self.parameterization, PARAMETERIZATIONS)
+        if self.fd_step is not None and not isinstance(self.gradient, str):
+            raise MusclesimError(
+                f"ParameterOptimization: fd_step={self.fd_step} is for a gradient given by name; "
+                f"with a gradient object give the step there, e.g. "
+                f"ForwardDifferences(step={self.fd_step})")
         object.__setattr__(self, "gradient", as_gradient(self.gradient, self.fd_step))
+        object.__setattr__(self, "fd_step", None)  # now held by the gradient object
         _choice("engine", self.engine, ENGINES)
         g = self.gradient
         if isinstance(g, ForwardDifferences) and g.lanes is not None and self.engine != "compiled":

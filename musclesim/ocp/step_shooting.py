@@ -36,20 +36,28 @@ from musclesim.ocp.stepmap import ControlMap, StepMap, build_step_map
 from musclesim.ocp.transcription import Transcription
 
 _BUILT: dict[tuple, dict[str, Any]] = {}
+_MAX_BUILT = 8
 
 
 def _built(tr: Transcription) -> dict[str, Any]:
     """The step map and engines of a problem under a method's step settings, built once per
-    process: the step does not depend on the nodes, the steps or z, so the stages of a solve
-    strategy (resampled nodes, other horizons) share one compiled step. Dropped with the
-    problem."""
-    import weakref
-
+    process: the step depends on the problem's functions, x0 and the event, and on the
+    method's scheme and path mode, but not on the nodes, the steps, the horizon or z; so the
+    stages of a solve strategy (resampled nodes, other horizons: ``dataclasses.replace`` of one
+    problem) share one compiled step. The key holds the functions themselves; the last
+    ``_MAX_BUILT`` are kept."""
     p, m = tr.problem, tr.method
-    key = (id(p), tr.scheme, m.path_constraints, m.compile, m.engine)
+    ev = p.event
+    key = (p.dynamics, p.terminal_cost, p.running_cost, p.terminal_equality,
+           p.terminal_inequality, p.path_state_inequality, p.path_control_inequality,
+           None if ev is None else (ev.signal, ev.direction), np.asarray(p.x0).tobytes(),
+           p.state_names, p.control_names, tr.scheme, m.path_constraints, m.compile, m.engine)
     if key not in _BUILT:
+        while len(_BUILT) >= _MAX_BUILT:
+            _BUILT.pop(next(iter(_BUILT)))
         _BUILT[key] = {"map": build_step_map(tr)}
-        weakref.finalize(p, _BUILT.pop, key, None)
+    else:  # most recently used last
+        _BUILT[key] = _BUILT.pop(key)
     return _BUILT[key]
 
 

@@ -60,7 +60,7 @@ from meshcat.path import Path as MPath
 from scipy.spatial.transform import Rotation
 
 from ..errors import ModelFileError
-from .trajectory import Trajectory
+from ..trajectory import Trajectory
 
 log = logging.getLogger("musclesim.results.replay")
 

@@ -106,9 +106,23 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
     return CMJ(model=model, problem=problem, x0=x0, standing_com_height=com0)
 
 
+_SCHEMES: dict[int, RosenbrockW2] = {}
+
+
 def rosenbrock_scheme(model: Model) -> RosenbrockW2:
     """The semi-implicit fixed-step scheme on the model's stiff diagonal; the integral states
-    the transcription appends (cost, Eqs. 7 and 13) are not stiff and get a zero diagonal."""
+    the transcription appends (cost, Eqs. 7 and 13) are not stiff and get a zero diagonal.
+    One object per model, so that every method built on it shares the compiled step map
+    (its cache is keyed by the scheme)."""
+    import weakref
+
+    if id(model) not in _SCHEMES:
+        _SCHEMES[id(model)] = _build_scheme(model)
+        weakref.finalize(model, _SCHEMES.pop, id(model), None)
+    return _SCHEMES[id(model)]
+
+
+def _build_scheme(model: Model) -> RosenbrockW2:
     import casadi as ca
 
     S, nx = model.symbolic, model.nx
