@@ -13,11 +13,9 @@
    the diagonal-W ROS2 and the exact-Jacobian ROS2; each with its error against Radau
    (rtol 1e-9, exact Jacobian) up to lift-off: COM height (max over the contact phase), jump
    height J = y + ẏ²/2g at lift-off, lift-off time;
-3. one full gradient (169 variables) of (a) the lift-off shooting map the CMJ solve uses
-   (musclesim.tasks.liftoff: native C sweeps): exact reverse sweep, serial forward differences,
-   forward differences on SIMD lanes; (b) the generic ``musclesim.ocp`` map of the literal
-   formulation: serial forward differences, batched differences (casadi map, threaded map,
-   prefix sharing) and exact AD; each in units of one evaluation of the same map;
+3. the jump's step map on the compiled engine (evaluation, exact gradient, forward differences
+   on SIMD lanes) as ratios to the lift-off stack it replaced (``benchmarks/jump_engines.py``,
+   against ``benchmarks/baseline_liftoff.json``);
 4. the Leondes–Wu solve (examples/leondes_wu.py), numpy and casadi backends;
 5. the full CMJ solve (``musclesim.tasks.cmj.solve_cmj``) unless ``--skip-cmj-solve``;
 6. the ratios between them.

@@ -2,7 +2,8 @@
 
 ``tests/data/liftoff_reference.json`` holds J (Eq. 33 at the lift-off event) and its exact
 gradient at three parameter vectors, computed by ``musclesim/tasks/liftoff.py`` (native C sweeps,
-4200 steps) at the commit named in the file, before that module was deleted: two nodal points
+4200 steps) as it was at the commit named in the file, before that module was deleted: two nodal
+points
 (21 nodes per muscle, T = 1 s and a perturbed point on T = 0.6 s) and one bang-bang point of the
 Eq. 31 model (one pulse per muscle). The generic path (``tasks.cmj.build_problem``: an EventTime
 problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz, and
