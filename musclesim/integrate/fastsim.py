@@ -51,12 +51,9 @@ class GridResult:
 
     def liftoff(self) -> tuple[int, float] | None:
         """(k, s): F_v falls to 0 inside step k-1 -> k at fraction s (as ``simulate``), or None."""
-        fv = self.fv
-        hit = np.flatnonzero((fv[:-1] > 0) & (fv[1:] <= 0))
-        if hit.size == 0:
-            return None
-        k = int(hit[0]) + 1
-        return k, float(fv[k - 1] / (fv[k - 1] - fv[k]))
+        from .events import crossing
+
+        return crossing(self.fv)
 
 
 def sample_excitation(excitation: Callable[[float], Any] | Any, t: np.ndarray,

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from musclesim.integrate.events import crossing
+
 
 class LoopEngine:
     """The step map in casadi's virtual machine (module docstring)."""
@@ -52,10 +54,9 @@ class LoopEngine:
         bad = ~(np.isfinite(Y[1:]).all(axis=1) & np.isfinite(O).all(axis=1))
         done = int(np.argmax(bad)) + 1 if bad.any() else self.R
         if stop_row >= 0:
-            f = O[:done, stop_row]
-            hit = np.flatnonzero((f[:-1] > 0) & (f[1:] <= 0))
-            if hit.size:
-                done = int(hit[0]) + 2
+            cr = crossing(O[:done, stop_row])
+            if cr is not None:
+                done = cr[0] + 1
         return Y, O, done
 
     def reverse(self, Y: np.ndarray, C: np.ndarray, seeds: np.ndarray) -> np.ndarray:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from musclesim.errors import MusclesimError
+from musclesim.integrate.events import first_crossing
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.shooting import EvalBatch, NumpyShooting, _Columns, _vec, grid_controls, grid_tau
@@ -46,27 +47,6 @@ def check_event_method(problem: Problem, method: ParameterOptimization) -> None:
             f"Problem '{problem.name}': nlp='ipopt' is not available with an EventTime final "
             f"time (the event step is chosen numerically); use 'slsqp' or 'trust-constr'"
         )
-
-
-def first_crossing(sig: np.ndarray, direction: str) -> tuple[np.ndarray, np.ndarray]:
-    """First zero crossing of each column of ``sig`` (N + 1, B) on the grid.
-
-    Returns (k, s): the grid point k (1..N) that ends the crossing step, -1 where the column
-    does not cross, and the fraction s in [0, 1] of the step at which the linear interpolant
-    of the signal is zero (NaN where there is no crossing). Non-finite values never cross.
-    """
-    g = np.asarray(sig, float)
-    g = g if direction == "falling" else -g
-    with np.errstate(invalid="ignore"):
-        hit = (g[:-1] > 0) & (g[1:] <= 0)
-    found = hit.any(axis=0)
-    k = np.where(found, np.argmax(hit, axis=0) + 1, -1)
-    s = np.full(g.shape[1], np.nan)
-    cols = np.flatnonzero(found)
-    if cols.size:
-        g0, g1 = g[k[cols] - 1, cols], g[k[cols], cols]
-        s[cols] = g0 / (g0 - g1)
-    return k, s
 
 
 def _no_crossing(problem: Problem) -> str:

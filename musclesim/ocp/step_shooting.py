@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from musclesim.errors import MusclesimError
+from musclesim.integrate.events import crossing
 from musclesim.ocp.engines import CompiledEngine, LoopEngine
 from musclesim.ocp.shooting import EvalBatch
 from musclesim.ocp.stepmap import ControlMap, StepMap, build_step_map
@@ -104,12 +105,7 @@ class StepShooting:
         """(k, s): rows are read at o_{k-1} + s (o_k - o_{k-1}); None: no event / not finite."""
         if self.stop_row < 0:
             return (self.R - 1, 1.0) if done == self.R else None
-        g = O[:done, self.stop_row]
-        hit = np.flatnonzero((g[:-1] > 0) & (g[1:] <= 0))
-        if hit.size == 0:
-            return None
-        k = int(hit[0]) + 1
-        return k, float(g[k - 1] / (g[k - 1] - g[k]))
+        return crossing(O[:done, self.stop_row])
 
     def _read_rows(self) -> np.ndarray:
         """Indices into o of the n_read functions (J's cost row first; see _values)."""
