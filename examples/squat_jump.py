@@ -8,9 +8,9 @@ the jump problem of ``tasks.cmj`` (lift-off EventTime, Eq. 33, joint ranges and 
 (:func:`musclesim.model.equilibrium.static_state`) and (2) one more path row, the COM's vertical
 velocity ≥ 0 (no countermovement). Outputs and audit are the CMJ's (tasks.cmj.report).
 
-Squat posture: the lowest posture of our countermovement-jump optimum (`python examples/cmj.py`
-on the shipped model, 2026-12-16: ankle 32.8°, knee −81.3°, hip 80.1° at the COM's lowest
-point), rounded, so that the SJ starts where the CMJ turns, as in the comparisons of Bobbert et
+Squat posture: the lowest posture of our countermovement-jump optimum (`make demo` on the
+shipped model, 2026-12-16: ankle 33.0°, knee −83.3°, hip 83.6° at the COM's lowest point),
+rounded, so that the SJ starts where the CMJ turns, as in the comparisons of Bobbert et
 al. (1996, Med. Sci. Sports Exerc. 28:1402) and Bobbert & Casius (2005, Med. Sci. Sports
 Exerc. 37:440). Held statically with every activation >= 0.05.
 """
@@ -28,7 +28,7 @@ import musclesim as ms
 from musclesim.model.equilibrium import static_state
 from musclesim.tasks import cmj as C
 
-SQUAT_DEG = {"ankle": 33.0, "knee": -81.0, "hip": 80.0}  # model q convention (degrees)
+SQUAT_DEG = {"ankle": 33.0, "knee": -83.0, "hip": 84.0}  # model q convention (degrees)
 
 
 def build(model: ms.Model, horizon: float = 0.6) -> C.CMJ:
