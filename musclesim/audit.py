@@ -210,73 +210,95 @@ def audit(model, traj, *, radau: dict | None = None) -> Audit:
     if X.shape[1] != model.nx:
         raise ValueError(f"audit: x has {X.shape[1]} columns, the model has {model.nx} states")
     dt = _dt(t)
-    nq = model.nq
-    Q = X[:, :nq]
-    checks: list[Check] = []
+    Q = X[:, :model.nq]
     lim = model.limits
-    for i, j in enumerate(model.joint_names):
-        checks.append(_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i],
-                               "rad", ANGLE_TOL))
-    bw = model.body_weight
-    G = np.array([model.ground_reaction(x) for x in X]) / bw  # (N, 2): F_h, F_v in BW
+    checks = [_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i], "rad",
+                       ANGLE_TOL) for i, j in enumerate(model.joint_names)]
+    G = np.array([model.ground_reaction(x) for x in X]) / model.body_weight  # F_h, F_v in BW
+    checks += _ground_checks(model, t, dt, G)
+    checks += _heel_check(model, t, dt, Q)
+    checks += _muscle_checks(model, t, dt, X, Q)
+    checks.append(_radau_check(radau))
+    return Audit(checks, _constraint_rows(model, t, dt, Q, G))
+
+
+def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[Check]:
+    """F_v >= 0 before lift-off and the friction checks (:func:`friction_checks`)."""
     fh, fv = G[:, 0], G[:, 1]
     contact = slice(0, t.size - 1)  # the last sample is the lift-off state (F_v = 0)
     k = int(np.argmin(fv[contact]))
-    checks.append(Check("vertical_force_nonnegative", float(fv[contact].min()), 0.0, "BW",
-                        "fail" if fv[contact].min() < -FORCE_TOL_BW else "pass",
-                        where_s=float(t[k]), duration_s=float(dt[contact][fv[contact] < 0].sum()),
-                        note="min F_v before lift-off"))
-    if lim.friction is None:
-        checks.append(Check("friction", None, None, "", "skip",
-                            note="the model file gives no [ground] friction_coefficient"))
-    else:
-        checks += friction_checks(t, fh, fv, lim.friction, model.description.gravity)
+    out = [Check("vertical_force_nonnegative", float(fv[contact].min()), 0.0, "BW",
+                 "fail" if fv[contact].min() < -FORCE_TOL_BW else "pass",
+                 where_s=float(t[k]), duration_s=float(dt[contact][fv[contact] < 0].sum()),
+                 note="min F_v before lift-off")]
+    mu = model.limits.friction
+    if mu is None:
+        return out + [Check("friction", None, None, "", "skip",
+                            note="the model file gives no [ground] friction_coefficient")]
+    return out + friction_checks(t, fh, fv, mu, model.description.gravity)
+
+
+def _heel_check(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray) -> list[Check]:
+    """How deep the heel goes below the floor, against the contact hinge's range."""
     c = model.contact_index
+    lo_c = model.limits.lower[c]
+    if not np.isfinite(lo_c):
+        return []
     heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
     depth = -heel[:, 2]
-    lo_c = lim.lower[c]
-    if np.isfinite(lo_c):
-        heel_r = float(np.hypot(*np.asarray(model.description.heel.point)[[0, 2]]))
-        allowed = heel_r * math.sin(-lo_c) if lo_c < 0 else 0.0
-        k = int(np.argmax(depth))
-        checks.append(Check("heel_penetration", float(depth.max()), allowed, "m",
-                            "fail" if depth.max() > allowed + 1e-9 else "pass",
-                            where_s=float(t[k]), duration_s=float(dt[depth > allowed].sum()),
-                            note=f"depth at the {model.joint_names[c]} range's lower end"))
+    heel_r = float(np.hypot(*np.asarray(model.description.heel.point)[[0, 2]]))
+    allowed = heel_r * math.sin(-lo_c) if lo_c < 0 else 0.0
+    k = int(np.argmax(depth))
+    return [Check("heel_penetration", float(depth.max()), allowed, "m",
+                  "fail" if depth.max() > allowed + 1e-9 else "pass",
+                  where_s=float(t[k]), duration_s=float(dt[depth > allowed].sum()),
+                  note=f"depth at the {model.joint_names[c]} range's lower end")]
+
+
+def _muscle_checks(model, t: np.ndarray, dt: np.ndarray, X: np.ndarray,
+                   Q: np.ndarray) -> list[Check]:
+    """Fibre lengths and velocities against their curves, and the guards of Eq. 30."""
     s = model.slices
     A, F = X[:, s["activation"]], X[:, s["tendon_force"]]
     L = np.array([model.musculotendon_lengths(q) for q in Q])
     diag = fibre_diagnostics(F, L, A, model.muscles)
     lo, hi = FIBRE_LENGTH_RANGE
-    for i, m in enumerate(model.muscle_names):
-        checks.append(_outside(f"fibre_length/{m}", t, dt, diag["l_norm"][:, i], lo, hi,
-                               "lM0", 0.0))
-    for i, m in enumerate(model.muscle_names):
+    names = model.muscle_names
+    out = [_outside(f"fibre_length/{m}", t, dt, diag["l_norm"][:, i], lo, hi, "lM0", 0.0)
+           for i, m in enumerate(names)]
+    for i, m in enumerate(names):
         v = np.abs(diag["v_norm"][:, i])
         kk = int(np.argmax(v))
-        checks.append(Check(f"fibre_velocity/{m}", float(v.max()), 1.0, "vmax",
-                            "fail" if v.max() > 1.0 else "pass", where_s=float(t[kk]),
-                            duration_s=float(dt[v > 1.0].sum()), note="max |vM| / vmax"))
-    names = model.muscle_names
-    checks.append(_guard("guard/fibre_velocity_clip", t, dt, diag["velocity_clipped"], names,
-                         note="required f_V clipped to [f_V(-50), f_V(50)] in Eq. 30"))
-    checks.append(_guard("guard/fibre_projection", t, dt, diag["projection_guard"], names,
-                         note="fibre projection held at 0.1 lM0"))
-    checks.append(_guard("guard/slack_tendon", t, dt, diag["slack_tendon"], names, info=True,
-                         note="F_T <= 0: no force, the rate clipped at 0 (physical; reported)"))
+        out.append(Check(f"fibre_velocity/{m}", float(v.max()), 1.0, "vmax",
+                         "fail" if v.max() > 1.0 else "pass", where_s=float(t[kk]),
+                         duration_s=float(dt[v > 1.0].sum()), note="max |vM| / vmax"))
+    return out + [
+        _guard("guard/fibre_velocity_clip", t, dt, diag["velocity_clipped"], names,
+               note="required f_V clipped to [f_V(-50), f_V(50)] in Eq. 30"),
+        _guard("guard/fibre_projection", t, dt, diag["projection_guard"], names,
+               note="fibre projection held at 0.1 lM0"),
+        _guard("guard/slack_tendon", t, dt, diag["slack_tendon"], names, info=True,
+               note="F_T <= 0: no force, the rate clipped at 0 (physical; reported)")]
+
+
+def _radau_check(radau: dict | None) -> Check:
+    """The Radau re-simulation's jump height against the optimiser's (within RADAU_TOL_M)."""
     if radau is None or "difference_at_tf_m" not in radau:
         why = "not run" if radau is None else f"failed: {radau.get('error', '?')}"
-        checks.append(Check("radau", None, RADAU_TOL_M, "m", "skip" if radau is None else "fail",
-                            note=f"Radau re-simulation {why}"))
-    else:
-        d = float(radau["difference_at_tf_m"])
-        checks.append(Check("radau", abs(d), RADAU_TOL_M, "m",
-                            "fail" if not abs(d) <= RADAU_TOL_M else "pass",
-                            note="|jump height (Radau, rtol "
-                                 f"{radau.get('rtol', 0):g}) - jump height (optimiser)|"))
-    names = lim.row_names()
+        return Check("radau", None, RADAU_TOL_M, "m", "skip" if radau is None else "fail",
+                     note=f"Radau re-simulation {why}")
+    d = float(radau["difference_at_tf_m"])
+    return Check("radau", abs(d), RADAU_TOL_M, "m", "fail" if not abs(d) <= RADAU_TOL_M else "pass",
+                 note=f"|jump height (Radau, rtol {radau.get('rtol', 0):g}) - jump height "
+                      f"(optimiser)|")
+
+
+def _constraint_rows(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray,
+                     G: np.ndarray) -> dict[str, dict[str, float]]:
+    """Each validity row's integral (the path constraint's, left rectangle rule over the
+    contact phase) and maximum before lift-off."""
+    lim, bw = model.limits, model.body_weight
     G_rows = np.array([lim.rows(q, g * bw, bw) for q, g in zip(Q, G, strict=True)])
     w = np.where(np.arange(t.size) < t.size - 1, dt, 0.0)  # the contact phase, as integrated
-    constraints = {n: {"integral": float(900.0 * np.sum(np.maximum(G_rows[:, i], 0.0) ** 2 * w)),
-                       "max_g": float(G_rows[:-1, i].max())} for i, n in enumerate(names)}
-    return Audit(checks, constraints)
+    return {n: {"integral": float(900.0 * np.sum(np.maximum(G_rows[:, i], 0.0) ** 2 * w)),
+                "max_g": float(G_rows[:-1, i].max())} for i, n in enumerate(lim.row_names())}
