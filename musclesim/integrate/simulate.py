@@ -31,6 +31,27 @@ def _as_excitation(excitation, nu: int) -> Callable[[float], np.ndarray]:
     return lambda t: u
 
 
+def _stepper(model, scheme: str, rhs: Callable | None, uf: Callable):
+    """(step(t, x, h) -> x after one step, F_v(x) in N) of a scheme: the compiled Rosenbrock-W
+    step of the casadi twin (:mod:`.rosenbrock`), or classical RK4 (:class:`.schemes.RK4`) on
+    the Pinocchio model or ``rhs``."""
+    if scheme == "rosenbrock":
+        ros, grf = model.symbolic.rosenbrock_step, model.symbolic.grf
+
+        def ros_step(t, x, h):
+            return np.asarray(ros(x, uf(t), uf(t + h), h)).ravel()
+
+        return ros_step, lambda x: float(grf(x)[1])
+    from .schemes import RK4, numpy_namespace
+
+    f, rk4, xp = (model.rhs if rhs is None else rhs), RK4(), numpy_namespace()
+
+    def rk4_step(t, x, h):
+        return rk4.step(f, t, x, [uf(t), uf(t + h / 2), uf(t + h)], h, xp)
+
+    return rk4_step, lambda x: model.ground_reaction(x)[1]
+
+
 def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | None = None,
              scheme: str = "rosenbrock", stop_at_liftoff: bool = True,
              rhs: Callable | None = None, record_every: int = 1) -> Trajectory:
@@ -57,17 +78,8 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | N
     if scheme not in ("rosenbrock", "rk4"):
         raise ValueError(f"scheme must be 'rosenbrock' or 'rk4', got '{scheme}'")
     dt = (5e-4 if scheme == "rosenbrock" else 2e-4) if dt is None else dt
-    f = model.rhs if rhs is None else rhs
-    if scheme == "rosenbrock":
-        ros = model.symbolic.rosenbrock_step
-        grf = model.symbolic.grf
-
-        def fv_of(x):
-            return float(grf(x)[1])
-    else:
-        def fv_of(x):
-            return model.ground_reaction(x)[1]
     uf = _as_excitation(excitation, model.nu)
+    step, fv_of = _stepper(model, scheme, rhs, uf)
     n = int(np.ceil(t_final / dt - 1e-9))
     h = t_final / n
     x = np.array(x0, float)
@@ -78,16 +90,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | N
     f_slice = model.slices["tendon_force"]
     n_clamped = 0
     for k in range(n):
-        u0, u1 = uf(t), uf(t + h)
-        if scheme == "rosenbrock":
-            x_new = np.asarray(ros(x, u0, u1, h)).ravel()
-        else:
-            um = uf(t + h / 2)
-            k1 = f(t, x, u0)
-            k2 = f(t + h / 2, x + h / 2 * k1, um)
-            k3 = f(t + h / 2, x + h / 2 * k2, um)
-            k4 = f(t + h, x + h * k3, u1)
-            x_new = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x_new = step(t, x, h)
         # Slack tendon, discrete time: Eq. 30 holds F_T at 0 (dF_T/dt = max(rate, 0) at
         # F_T <= 0, default-model.md §4), but a finite step can overshoot below 0. Hold it at 0.
         neg = x_new[f_slice] < 0.0
@@ -112,7 +115,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | N
         if (k + 1) % record_every == 0 or k == n - 1:
             ts.append(t)
             xs.append(x.copy())
-            us.append(np.asarray(u1, float))
+            us.append(np.asarray(uf(t), float))
     if n_clamped:
         log.info("tendon force held at 0 (slack) after %d of %d steps", n_clamped, k + 1)
     return Trajectory(np.array(ts), np.array(xs), np.array(us), model.state_names,
