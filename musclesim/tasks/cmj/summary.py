@@ -319,6 +319,47 @@ def paper_comparison(s: Mapping[str, Any], kind: str) -> dict[str, Any]:
 
 
 # --- the summary -------------------------------------------------------------------------------
+#: What the summary's headline numbers mean (stored in every summary.json).
+DEFINITIONS = {
+    "jump_height_m": "z + zdot^2/(2 g) of the COM at lift-off (ballistic apex, Eq. 33) "
+                     "minus the standing COM height",
+    "objective_J_m": "the optimiser's J (Eq. 33): absolute COM apex height",
+    "liftoff_time_s": "from the static standing state (t = 0) to F_v = 0 (Eq. 35)",
+    "percent_of_ground_contact": "0 % = t = 0 (standing, static equilibrium, as the "
+                                 "paper's model), 100 % = lift-off",
+    "peak_fore_aft_grf_bw": "max |F_h| / body weight",
+    "countermovement_depth_m": "standing COM height minus the lowest COM height",
+}
+
+
+def _com_block(t: np.ndarray, sig: dict, z0: float, apex: float, i_bottom: int,
+               g: float) -> dict[str, float]:
+    """The COM's heights, velocities and accelerations of the summary."""
+    z, vz, az = sig["com/z_m"], sig["com/vz_ms"], sig["com/az_ms2"]
+    return {"standing_height_m": z0, "liftoff_height_m": float(z[-1]),
+            "liftoff_vertical_velocity_ms": float(vz[-1]), "apex_height_m": apex,
+            "rise_during_flight_m": float(max(vz[-1], 0.0) ** 2 / (2.0 * g)),
+            "lowest_height_m": float(z[i_bottom]), "time_of_lowest_s": float(t[i_bottom]),
+            "lowest_at_percent_contact": float(sig["percent_contact"][i_bottom]),
+            "peak_vertical_velocity_ms": float(vz.max()),
+            "min_vertical_velocity_ms": float(vz.min()),
+            "min_vertical_acceleration_ms2": float(az.min()),
+            "time_of_peak_vertical_acceleration_s": float(t[int(np.argmax(az))]),
+            "peak_vertical_acceleration_10ms_mean_ms2": moving_mean_peak(t, az, 0.010)}
+
+
+def _ground_block(model, t: np.ndarray, sig: dict) -> dict[str, float]:
+    """The ground reaction's peaks and values of the summary (in body weights)."""
+    fv, fh = sig["grf/vertical_bw"], sig["grf/fore_aft_bw"]
+    return {"body_weight_N": model.body_weight,
+            "peak_vertical_N": float(sig["grf/vertical_N"].max()),
+            "peak_vertical_bw_10ms_mean": moving_mean_peak(t, fv, 0.010),
+            "time_of_peak_vertical_s": float(t[int(np.argmax(fv))]),
+            "min_vertical_bw_during_contact": float(fv.min()),
+            "vertical_bw_at_liftoff": float(fv[-1]),
+            "fore_aft_bw_min": float(fh.min()), "fore_aft_bw_max": float(fh.max())}
+
+
 def jump_summary(model, traj: Trajectory, *, solver: dict | None = None,
                  objective_J_m: float | None = None, standing_com_height: float | None = None,
                  kind: str = "nodal", onset_threshold: float = ONSET_THRESHOLD) -> dict[str, Any]:
@@ -360,35 +401,9 @@ def jump_summary(model, traj: Trajectory, *, solver: dict | None = None,
         "peak_com_vertical_acceleration_ms2": float(az.max()),
         "countermovement_depth_m": z0 - float(z[i_bottom]),
         "kind": kind,
-        "definitions": {
-            "jump_height_m": "z + zdot^2/(2 g) of the COM at lift-off (ballistic apex, Eq. 33) "
-                             "minus the standing COM height",
-            "objective_J_m": "the optimiser's J (Eq. 33): absolute COM apex height",
-            "liftoff_time_s": "from the static standing state (t = 0) to F_v = 0 (Eq. 35)",
-            "percent_of_ground_contact": "0 % = t = 0 (standing, static equilibrium, as the "
-                                         "paper's model), 100 % = lift-off",
-            "peak_fore_aft_grf_bw": "max |F_h| / body weight",
-            "countermovement_depth_m": "standing COM height minus the lowest COM height",
-        },
-        "com": {"standing_height_m": z0, "liftoff_height_m": float(z[-1]),
-                "liftoff_vertical_velocity_ms": float(vz[-1]), "apex_height_m": apex,
-                "rise_during_flight_m": float(max(vz[-1], 0.0) ** 2 / (2.0 * g)),
-                "lowest_height_m": float(z[i_bottom]), "time_of_lowest_s": t_bottom,
-                "lowest_at_percent_contact": float(sig["percent_contact"][i_bottom]),
-                "peak_vertical_velocity_ms": float(vz.max()),
-                "min_vertical_velocity_ms": float(vz.min()),
-                "min_vertical_acceleration_ms2": float(az.min()),
-                "time_of_peak_vertical_acceleration_s": float(t[int(np.argmax(az))]),
-                "peak_vertical_acceleration_10ms_mean_ms2": moving_mean_peak(t, az, 0.010)},
-        "ground_reaction": {
-            "body_weight_N": model.body_weight,
-            "peak_vertical_N": float(sig["grf/vertical_N"].max()),
-            "peak_vertical_bw_10ms_mean": moving_mean_peak(t, fv, 0.010),
-            "time_of_peak_vertical_s": float(t[int(np.argmax(fv))]),
-            "min_vertical_bw_during_contact": float(fv.min()),
-            "vertical_bw_at_liftoff": float(fv[-1]),
-            "fore_aft_bw_min": float(fh.min()), "fore_aft_bw_max": float(fh.max()),
-        },
+        "definitions": DEFINITIONS,
+        "com": _com_block(t, sig, z0, apex, i_bottom, g),
+        "ground_reaction": _ground_block(model, t, sig),
         "heel": heel_contact(model, ct),
         "paper_zero_percent": {
             "definition": f"first instant F_v <= {PAPER_ZERO_PERCENT_BW} body weight (the "
