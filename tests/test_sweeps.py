@@ -43,7 +43,7 @@ def test_forward_and_reverse_sweeps_equal_casadi(jump):
     n = 120
     Cm = _random_controls(jump, n, rng)
     assert Cm.shape[1] == sh.map.nc
-    comp, loop = CompiledEngine(step, n, 2), LoopEngine(step, n, 2)
+    comp, loop = CompiledEngine(step, 2), LoopEngine(step, n, 2)
     Y, O, done = comp.forward(y0, Cm)
     Yv, Ov, done_v = loop.forward(y0, Cm)
     assert done == done_v == n

@@ -96,10 +96,10 @@ class CompiledEngine:
 
     name = "compiled"
 
-    def __init__(self, step: Any, rows: int, nadj: int) -> None:
+    def __init__(self, step: Any, nadj: int) -> None:
         from musclesim.native.sweeps import StepSweeps
 
-        self.R, self.nadj = rows, nadj
+        self.nadj = nadj
         self.sweeps = StepSweeps(step, nadj=nadj)
         self.ny, self.nc, self.no = self.sweeps.ny, self.sweeps.nc, self.sweeps.no
 

@@ -79,12 +79,16 @@ class StepShooting:
         self.n_run = 1 if p.running_cost is not None else 0
         # the functions read from outputs: J, then c without its ordering rows
         self.n_read = 1 + tr.dims.p + tr.dims.k + (tr.n_path if tr.integral_mode else 0)
+        self._rows = self._read_rows()
+        # what c's output-read rows subtract: epsilon from the path integrals (Eq. 15)
+        self._offset = np.zeros(self.n_read - 1)
+        if tr.integral_mode and tr.n_path:
+            self._offset[-tr.n_path:] = tr.method.path_epsilon
         nadj = self.n_read if tr.integral_mode else 1
         if tr.method.engine == "compiled":
             if ("compiled", nadj) not in self._cache:
-                self._cache["compiled", nadj] = CompiledEngine(self.map.step, self.R, nadj)
+                self._cache["compiled", nadj] = CompiledEngine(self.map.step, nadj)
             self.engine = self._cache["compiled", nadj]
-            self.engine.R = self.R
         else:
             self.engine = LoopEngine(self.map.step, self.R, nadj)
         self._last: tuple[bytes, np.ndarray, np.ndarray, np.ndarray, int] | None = None
@@ -107,7 +111,7 @@ class StepShooting:
             return (self.R - 1, 1.0) if done == self.R else None
         return crossing(O[:done, self.stop_row])
 
-    def _read_rows(self) -> np.ndarray:
+    def _read_rows(self) -> list[int]:
         """Indices into o of the n_read functions (J's cost row first; see _values)."""
         r, tr = self.map.rows, self.tr
         idx = [r["cost"].start]
@@ -117,18 +121,21 @@ class StepShooting:
                 idx += list(range(r[name].start, r[name].stop))
         if tr.integral_mode:
             idx += aug[self.n_run:]
-        return np.array(idx, int)
+        return idx
 
-    def _values(self, v: np.ndarray) -> tuple[float, np.ndarray]:
-        """J and the output-read rows of c from interpolated outputs v (no,)."""
-        r = self.map.rows
-        rows = self._read_rows()
-        F = v[rows]
-        J = float(F[0] + (v[r["aug"].start] if self.n_run else 0.0))
-        c = F[1:].copy()
-        if self.tr.integral_mode and self.tr.n_path:
-            c[-self.tr.n_path:] -= self.tr.method.path_epsilon
-        return J, c
+    def _values(self, v):
+        """J and the output-read rows of c from interpolated outputs v: one vector (no,), rows
+        of vectors (B, no), or a casadi column (no, 1) (:meth:`symbolic`)."""
+        run = self.map.rows["aug"].start
+        if isinstance(v, np.ndarray):
+            F = v[..., self._rows]
+            J = F[..., 0] + (v[..., run] if self.n_run else 0.0)
+            return J, F[..., 1:] - self._offset
+        import casadi as ca
+
+        F = v[self._rows]
+        c = F[1:] - self._offset[:, None] if self._offset.size else ca.MX(0, 1)
+        return F[0] + (v[run] if self.n_run else 0.0), c
 
     def _constraints(self, z: np.ndarray, c_read: np.ndarray, O: np.ndarray) -> np.ndarray:
         tr = self.tr
@@ -155,10 +162,7 @@ class StepShooting:
                     errors[b] = self._failure(done)
                     continue
                 k, s = cr
-                v = O[k - 1] + s * (O[k] - O[k - 1])
-                J[b], c_read = self._values(v)
-                if not self.tr.integral_mode and k < self.R - 1:
-                    raise MusclesimError("'nodes' path constraints need a fixed or free t_f")
+                J[b], c_read = self._values(O[k - 1] + s * (O[k] - O[k - 1]))
                 c[b] = self._constraints(Z[b], c_read, O)
                 pr = self.map.rows["path"]
                 if pr.stop > pr.start:
@@ -183,9 +187,8 @@ class StepShooting:
     # ------------------------------------------------------------------ exact gradients
     def _seeds(self, O: np.ndarray, k: int, s: float) -> np.ndarray:
         """(k + 1, no, n_read) seeds of J and the output-read rows of c (module docstring)."""
-        rows = self._read_rows()
         seeds = np.zeros((k + 1, self.map.no, self.n_read))
-        for j, row in enumerate(rows):
+        for j, row in enumerate(self._rows):
             extra = [row]
             if j == 0 and self.n_run:
                 extra.append(self.map.rows["aug"].start)
@@ -213,15 +216,14 @@ class StepShooting:
             return (float("nan"), np.full(nc, np.nan), np.full(nz, np.nan),
                     np.full((nc, nz), np.nan))
         k, s = cr
-        v = O[k - 1] + s * (O[k] - O[k - 1])
-        J, c_read = self._values(v)
+        J, c_read = self._values(O[k - 1] + s * (O[k] - O[k - 1]))
         Cbar = self.engine.reverse(Y, self._last[3], self._seeds(O, k, s))
         G = self.controls.vjp(z, Cbar)  # (nz, n_read)
         Jc = np.zeros((nc, nz))
         Jc[: self.n_read - 1] = G[:, 1:].T
         if tr.n_order:
             Jc[nc - tr.n_order:, : tr.params.n_params] = tr.params.ordering()
-        return J, self._constraints(z, c_read, O), G[:, 0].copy(), Jc
+        return float(J), self._constraints(z, c_read, O), G[:, 0].copy(), Jc
 
     def _graph_jacobian(self, z: np.ndarray):
         """J, c and their derivatives by casadi AD of the whole z -> (J, c) graph (fixed or free
@@ -232,7 +234,7 @@ class StepShooting:
             zs, Js, cs = self.symbolic()
             self._graph = ca.Function("shoot_jac", [zs], [Js, cs, ca.gradient(Js, zs),
                                                           ca.jacobian(cs, zs)])
-        J, c, g, Jc = self._graph(z)
+        J, c, g, Jc = self._graph(np.asarray(z, float))
         nz, nc = self.tr.nz, self.tr.nc
         return (float(J), np.asarray(c, float).reshape(nc), np.asarray(g, float).reshape(nz),
                 np.asarray(Jc, float).reshape(nc, nz))
@@ -249,17 +251,10 @@ class StepShooting:
         z = ca.MX.sym("z", tr.nz)
         acc = self.map.step.mapaccum("steps", self.R)
         _, O = acc(ca.DM(self.map.y0), self.controls._f(z).T)
-        v = O[:, self.R - 1]
-        r = self.map.rows
-        J = v[r["cost"].start] + (v[r["aug"].start] if self.n_run else 0)
-        parts = []
-        for name in ("equality", "inequality"):
-            if name in r:
-                parts.append(v[r[name].start:r[name].stop])
-        if tr.n_path and tr.integral_mode:
-            a = r["aug"]
-            parts.append(v[a.start + self.n_run:a.stop] - tr.method.path_epsilon)
-        elif tr.n_path:
+        J, c_read = self._values(O[:, self.R - 1])
+        parts = [c_read]
+        if tr.n_path and not tr.integral_mode:
+            r = self.map.rows
             P = O[r["path"].start:r["path"].stop, [int(g) for g in tr.samples]]
             R = tr.dims.r
             parts += [ca.vec(P[:R, :]), ca.vec(P[R:, :])]
@@ -280,9 +275,7 @@ class StepShooting:
             raise MusclesimError("ForwardDifferences(lanes=...) needs integral path "
                                  "constraints ('integral' or 'summed')")
         z = np.asarray(z, float)
-        read = self._read_rows()
-        rec_rows = tuple(int(r) for r in read) + ((self.map.rows["aug"].start,) if self.n_run
-                                                  else ())
+        rec_rows = tuple(self._rows) + ((self.map.rows["aug"].start,) if self.n_run else ())
         if self.stop_row >= 0:
             rec_rows = (self.stop_row, *rec_rows)
         key = ("lanes", lanes, rec_rows)
@@ -311,10 +304,10 @@ class StepShooting:
                 s = g0 / (g0 - g1)
         else:
             s = np.ones(rec.shape[0])
-        vals = rec[:, 0, off:] + s[:, None] * (rec[:, 1, off:] - rec[:, 0, off:])
-        F = vals[:, : len(read)].copy()
-        if self.n_run:
-            F[:, 0] += vals[:, len(read)]
+        V = np.zeros((rec.shape[0], self.map.no))  # the recorded rows, read as in evaluate
+        V[:, list(rec_rows)] = rec[:, 0] + s[:, None] * (rec[:, 1] - rec[:, 0])
+        J, c_read = self._values(V)
+        F = np.column_stack([J, c_read])
         nz = z.size
         gJ, Jc = np.zeros(nz), np.zeros((tr.nc, nz))
         ok = kc[1:] >= 0

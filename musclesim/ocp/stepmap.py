@@ -257,7 +257,6 @@ class ControlMap:
             self._M.eliminate_zeros()  # the weight matrices are dense DMs: keep true nonzeros
             self._b = np.asarray(self._f(np.zeros(tr.nz)), float).T.ravel()  # vec: col-major
             self._Mr = self._M.tocsr()
-            self._MT = self._M.T.tocsr()
         else:
             self._jac = jac
 
@@ -276,7 +275,7 @@ class ControlMap:
         full[:n] = Cbar
         vec = full.transpose(1, 0, 2).reshape(self.rows * self.nc, nadj)  # col-major vec(C)
         if self.affine:
-            return np.asarray(self._MT @ vec)
+            return np.asarray(self._M.T @ vec)
         return self._jacobian(z).T @ vec
 
     def _jacobian(self, z: np.ndarray):
