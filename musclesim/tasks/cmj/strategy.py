@@ -119,15 +119,19 @@ def _stage(cmj: CMJ, name: str, z0: np.ndarray, *, nodes: int, steps: int, iters
         sol = replace(again, nit=sol.nit + again.nit, nfev=sol.nfev + again.nfev,
                       ngev=sol.ngev + again.ngev, wall_time=sol.wall_time + again.wall_time)
         restarted = True
-    rec = {"stage": name, "nodes": nodes if parameterization == "linear" else 0,
-           "steps": steps, "horizon_s": T, "success": bool(sol.success),
-           "message": sol.message, "J_m": -float(sol.J),
-           "jump_height_m": -float(sol.J) - cmj.standing_com_height, "tf_s": float(sol.tf),
-           "iterations": int(sol.nit), "function_evaluations": int(sol.nfev),
-           "gradient_evaluations": int(sol.ngev), "wall_time_s": float(sol.wall_time),
-           "max_violation": max(0.0, penalty(sol) - PATH_EPSILON), "gradient": gradient,
-           "restarted": restarted}
+    rec = _stage_record(name, sol, cmj, nodes if parameterization == "linear" else 0, steps,
+                        horizon_s=T, gradient=gradient, restarted=restarted)
     return sol, rec
+
+
+def _stage_record(name: str, sol, cmj: CMJ, nodes: int, steps: int, **extra) -> dict:
+    """One stage's outcome as the summary and the multi-start records store it."""
+    return {"stage": name, "nodes": nodes, "steps": steps, "success": bool(sol.success),
+            "message": sol.message, "J_m": -float(sol.J),
+            "jump_height_m": -float(sol.J) - cmj.standing_com_height, "tf_s": float(sol.tf),
+            "iterations": int(sol.nit), "function_evaluations": int(sol.nfev),
+            "gradient_evaluations": int(sol.ngev), "wall_time_s": float(sol.wall_time),
+            "max_violation": float(sol.max_violation), **extra}
 
 
 def _perturbed_profile(model: Model, rng: np.random.Generator | None):
@@ -386,12 +390,7 @@ def solve_cmj_paper(model: Model, *, nodes: int = 21, quick: bool = False, check
                           (40 if quick else 300), checkpoint=checkpoint, resume=resume,
                           verbose=verbose), path_constraints="integral", path_epsilon=1e-6)
     sol = solve(cmj.problem, meth, z0=z)
-    rec = {"stage": "paper", "nodes": w, "steps": n_steps, "success": bool(sol.success),
-           "message": sol.message, "J_m": -float(sol.J),
-           "jump_height_m": -float(sol.J) - cmj.standing_com_height, "tf_s": float(sol.tf),
-           "iterations": int(sol.nit), "function_evaluations": int(sol.nfev),
-           "gradient_evaluations": int(sol.ngev), "wall_time_s": float(sol.wall_time),
-           "max_violation": float(sol.max_violation)}
+    rec = _stage_record("paper", sol, cmj, w, n_steps)
     traj = replace(sol.trajectory, events={"liftoff": float(sol.tf)})
     return checked(CMJResult(model=model, cmj=cmj, solution=sol, trajectory=traj,
                              stages=[rec], starts=[], parameterization="linear"))
