@@ -135,10 +135,11 @@ def build_step_map(tr: Transcription) -> StepMap:
 
     ns = n + (1 if p.running_cost is not None else 0)  # integrated by the scheme
     x = y[:n]
+    rows0 = path_rows(t, x, us[0])  # the path rows at the step's start: outputs and Eq. 13
     parts = [tr.scheme.step(rhs, t, y[:ns], us, h, casadi_namespace())]
     if tr.integral_mode and tr.n_path:
         # Eq. 13 by the left rectangle rule at the grid points (module docstring)
-        viol = ca.fmin(-path_rows(t, x, us[0]), 0) ** 2
+        viol = ca.fmin(-rows0, 0) ** 2
         parts.append(y[ns:] + h * (ca.sum1(viol) if summed else viol))
     y_next = ca.vertcat(*parts)
     out, rows = [], {}
@@ -162,7 +163,7 @@ def build_step_map(tr: Transcription) -> StepMap:
     if tr.dims.k:
         add("inequality", _col(p.terminal_inequality(t, x)))
     add("aug", y[n:])
-    add("path", path_rows(t, x, us[0]))
+    add("path", rows0)
     o = ca.densify(ca.vertcat(*out))  # dense: engines address rows by position
     from musclesim.ocp.jit import jit_options
 
