@@ -62,8 +62,7 @@ class CMJ:
         functions are shared, so its compiled step map is too."""
         from dataclasses import replace
 
-        ev = EventTime(self.problem.event.signal, direction="falling", horizon=horizon,
-                       horizon_bounds=(horizon, horizon), name="liftoff")
+        ev = replace(self.problem.event, horizon=horizon, horizon_bounds=(horizon, horizon))
         return replace(self, problem=replace(self.problem, final_time=ev))
 
 
