@@ -14,7 +14,7 @@ import numpy as np
 
 from musclesim.ocp.checkpoint import Checkpoint, zkey
 from musclesim.ocp.differentiation import Adjoint
-from musclesim.ocp.gradients import FORWARD_STEP, BatchRunner, FDResult, finite_difference
+from musclesim.ocp.gradients import BatchRunner, FDResult, finite_difference, forward_steps
 from musclesim.ocp.transcription import Transcription
 
 log = logging.getLogger("musclesim.ocp")
@@ -97,11 +97,9 @@ class Evaluator:
     def _lane_gradient(self, zhat: np.ndarray, grad) -> FDResult | None:
         """Forward differences on SIMD lanes (the step rule of :func:`finite_difference`, in
         scaled variables); None when the lanes miss the base event (serial differences then)."""
-        r = grad.step if grad.step is not None else FORWARD_STEP
-        h = r * np.maximum(1.0, np.abs(zhat))
-        h = np.where(zhat + h > self.ub_hat, -h, h)
+        h, sign = forward_steps(zhat, self.ub_hat, grad.step)
         z = self.z(zhat)
-        hz = (z + h * self.D) - z  # exactly representable in z
+        hz = (z + sign * h * self.D) - z  # exactly representable in z
         out = self.shooting.lane_differences(z, hz, grad.lanes)
         self.integrations += zhat.size + 1
         if out is None:

@@ -74,6 +74,14 @@ class FDResult:
     failed_columns: list[int]
 
 
+def forward_steps(zhat: np.ndarray, ub: np.ndarray, rel_step: float | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(h, sign): the forward-difference steps h = r max(1, |zhat|) (module docstring) and the
+    direction of each, reversed where zhat + h would leave the upper bound."""
+    h = (FORWARD_STEP if rel_step is None else rel_step) * np.maximum(1.0, np.abs(zhat))
+    return h, np.where(zhat + h > ub, -1.0, 1.0)
+
+
 def finite_difference(
     values: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     zhat: np.ndarray,
@@ -91,10 +99,8 @@ def finite_difference(
     """
     zhat = np.asarray(zhat, float)
     nz = zhat.size
-    r = rel_step if rel_step is not None else (FORWARD_STEP if kind == "forward" else CENTRAL_STEP)
-    h = r * np.maximum(1.0, np.abs(zhat))
     if kind == "forward":
-        sign = np.where(zhat + h > ub, -1.0, 1.0)
+        h, sign = forward_steps(zhat, ub, rel_step)
         step = ((zhat + sign * h) - zhat)
         Z = zhat[None, :] + np.diag(step)
         F, ok = values(Z)
@@ -108,6 +114,7 @@ def finite_difference(
             F[bad], ok[bad] = Fr, okr
         D = (F - f0[None, :]) / step[:, None]
     else:
+        h = (CENTRAL_STEP if rel_step is None else rel_step) * np.maximum(1.0, np.abs(zhat))
         up_ok = zhat + h <= ub
         lo_ok = zhat - h >= lb
         # columns: central (+h, -h), forward one-sided (+h, +2h), backward one-sided (-h, -2h)
