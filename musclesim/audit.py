@@ -14,6 +14,7 @@ biomechanist would and returns named checks, each with its value, its limit and 
   milliseconds needed more friction than μ for long enough to matter (where the peak excess
   was and how long it lasted are reported too);
 * ``vertical_force_nonnegative``: F_v ≥ 0 before lift-off (the ground cannot pull);
+* ``fore_aft_at_liftoff``: |F_h| ≤ :data:`LIFTOFF_FH_BW` in the lift-off state (F_v = 0 there);
 * ``heel_penetration``: depth of the heel point below the floor, against the depth at the
   contact hinge's lower range end;
 * ``fibre_length/<muscle>``: normalised fibre length lM/lM0 inside :data:`FIBRE_LENGTH_RANGE`;
@@ -22,7 +23,12 @@ biomechanist would and returns named checks, each with its value, its limit and 
   (:mod:`musclesim.model.musculotendon`) never entered, with where and for how long they were;
   ``guard/slack_tendon``: reported (status ``info``): a slack tendon is physical (it transmits
   nothing), but the muscle code clips the force rate there;
-* ``radau``: the Radau re-simulation of the same controls agrees within 5 mm of jump height.
+* ``radau``: the Radau re-simulation of the same controls agrees within 5 mm of jump height;
+  or, for a motion that is unstable open-loop (a collocation optimum balancing on the toe
+  hinge falls over in any whole-motion re-simulation), ``interval_defects``: from every mesh
+  node the exact model integrated by Radau to the next node lands within
+  :data:`INTERVAL_COM_TOL_M` of COM height and :data:`INTERVAL_ANGLE_TOL` of every joint
+  angle (:func:`musclesim.integrate.reference.interval_defects`); the audit says which it used.
 
 The same quantities are the path constraints of every optimal-control problem built from a
 model (:mod:`musclesim.model.limits`); there they are imposed on ranges shrunk by a small
@@ -37,22 +43,26 @@ from typing import Any
 
 import numpy as np
 
+from .model.limits import FIBRE_LENGTH_RANGE
 from .model.musculotendon import fibre_diagnostics
 
 #: Friction ratios are taken where F_v ≥ this (BW); below it the excess check covers them.
 FRICTION_MIN_FV_BW = 0.05
+#: |F_h| allowed at lift-off (BW): F_v = 0 there, so friction allows no fore-aft force; the
+#: ratio check above cannot see it (0/0). *Our choice*: 0.01 BW.
+LIFTOFF_FH_BW = 0.01
 #: Limit of the friction excess (m/s): a fore-aft velocity change below 0.2 % of a take-off
 #: speed of 2.5 m/s, under what a force plate resolves. *Our choice*.
 FRICTION_EXCESS_MS = 0.005
-#: Admissible normalised fibre lengths: where the active force–length curve (De Groote et al.
-#: 2016) has fallen to about 2 % of its peak at the short end, and where the passive curve
-#: (Thelen 2003, f_PE(1.6) = 1) reaches the muscle's isometric force at the long end. *Our
-#: choice*: a fibre outside is either useless or stretched beyond what passive tissue bears.
-FIBRE_LENGTH_RANGE = (0.4, 1.6)
 #: Tolerances of the comparisons: round-off of the interpolated lift-off state only.
 ANGLE_TOL = 1e-9  # rad
 FORCE_TOL_BW = 1e-6
 RADAU_TOL_M = 0.005
+#: Limits of the interval-wise verification (per mesh interval, exact model from the node's
+#: state): 1 mm of COM height and 0.005 rad (0.3 deg) of any joint angle. *Our choice*: a
+#: fifth of the whole-motion check's 5 mm, for one interval of ~10 ms.
+INTERVAL_COM_TOL_M = 0.001
+INTERVAL_ANGLE_TOL = 0.005
 
 
 @dataclass
@@ -195,10 +205,12 @@ def friction_checks(t: np.ndarray, fh: np.ndarray, fv: np.ndarray, mu: float,
     return [ratio_check, excess_check]
 
 
-def audit(model, traj, *, radau: dict | None = None) -> Audit:
+def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = None) -> Audit:
     """Audit a motion on the ground: ``traj`` (``t``, ``x``; standing to lift-off, the last
     sample the lift-off state) of ``model``; ``radau`` the dict of
-    :func:`musclesim.tasks.cmj.verify_with_radau` (its ``difference_at_tf_m``), if run.
+    :func:`musclesim.tasks.cmj.verify_with_radau` (its ``difference_at_tf_m``), if run;
+    ``intervals`` the dict of :func:`musclesim.integrate.reference.interval_defects`, the
+    verification of an unstable motion, used in place of ``radau`` when given.
 
     Returns an :class:`Audit`; see the module doc for the checks.
     """
@@ -218,8 +230,9 @@ def audit(model, traj, *, radau: dict | None = None) -> Audit:
     checks += _ground_checks(model, t, dt, G)
     checks += _heel_check(model, t, dt, Q)
     checks += _muscle_checks(model, t, dt, X, Q)
-    checks.append(_radau_check(radau))
-    return Audit(checks, _constraint_rows(model, t, dt, Q, G))
+    checks += [_radau_check(radau)] if intervals is None else _interval_checks(intervals)
+    L = np.array([model.fibre_lengths(x) for x in X])
+    return Audit(checks, _constraint_rows(model, t, dt, Q, G, L))
 
 
 def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[Check]:
@@ -235,6 +248,10 @@ def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[
     if mu is None:
         return out + [Check("friction", None, None, "", "skip",
                             note="the model file gives no [ground] friction_coefficient")]
+    out.append(Check("fore_aft_at_liftoff", float(abs(fh[-1])), LIFTOFF_FH_BW, "BW",
+                     "fail" if abs(fh[-1]) > LIFTOFF_FH_BW + FORCE_TOL_BW else "pass",
+                     where_s=float(t[-1]),
+                     note="|F_h| at lift-off, where F_v = 0 and friction allows none"))
     return out + friction_checks(t, fh, fv, mu, model.description.gravity)
 
 
@@ -293,12 +310,31 @@ def _radau_check(radau: dict | None) -> Check:
                       f"(optimiser)|")
 
 
-def _constraint_rows(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray,
-                     G: np.ndarray) -> dict[str, dict[str, float]]:
+def _interval_checks(iv: dict) -> list[Check]:
+    """The interval-wise verification (exact model, node to node) against its limits."""
+    if "max_com_height_m" not in iv:
+        return [Check("interval_defects", None, INTERVAL_COM_TOL_M, "m", "fail",
+                      note=f"interval-wise verification failed: {iv.get('error', '?')}")]
+    com, q = float(iv["max_com_height_m"]), float(iv["max_q"])
+    used = (f"in place of the whole-motion Radau check (unstable open-loop): exact model, "
+            f"Radau rtol {iv['rtol']:g}, from each of {iv['intervals']} mesh nodes to the next")
+    return [Check("interval_defects/com_height", com, INTERVAL_COM_TOL_M, "m",
+                  "pass" if com <= INTERVAL_COM_TOL_M else "fail",
+                  where_s=float(iv["worst_com_height"]["t"]), note=used),
+            Check("interval_defects/joint_angle", q, INTERVAL_ANGLE_TOL, "rad",
+                  "pass" if q <= INTERVAL_ANGLE_TOL else "fail",
+                  where_s=float(iv["worst_q"]["t"]),
+                  note=f"largest in {iv['worst_q']['state']} ({used})")]
+
+
+def _constraint_rows(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray, G: np.ndarray,
+                     L: np.ndarray) -> dict[str, dict[str, float]]:
     """Each validity row's integral (the path constraint's, left rectangle rule over the
     contact phase) and maximum before lift-off."""
     lim, bw = model.limits, model.body_weight
-    G_rows = np.array([lim.rows(q, g * bw, bw) for q, g in zip(Q, G, strict=True)])
+    G_rows = np.array([lim.rows(q, g * bw, bw, l_norm=ln)
+                       for q, g, ln in zip(Q, G, L, strict=True)])
     w = np.where(np.arange(t.size) < t.size - 1, dt, 0.0)  # the contact phase, as integrated
     return {n: {"integral": float(900.0 * np.sum(np.maximum(G_rows[:, i], 0.0) ** 2 * w)),
-                "max_g": float(G_rows[:-1, i].max())} for i, n in enumerate(lim.row_names())}
+                "max_g": float(G_rows[:-1, i].max())}
+            for i, n in enumerate(lim.row_names(model.muscle_names))}

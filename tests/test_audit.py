@@ -168,7 +168,8 @@ def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
     np.testing.assert_array_equal(traj.x[:k], Y[:k, :model.nx])
 
     def integrand(x):
-        rows = model.limits.rows(x[:model.nq], model.ground_reaction(x), model.body_weight)
+        rows = model.limits.rows(x[:model.nq], model.ground_reaction(x), model.body_weight,
+                                 l_norm=model.fibre_lengths(x))
         return 900.0 * sum(max(r, 0.0) ** 2 for r in rows)
 
     g = np.array([integrand(Y[i, :model.nx]) for i in range(k)])

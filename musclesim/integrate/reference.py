@@ -78,3 +78,73 @@ def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndar
     U = np.array([np.asarray(excitation(tk), float).reshape(model.nu) for tk in t])
     return Trajectory(t, X, U, model.state_names, model.control_names,
                       extra={"nfev": np.array([nfev]), "njev": np.array([njev])}, events=events)
+
+
+def interval_defects(model, t_nodes: np.ndarray, x_nodes: np.ndarray,
+                     controls: Callable[[np.ndarray], np.ndarray], *, rtol: float = 1e-8,
+                     samples: int = 4) -> dict:
+    """Verify a motion node by node with the *exact* model (no smoothing): from each node's
+    state, integrate ẋ = f(x, u(t)) with Radau (``rtol``, the exact Jacobian) under the
+    motion's controls to the next node, and compare with the next node's state.
+
+    A whole-motion re-simulation of an open-loop-unstable motion (balancing on the toe hinge)
+    falls over whatever the accuracy of the solution; the defect over one interval is what the
+    transcription's accuracy and the smoothing of the model decide. Returns the largest defect
+    per state group (rad, rad/s, activation, N — the tendon forces also in units of F0) and
+    ``defects`` (intervals, nx): end of the re-simulation minus the next node; the
+    COM-height defect (m), where the worst ones are, and ``trajectory``: the piecewise
+    re-simulation (``samples`` points per interval, each interval's start included), on which
+    a trajectory audit sees the exact model between the nodes.
+    """
+    import casadi as ca
+    from scipy.integrate import solve_ivp
+
+    S = model.symbolic
+    xs, us = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+    jac_fn = ca.Function("rhs_jac", [xs, us], [ca.jacobian(S.rhs(xs, us), xs)])
+    t_nodes = np.asarray(t_nodes, float)
+    x_nodes = np.asarray(x_nodes, float)
+    scale = np.ones(model.nx)
+    scale[model.slices["tendon_force"]] = model.muscles.F0
+    atol = rtol * scale
+    ends, ts, xs_out = [], [], []
+    for k in range(t_nodes.size - 1):
+        a, b = t_nodes[k], t_nodes[k + 1]
+
+        def f(t, x):
+            return np.asarray(S.rhs(x, controls(np.array([t]))[0])).ravel()
+
+        def jac(t, x):
+            return np.asarray(jac_fn(x, controls(np.array([t]))[0]))
+
+        sol = solve_ivp(f, (a, b), x_nodes[k], method="Radau", jac=jac, rtol=rtol, atol=atol,
+                        dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"interval {k} [{a:.4f}, {b:.4f}] s: Radau failed: {sol.message}")
+        ends.append(sol.y[:, -1])
+        tk = np.linspace(a, b, samples + 1)[:-1]
+        ts.append(tk)
+        xs_out.append(sol.sol(tk).T)
+    ends = np.array(ends)
+    D = ends - x_nodes[1:]
+    out: dict = {"intervals": int(D.shape[0]), "rtol": rtol, "defects": D}
+    names = model.state_names
+    for group, sl in model.slices.items():
+        block = np.abs(D[:, sl])
+        k, i = np.unravel_index(int(np.argmax(block)), block.shape)
+        out[f"max_{group}"] = float(block[k, i])
+        out[f"worst_{group}"] = {"state": names[sl][i], "interval": int(k),
+                                 "t": float(t_nodes[k])}
+    out["max_tendon_force_F0"] = float(np.max(np.abs(D[:, model.slices["tendon_force"]])
+                                              / model.muscles.F0))
+    com = np.array([np.asarray(S.com(x)[0]).ravel()[1] for x in ends])
+    com_n = np.array([np.asarray(S.com(x)[0]).ravel()[1] for x in x_nodes[1:]])
+    dcom = np.abs(com - com_n)
+    out["max_com_height_m"] = float(dcom.max())
+    out["worst_com_height"] = {"interval": int(np.argmax(dcom)),
+                               "t": float(t_nodes[int(np.argmax(dcom))])}
+    t = np.concatenate([*ts, t_nodes[-1:]])
+    X = np.vstack([*xs_out, ends[-1:]])
+    U = controls(t)
+    out["trajectory"] = Trajectory(t, X, U, model.state_names, model.control_names)
+    return out

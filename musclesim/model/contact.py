@@ -20,6 +20,12 @@ import numpy as np
 
 from musclesim.model.backend import NP
 
+#: Smoothing widths of the heel law's kinks (the smoothed twin only, *our choice*): the
+#: contact switch at q_mtp = 0 in rad (0.1 mrad, against a static deflection of ~5 mrad), the
+#: one-sided damper in N m.
+HEEL_ANGLE_WIDTH = 1e-4
+HEEL_TORQUE_WIDTH = 1.0
+
 
 @dataclass(frozen=True)
 class HeelSpring:
@@ -41,9 +47,13 @@ class HeelSpring:
             raise ValueError(f"HeelSpring: damping = {self.damping} must be non-negative")
 
     def torque(self, q_mtp: Any, qd_mtp: Any, xp: Any = NP) -> Any:
-        """Generalised force on q_mtp [N m]: max(0, -k q - c qd) if q < 0, else 0 (§6)."""
-        push = xp.maximum(-self.stiffness * q_mtp - self.damping * qd_mtp, 0.0)
-        return xp.where(q_mtp < 0.0, push, 0.0 * push)
+        """Generalised force on q_mtp [N m]: max(0, -k q - c qd) if q < 0, else 0 (§6),
+        written max(0, k max(-q, 0) - c qd [q < 0]) so that its kinks smooth
+        (:mod:`musclesim.model.backend`)."""
+        w = HEEL_ANGLE_WIDTH
+        spring = self.stiffness * xp.relu(-q_mtp, w)
+        damper = self.damping * qd_mtp * xp.step(-q_mtp, w)
+        return xp.relu(spring - damper, HEEL_TORQUE_WIDTH)
 
     def static_deflection(self, torque: Any) -> Any:
         """q_mtp [rad] at which the spring alone carries ``torque`` >= 0 at rest: -torque/k."""

@@ -113,13 +113,17 @@ def active_force_length_derivative(l_norm: Any, xp: Any = NP) -> Any:
     return total
 
 
+#: Smoothing width of the f_PE kink at l = 1 (normalised length; the smoothed twin only).
+PASSIVE_STRETCH_WIDTH = 1e-3
+
+
 def passive_force_length(l_norm: Any, xp: Any = NP) -> Any:
     """Passive fibre force f_PE(l) (Thelen 2003 form, kPE = 4, e0 = 0.6; default-model.md §4).
 
     ``(exp(kPE (l - 1)/e0) - 1)/(exp(kPE) - 1)`` for l > 1 and 0 for l <= 1 (written with
     ``max(l - 1, 0)`` so that it needs no branch). f_PE(1.6) = 1.
     """
-    stretch = xp.maximum(l_norm - 1.0, 0.0)
+    stretch = xp.relu(l_norm - 1.0, PASSIVE_STRETCH_WIDTH)
     return (xp.exp(KPE * stretch / E0) - 1.0) / _PE_DENOM
 
 

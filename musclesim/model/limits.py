@@ -37,6 +37,16 @@ RANGE_MARGIN = math.radians(0.5)
 #: The friction rows use (1 − FRICTION_MARGIN) μ for the same reason (*our choice*: 2 %).
 FRICTION_MARGIN = 0.02
 
+#: Admissible normalised fibre lengths lM/lM0: where the active force–length curve (De Groote
+#: et al. 2016) has fallen to about 2 % of its peak at the short end, and where the passive
+#: curve (Thelen 2003, f_PE(1.6) = 1) reaches the muscle's isometric force at the long end.
+#: *Our choice*: a fibre outside is either useless or stretched beyond what passive tissue
+#: bears. The audit checks it; problems that pass fibre lengths to :meth:`ValidityLimits.rows`
+#: constrain it (a slow, deep squat otherwise shortens the rectus femoris to 0.26 lM0).
+FIBRE_LENGTH_RANGE = (0.4, 1.6)
+#: The fibre rows shrink that range by this much (lM0), like the joint ranges' margin.
+FIBRE_MARGIN = 0.01
+
 
 @dataclass(frozen=True)
 class ValidityLimits:
@@ -57,22 +67,29 @@ class ValidityLimits:
         up = np.array([ranges[j].upper if j in ranges else np.inf for j in joint_names])
         return cls(tuple(joint_names), lo, up, friction)
 
-    def row_names(self) -> tuple[str, ...]:
-        """Names of the rows :meth:`rows` returns, in order."""
+    def row_names(self, muscles: tuple[str, ...] = ()) -> tuple[str, ...]:
+        """Names of the rows :meth:`rows` returns, in order (``muscles``: the names of the
+        fibre lengths given to it, if any)."""
         names = [f"{j}: q <= upper" for j, u in zip(self.joint_names, self.upper, strict=True)
                  if np.isfinite(u)]
         names += [f"{j}: q >= lower" for j, lo in zip(self.joint_names, self.lower, strict=True)
                   if np.isfinite(lo)]
         if self.friction is not None:
             names += ["friction: F_h <= mu F_v", "friction: -F_h <= mu F_v"]
+        lo, up = FIBRE_LENGTH_RANGE
+        names += [f"{m}: lM/lM0 <= {up:g}" for m in muscles]
+        names += [f"{m}: lM/lM0 >= {lo:g}" for m in muscles]
         return tuple(names)
 
-    def rows(self, q: Any, grf: Any, body_weight: float, *, margin: bool = True) -> list:
-        """Path-constraint rows g ≤ 0 (rad, and body weights for friction) at one state.
+    def rows(self, q: Any, grf: Any, body_weight: float, *, margin: bool = True,
+             l_norm: Any = None) -> list:
+        """Path-constraint rows g ≤ 0 (rad, body weights for friction, lM0 for fibres) at one
+        state.
 
-        ``q`` the joint angles, ``grf`` = (F_h, F_v) in N (numbers or casadi expressions).
-        With ``margin`` the ranges are shrunk by :data:`RANGE_MARGIN` and μ by
-        :data:`FRICTION_MARGIN` (the optimiser's rows); without, the plain limits.
+        ``q`` the joint angles, ``grf`` = (F_h, F_v) in N (numbers or casadi expressions),
+        ``l_norm`` the normalised fibre lengths (or None: no fibre rows). With ``margin`` the
+        ranges are shrunk by :data:`RANGE_MARGIN`, μ by :data:`FRICTION_MARGIN` and the fibre
+        range by :data:`FIBRE_MARGIN` (the optimiser's rows); without, the plain limits.
         """
         d = RANGE_MARGIN if margin else 0.0
         out = [q[i] - (u - d) for i, u in enumerate(self.upper) if np.isfinite(u)]
@@ -81,6 +98,12 @@ class ValidityLimits:
             mu = self.friction * ((1.0 - FRICTION_MARGIN) if margin else 1.0)
             fh, fv = grf[0] / body_weight, grf[1] / body_weight
             out += [fh - mu * fv, -fh - mu * fv]
+        if l_norm is not None:
+            lo, up = FIBRE_LENGTH_RANGE
+            dm = FIBRE_MARGIN if margin else 0.0
+            n = l_norm.shape[0] if hasattr(l_norm, "shape") else len(l_norm)
+            out += [l_norm[i] - (up - dm) for i in range(n)]
+            out += [(lo + dm) - l_norm[i] for i in range(n)]
         return out
 
 

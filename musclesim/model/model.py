@@ -18,7 +18,7 @@ from .activation import ActivationDynamics
 from .contact import HeelSpring
 from .description import JointRange, ModelDescription, load_description
 from .limits import PassiveLimitMoments, ValidityLimits
-from .musculotendon import MuscleParameters, fibre_guard_active, tendon_force_rate
+from .musculotendon import MuscleParameters, fibre_guard_active, fibre_state, tendon_force_rate
 from .paths import MusclePaths
 from .skeleton import Skeleton, segment_angles
 
@@ -140,6 +140,11 @@ class Model:
         if self.passive_moments is None:
             return np.zeros(self.nq)
         return np.array(self.passive_moments.torque(np.asarray(q, float)), float)
+
+    def fibre_lengths(self, x: np.ndarray) -> np.ndarray:
+        """Normalised fibre lengths lM/lM0 of every muscle at state x (Eq. 30's chain)."""
+        s = self.unpack(x)
+        return fibre_state(s.F, self.musculotendon_lengths(s.q), self.muscles)[3]
 
     def heel_torque(self, q, qd) -> np.ndarray:
         """Generalised force of the heel spring (nonzero on the contact joint only), N m."""
@@ -287,6 +292,35 @@ class Model:
         from .symbolic import SymbolicModel
 
         return SymbolicModel(self)
+
+    def state_bounds(self) -> dict[str, tuple[float, float]]:
+        """Boxes on every state that keep a direct-collocation NLP's trial points where the
+        model is defined (they should not bind at a solution): each joint inside its URDF range,
+        |q̇| <= 40 rad/s, activation in [a_min / 2, 1.2], tendon force in [-0.01 F0, 3 F0]
+        (the fibre chain of Eq. 30 needs no more; a slack tendon sits at 0)."""
+        out: dict[str, tuple[float, float]] = {}
+        for j in self.joint_names:
+            r = self.joint_ranges.get(j)
+            out[f"q/{j}"] = (r.lower, r.upper) if r is not None else (-np.pi, np.pi)
+        for j in self.joint_names:
+            out[f"qdot/{j}"] = (-40.0, 40.0)
+        a_min = self.activation.a_min
+        for m, F0 in zip(self.muscle_names, self.muscles.F0, strict=True):
+            out[f"activation/{m}"] = (0.5 * a_min, 1.2)
+            out[f"tendon_force/{m}"] = (-0.01 * float(F0), 3.0 * float(F0))
+        return out
+
+    def smoothed(self, factor: float = 1.0):
+        """The casadi twin with every kink smoothed (heel law, slack tendon, fibre guards,
+        f_PE at l = 1; widths ``factor`` x the documented ones, :mod:`musclesim.model.backend`):
+        the C2 dynamics direct collocation needs. Cached per factor."""
+        from .symbolic import SymbolicModel
+
+        cache = self.__dict__.setdefault("_smoothed", {})
+        key = float(factor)
+        if key not in cache:
+            cache[key] = SymbolicModel(self, smoothing=key)
+        return cache[key]
 
 
 def load_model(file: str | Path | None = None) -> Model:

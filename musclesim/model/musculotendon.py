@@ -144,6 +144,16 @@ class MuscleParameters:
             raise KeyError(f"no muscle '{name}'; valid: {', '.join(self.names)}") from None
 
 
+#: Smoothing widths of the kinks of Eq. 30 (used only by the smoothed twin that direct
+#: collocation solves, :func:`musclesim.model.backend.smooth_casadi`; *our choice*, small
+#: against the scale of each quantity): slack tendon, in units of F0; fibre-projection floor,
+#: in units of lM0; fibre-velocity guard, in units of f_V; slack-tendon hold of the rate, in
+#: F0 per second.
+TENDON_FORCE_WIDTH = 1e-3
+PROJECTION_WIDTH = 1e-3
+FV_WIDTH = 1e-3
+RATE_WIDTH = 1.0
+
 _FV_MIN = float(curves.force_velocity(-FIBRE_VELOCITY_LIMIT))
 _FV_MAX = float(curves.force_velocity(FIBRE_VELOCITY_LIMIT))
 
@@ -172,9 +182,9 @@ def fibre_state(
     -------
     (l_T [m], l_M [m], cos_alpha [-], l_norm = l_M / lM0 [-])
     """
-    F_pos = xp.maximum(F_T, 0.0)
+    F_pos = xp.relu(F_T, TENDON_FORCE_WIDTH * p.F0)
     l_T = p.lTs + F_pos / p.kT
-    proj = xp.maximum(l_MT - l_T, _projection_floor(p))
+    proj = xp.floor(l_MT - l_T, _projection_floor(p), PROJECTION_WIDTH * p.lM0)
     w = p.width
     l_M = xp.sqrt(proj * proj + w * w)
     cos_alpha = proj / l_M
@@ -215,13 +225,16 @@ def tendon_force_rate(
     p : MuscleParameters
     xp : ``NP`` or ``CA``
     """
-    F_pos = xp.maximum(F_T, 0.0)
+    F_pos = xp.relu(F_T, TENDON_FORCE_WIDTH * p.F0)
     _, _, cos_alpha, l_norm = fibre_state(F_pos, l_MT, p, xp)
     f_v = _required_fv(F_pos, a, cos_alpha, l_norm, p, xp)
-    f_v = xp.minimum(xp.maximum(f_v, _FV_MIN), _FV_MAX)  # fibre-velocity guard
+    # fibre-velocity guard: f_v clipped to [_FV_MIN, _FV_MAX]
+    f_v = xp.clip(f_v, _FV_MIN, _FV_MAX, FV_WIDTH)
     v_M = curves.force_velocity_inverse(f_v, xp) * p.vmax * p.lM0
     rate = p.kT * (v_MT - v_M / cos_alpha)
-    return xp.where(F_T <= 0.0, xp.maximum(rate, 0.0), rate)
+    # slack-tendon hold: where F_T <= 0 the rate is max(rate, 0)
+    slack = 1.0 - xp.step(F_T, TENDON_FORCE_WIDTH * p.F0)
+    return rate + slack * xp.relu(-rate, RATE_WIDTH * p.F0)
 
 
 def fibre_diagnostics(F_T: np.ndarray, l_MT: np.ndarray, a: np.ndarray,

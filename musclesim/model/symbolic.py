@@ -17,8 +17,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelFileError
-from .backend import CA
-from .musculotendon import tendon_force_rate
+from .backend import CA, smooth_casadi
+from .musculotendon import TENDON_FORCE_WIDTH, fibre_state, tendon_force_rate
 
 #: Function options: merge common subexpressions (the twin repeats sin/cos of the joint angles
 #: in every frame; on the jump step 12 458 -> 7153 instructions, identical results).
@@ -34,8 +34,13 @@ def _rot(phi, x, z):
 class SymbolicModel:
     """casadi Functions of the model: ``rhs(x, u)``, ``grf(x)``, ``com(x)``, ``path(q)``."""
 
-    def __init__(self, model) -> None:
+    def __init__(self, model, smoothing: float | None = None) -> None:
+        """``smoothing``: None for the exact model; a factor > 0 for the smoothed one (every
+        kink of width factor x its documented width,
+        :func:`musclesim.model.backend.smooth_casadi`)."""
         self.model = model
+        self.smoothing = smoothing
+        xp = CA if smoothing is None else smooth_casadi(smoothing)
         pm = model.skeleton.model
         for jid in range(1, pm.njoints):
             if pm.joints[jid].shortname() != "JointModelRY" or not np.allclose(
@@ -109,15 +114,14 @@ class SymbolicModel:
 
         # --- forces and accelerations
         c = model.contact_index
-        kh, ch = model.heel.stiffness, model.heel.damping
-        heel = ca.if_else(q[c] < 0, ca.fmax(0, -kh * q[c] - ch * qd[c]), 0)
-        tau = model.legs * (r.T @ ca.fmax(F, 0))  # a slack tendon pushes nothing (Model)
-        tau[c] += heel
+        F_pos = xp.relu(F, TENDON_FORCE_WIDTH * model.muscles.F0)
+        tau = model.legs * (r.T @ F_pos)  # a slack tendon pushes nothing (Model)
+        tau[c] += model.heel.torque(q[c], qd[c], xp)
         if model.passive_moments is not None:  # [passive_joint_moments] enabled
-            tau += ca.vertcat(*model.passive_moments.torque(q, xp=CA))
+            tau += ca.vertcat(*model.passive_moments.torque(q, xp=xp))
         qdd = ca.solve(M, tau - h)
-        dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=CA)
-        da = model.activation.rate(a, u, xp=CA)
+        dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=xp)
+        da = model.activation.rate(a, u, xp=xp)
         xdot = ca.vertcat(qd, qdd, da, dF)
         Jc = ca.jacobian(com, q)
         vcom = Jc @ qd
@@ -132,6 +136,8 @@ class SymbolicModel:
             "grf_qdd", [x, qdd_in], [ca.vertcat(mtot * acom_in[0], mtot * (acom_in[1] + g))],
             ["x", "qdd"], ["grf"])
         self.com = ca.Function("com", [x], [com, vcom], ["x"], ["pos", "vel"])
+        l_norm = fibre_state(F, l_mt, model.muscles, xp)[3]
+        self.fibre_lengths = ca.Function("l_norm", [x], [l_norm], ["x"], ["l_norm"], CSE)
         self.com_acceleration = ca.Function("acom", [x], [acom])
         # Diagonal of ∂ẋ/∂x on the stiff states: activations, tendon forces (each muscle's
         # stiff term is scalar, default-model.md §6) and the contact hinge's velocity (heel

@@ -5,6 +5,7 @@
 """
 
 from musclesim.integrate.schemes import RK4, ArrayNamespace, ExplicitEuler, FixedStepScheme, Heun
+from musclesim.ocp.collocation import DirectCollocation
 from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
 from musclesim.ocp.differentiation import Adjoint, CentralDifferences, ForwardDifferences
 from musclesim.ocp.method import ParameterOptimization
@@ -17,6 +18,7 @@ __all__ = [
     "Adjoint",
     "ArrayNamespace",
     "CentralDifferences",
+    "DirectCollocation",
     "EventTime",
     "ExplicitEuler",
     "FixedStepScheme",

@@ -160,15 +160,22 @@ def _message(tr: Transcription, out: NLPOutcome, c: np.ndarray, sc: np.ndarray,
     return False, f"the optimiser stopped: {out.message}; {hint}"
 
 
-def solve(problem: Problem, method: ParameterOptimization | None = None,
-          z0: np.ndarray | None = None) -> Solution:
-    """Solve ``problem`` by parameter optimisation (Fig. 1) and return a :class:`Solution`.
+def solve(problem: Problem, method=None, z0=None) -> Solution:
+    """Solve ``problem`` and return a :class:`Solution`: by parameter optimisation (Fig. 1;
+    ``method`` a :class:`ParameterOptimization`, the default) or by direct collocation
+    (``method`` a :class:`~musclesim.ocp.collocation.DirectCollocation`).
 
-    ``z0`` is an initial guess of z = [a_1 ... a_m, t_f] (Eq. 24; physical units; t_f only when
-    free); it is clipped into the bounds. ``None`` uses mid-range controls (or evenly spread
-    switching times) and the final-time guess.
+    Parameter optimisation: ``z0`` is an initial guess of z = [a_1 ... a_m, t_f] (Eq. 24;
+    physical units; t_f only when free); it is clipped into the bounds. ``None`` uses mid-range
+    controls (or evenly spread switching times) and the final-time guess. Collocation: ``z0``
+    is a Trajectory, a previous Solution (e.g. on a coarser mesh), the NLP vector, or None (the
+    generic guess: x0 held, mid-range controls).
     """
     method = method if method is not None else ParameterOptimization()
+    from musclesim.ocp.collocation import DirectCollocation, solve_collocation
+
+    if isinstance(method, DirectCollocation):
+        return solve_collocation(problem, method, z0)
     t_start = time.perf_counter()
     tr, shooting = _build(problem, method)
     if isinstance(tr.params, NodalControls) and tr.steps_per_arc % tr.params.intervals:

@@ -10,8 +10,11 @@
   only: a 'lift-off' while falling must not score the fall), i.e. minimise −J;
 * controls 0 ≤ u ≤ 1 (Eq. 34);
 * path constraints during contact (Eqs. 12–15, one integral of their summed squares): every joint
-  inside the URDF's range (the paper's no-hyperextension are two of the range ends) and foot
-  friction |F_h| ≤ μ F_v (:meth:`musclesim.model.limits.ValidityLimits.rows`).
+  inside the URDF's range (the paper's no-hyperextension are two of the range ends), foot
+  friction |F_h| ≤ μ F_v and every fibre length inside 0.4–1.6 lM0
+  (:meth:`musclesim.model.limits.ValidityLimits.rows`);
+* at lift-off |F_h| ≤ 0.01 BW (a terminal inequality, Eq. 20: F_v = 0 there, so friction
+  allows no fore-aft force).
 
 :func:`build_paper_problem` is the literal formulation (free t_f, Eq. 35 as a terminal equality,
 F_v ≥ 0 as a path constraint), kept for comparison.
@@ -42,6 +45,11 @@ DEFAULT_STEPS = 4200
 #: quadratic integral: unscaled, a 0.9 BW pull for 1 ms adds only 8e-4 BW² s and the SQP merit
 #: function trades it for height. *Our choice*: 30, so that the same violation counts 0.7.
 PATH_SCALE = 30.0
+#: |F_h| at lift-off (BW), a terminal constraint: where F_v falls to 0 the foot cannot push
+#: fore-aft either (friction |F_h| ≤ μ F_v); without it the shooting optimum left the ground
+#: with F_h = 0.047 BW, a friction ratio of 2–2.4 over its last 0.3 ms. *Our choice*: 0.01 BW,
+#: what the audit allows (``musclesim.audit.LIFTOFF_FH_BW``).
+LIFTOFF_FH_BW = 0.01
 
 
 @dataclass(frozen=True)
@@ -67,14 +75,17 @@ class CMJ:
 
 
 def build_problem(model: Model | None = None, *, horizon: float = 1.0,
-                  path_scale: float = PATH_SCALE, x0: np.ndarray | None = None) -> CMJ:
+                  path_scale: float = PATH_SCALE, x0: np.ndarray | None = None,
+                  smoothing: float | None = None) -> CMJ:
     """Pose the countermovement jump (module docstring) on ``model`` (the shipped jumper by
     default); z = [nodal values muscle after muscle (Eq. 24), T] with T fixed at ``horizon``;
-    ``x0``: another static initial state than standing (Eq. 2)."""
+    ``x0``: another static initial state than standing (Eq. 2); ``smoothing``: None for the
+    exact model, a factor for the smoothed twin (``Model.smoothed``) that collocation needs."""
     import casadi as ca
 
     model = load_model() if model is None else model
-    S, bw, nq = model.symbolic, model.body_weight, model.nq
+    S = model.symbolic if smoothing is None else model.smoothed(smoothing)
+    bw, nq = model.body_weight, model.nq
     g = model.description.gravity
 
     def dynamics(t, x, u):
@@ -87,9 +98,14 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         pos, vel = S.com(x)
         return -(pos[1] + ca.fmax(vel[1], 0) ** 2 / (2.0 * g))
 
-    def validity(t, x, u):  # joint ranges and friction, ≤ 0
+    def validity(t, x, u):  # joint ranges, friction and fibre lengths, ≤ 0
         grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
-        return path_scale * ca.vertcat(*model.limits.rows(x[:nq], grf, bw))
+        rows = model.limits.rows(x[:nq], grf, bw, l_norm=S.fibre_lengths(x))
+        return path_scale * ca.vertcat(*rows)
+
+    def foot_at_liftoff(t, x):  # |F_h(t_f)| ≤ LIFTOFF_FH_BW: no sideways push without F_v
+        fh = S.grf(x)[0] / bw
+        return ca.vertcat(fh - LIFTOFF_FH_BW, -fh - LIFTOFF_FH_BW)
 
     x0 = model.standing_state() if x0 is None else np.asarray(x0, float)
     problem = Problem(
@@ -97,7 +113,8 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         control_names=model.control_names,
         final_time=EventTime(vertical_grf_bw, direction="falling", horizon=horizon,
                              horizon_bounds=(horizon, horizon), name="liftoff"),
-        terminal_cost=height, path_control_inequality=validity,
+        terminal_cost=height, terminal_inequality=foot_at_liftoff,
+        path_control_inequality=validity,
         control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
         name="countermovement jump")
     # jump heights are counted from standing, whatever the initial state

@@ -5,7 +5,8 @@ Stages (:func:`solve_cmj`): the nodal problem (:mod:`.problem`) on T = 1 s (≤ 
 iterations); the nodes resampled over the contact phase, T = 1.1 t_lo (≤ 400); resampled again
 over 1.15 t_lo of the best so far. A stage that ends outside the path constraints is restarted
 once from where it stopped (a fresh quasi-Newton model usually restores feasibility). A later
-stage is kept only when it is feasible and higher. ``starts`` > 1 repeats this from perturbed
+stage replaces the best so far when :func:`better`: a feasible stage always beats an
+infeasible one, however high the infeasible one jumped. ``starts`` > 1 repeats this from perturbed
 guesses and keeps the best; the bang-bang comparator (Eq. 31) is the same problem with one
 pulse per muscle (``parameterization="pulse"``).
 """
@@ -162,9 +163,19 @@ def _resampled_stage(cmj, name, sol, factor, *, nodes, **kw):
     T = min(2.0, factor * sol.tf)
     z = resample(sol.z, cmj.model.nu, nodes, float(sol.z[-1]), T, nodes)
     new, rec = _stage(cmj, name, z, nodes=nodes, **kw)
-    if new.J < sol.J - 1e-9 and feasible(new):
-        return new, rec
-    return sol, rec
+    return (new if better(new, sol) else sol), rec
+
+
+def better(a, b) -> bool:
+    """Whether jump solution ``a`` is to be kept over ``b``: a feasible one over an infeasible
+    one whatever their heights; of two feasible ones the higher (lower J); of two infeasible
+    ones the less violated (smaller path integral)."""
+    fa, fb = feasible(a), feasible(b)
+    if fa != fb:
+        return fa
+    if fa:
+        return bool(a.J < b.J - 1e-9)
+    return bool(np.isfinite(a.J) and (not np.isfinite(b.J) or penalty(a) < penalty(b)))
 
 
 def solve_staged(cmj: CMJ, z0: np.ndarray | None = None, *, nodes: int = 21,

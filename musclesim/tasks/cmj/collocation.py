@@ -1,0 +1,130 @@
+"""The countermovement jump by direct collocation (:mod:`musclesim.ocp.collocation`).
+
+The same problem as the shooting's (:func:`.problem.build_problem`: Eqs. 33-35, the lift-off
+event, the joint ranges and friction), posed on the smoothed twin of the model (the NLP needs
+C2 dynamics) with the lift-off as a phase end at t_f <= :data:`HORIZON`. Solved on a coarse
+mesh from a guess that knows nothing of jumping, then on finer meshes warm-started from the
+coarser solution (:data:`MESHES`), and verified interval by interval with the exact model
+(:func:`musclesim.integrate.reference.interval_defects`): a whole-motion re-simulation of the
+slow countermovement falls over, however accurate the solution is.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...integrate.reference import interval_defects
+from ...model.model import Model
+from ...ocp.collocation import DirectCollocation, RadauCollocation
+from ...ocp.solution import Solution
+from ...trajectory import Trajectory
+from .problem import CMJ, build_problem
+
+log = logging.getLogger("musclesim.tasks.cmj")
+
+#: Upper bound of the lift-off time (s): the paper's model left the ground at 1.03 s, its
+#: subjects at 1.1-1.3 s.
+HORIZON = 2.0
+#: Mesh intervals of the stages: each warm-started from the previous stage's solution.
+MESHES = (50, 100)
+#: The smoothing factor of the kinks (1: the widths documented beside each kink).
+SMOOTHING = 1.0
+#: A posture of a deep squat by joint role (rad; ankle dorsiflexion, knee extension, hip
+#: flexion), the
+#: "down" of the generic down-up guess: *our choice*, a round-number deep squat inside every
+#: joint range.
+SQUAT = {"ankle": math.radians(30.0), "knee": math.radians(-90.0), "hip": math.radians(80.0)}
+
+
+@dataclass
+class CollocationResult:
+    """A collocation solve of the jump: the finest stage's solution, its stages and its
+    interval-wise verification with the exact model."""
+
+    cmj: CMJ
+    solution: Solution
+    stages: list[dict] = field(default_factory=list)
+    intervals: dict | None = None
+    label: str = ""
+
+    @property
+    def jump_height(self) -> float:
+        return -float(self.solution.J) - self.cmj.standing_com_height
+
+
+def build_collocation_problem(model: Model, smoothing: float = SMOOTHING) -> CMJ:
+    """The jump of :func:`.problem.build_problem` on the smoothed twin, t_f <= HORIZON."""
+    return build_problem(model, horizon=HORIZON, smoothing=smoothing)
+
+
+def collocation_method(model: Model, intervals: int, *, verbose: bool = False,
+                       max_iter: int = 3000) -> DirectCollocation:
+    """Radau IIA (d = 3) on ``intervals`` intervals, linear controls, exact Hessian, the
+    model's state boxes, t_f in [0.2, HORIZON] s."""
+    return DirectCollocation(intervals=intervals, degree=3, state_bounds=model.state_bounds(),
+                             final_time_bounds=(0.2, HORIZON), tol=1e-6, max_iter=max_iter,
+                             verbose=verbose)
+
+
+def generic_guess(model: Model, kind: str, *, tf: float = 1.0, level: float = 0.5,
+                  samples: int = 41) -> Trajectory:
+    """A guess that knows nothing of the jump's solution: ``"rest"`` (standing still, every
+    excitation at ``level``) or ``"down-up"`` (the joint angles interpolated from standing to
+    :data:`SQUAT` at 0.6 t_f and back, every excitation at ``level``), on [0, tf]."""
+    x0 = model.standing_state()
+    t = np.linspace(0.0, tf, samples)
+    X = np.repeat(x0[None, :], samples, axis=0)
+    if kind == "down-up":
+        depth = np.interp(t / tf, [0.0, 0.6, 1.0], [0.0, 1.0, 0.0])
+        for role, angle in SQUAT.items():
+            i = model.joint_index[role]
+            X[:, i] = x0[i] + depth * (angle - x0[i])
+            X[:, model.nq + i] = np.gradient(X[:, i], t)
+    elif kind != "rest":
+        raise ValueError(f"generic_guess: kind must be 'rest' or 'down-up', got '{kind}'")
+    U = np.full((samples, model.nu), level)
+    return Trajectory(t, X, U, model.state_names, model.control_names)
+
+
+def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,
+                      meshes: tuple[int, ...] = MESHES, verbose: bool = False,
+                      label: str = "", verify: bool = True) -> CollocationResult:
+    """Solve the jump on each mesh in turn from ``guess`` (then from the previous mesh's
+    solution), and verify the finest interval by interval with the exact model."""
+    cmj = build_collocation_problem(model)
+    stages, sol = [], None
+    start = guess
+    for N in meshes:
+        tr = RadauCollocation(cmj.problem, collocation_method(model, N, verbose=verbose))
+        sol = tr.solve(tr.guess_from(start), warm=isinstance(start, Solution))
+        stages.append({"stage": f"radau-{N}", "intervals": N, "success": bool(sol.success),
+                       "message": sol.message, "jump_height_m": -float(sol.J)
+                       - cmj.standing_com_height, "tf_s": float(sol.tf),
+                       "iterations": int(sol.nit), "wall_time_s": float(sol.wall_time),
+                       "build_time_s": float(sol.info["build_time"]),
+                       "max_violation": float(sol.max_violation),
+                       "active_state_bounds": list(sol.info["active_state_bounds"])})
+        log.info("collocation %s N=%d: %.1f cm, lift-off %.3f s, %s", label, N,
+                 100 * stages[-1]["jump_height_m"], sol.tf, sol.message)
+        start = sol
+    out = CollocationResult(cmj=cmj, solution=sol, stages=stages, label=label)
+    if verify and sol is not None:
+        out.intervals = verify_intervals(model, sol)
+    return out
+
+
+def verify_intervals(model: Model, sol: Solution) -> dict:
+    """:func:`musclesim.integrate.reference.interval_defects` of a collocation solution on its
+    mesh (exact model, Radau from every mesh node to the next)."""
+    N = int(sol.info["intervals"])
+    t_mesh = np.linspace(0.0, float(sol.tf), N + 1)
+    traj = sol.trajectory
+    idx = [int(np.argmin(np.abs(traj.t - tk))) for tk in t_mesh]
+    try:
+        return interval_defects(model, t_mesh, traj.x[idx], sol.controls)
+    except RuntimeError as exc:
+        return {"error": str(exc)}
