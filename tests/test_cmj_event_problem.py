@@ -58,7 +58,7 @@ def test_exact_gradient_matches_central_differences(jump):
     z0 = jump.z0
     r = evaluate_gradient(jump.problem, jump.loop, z0)
     assert r["ok"]
-    gJ, gP = r["dJ"], r["dc"][0]  # c = [path integral - eps]
+    gJ, gP = r["dJ"], r["dc"][2]  # c = [|F_h(t_f)| rows (2), path integral - eps]
     active = np.flatnonzero(np.abs(gJ[:-1]) > 1e-3 * np.abs(gJ).max())  # nodes before lift-off
     assert active.size >= 10
     eps = 1e-6
@@ -68,7 +68,7 @@ def test_exact_gradient_matches_central_differences(jump):
     assert np.all(ev["ok"])
     n = len(idx)
     fdJ = (ev["J"][:n] - ev["J"][n:]) / (2 * eps)
-    fdP = (ev["c"][:n, 0] - ev["c"][n:, 0]) / (2 * eps)
+    fdP = (ev["c"][:n, 2] - ev["c"][n:, 2]) / (2 * eps)
     for a, i in enumerate(idx):
         assert gJ[i] == pytest.approx(fdJ[a], rel=2e-3, abs=1e-6 * np.abs(gJ).max()), i
         assert gP[i] == pytest.approx(fdP[a], rel=2e-3, abs=1e-6 * np.abs(gP).max()), i

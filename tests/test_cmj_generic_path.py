@@ -8,8 +8,9 @@ points
 Eq. 31 model (one pulse per muscle). The generic path (``tasks.cmj.build_problem``: an EventTime
 problem, the step map, the compiled engine, ``Adjoint()``) must give the same J and dJ/dz, and
 the same path-constraint integral P (Eqs. 12-15, the left rectangle rule of both), to 1e-10
-relative (these points are deliberately infeasible, so P is far from zero), and dP/dz to 1e-8
-(measured: 2e-9, 8e-10 and 1e-15, against 1e-12 for dJ/dz; the two step functions are
+relative (these points are deliberately infeasible, so P is far from zero), and dP/dz to 5e-8
+(measured: 2e-9, 8e-10 and 1e-15, against 1e-12 for dJ/dz; since the model's kinks are written
+as relu/step/clip for the smoothed twin, 1.6e-8 on the first point: the two step functions are
 different compiled C code; why dP/dz differs more than dJ/dz was not investigated).
 """
 
@@ -37,7 +38,9 @@ def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
         m = model.with_activation("eq31")
         meth = C.method(m, steps=REFERENCE["steps"], parameterization="pulse",
                         first_level="lower", verbose=False)
-    r = evaluate_gradient(C.build_problem(m).with_horizon(float(z[-1])).problem, meth, z)
+    # the problem as it was then: no fibre-length rows, no |F_h(t_f)| terminal constraint
+    cmj = C.build_problem(m, fibre_lengths=False, liftoff_fore_aft=False)
+    r = evaluate_gradient(cmj.with_horizon(float(z[-1])).problem, meth, z)
     assert r["ok"]
     J, gJ = -r["J"], -r["dJ"]  # the problem minimises -J
     assert J == pytest.approx(case["J"], rel=1e-10)
@@ -46,4 +49,4 @@ def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
     P, gP = r["c"][0] + C.PATH_EPSILON, r["dc"][0]
     assert P == pytest.approx(case["P"], rel=1e-10)
     refP = np.asarray(case["gP"], float)
-    assert np.linalg.norm(gP - refP) <= 1e-8 * np.linalg.norm(refP)
+    assert np.linalg.norm(gP - refP) <= 5e-8 * np.linalg.norm(refP)

@@ -14,8 +14,9 @@ import pytest
 from musclesim.errors import MusclesimError
 from musclesim.native.compiled import compilation_enabled
 from musclesim.native.lane_fd import LaneFD
-from musclesim.ocp import Adjoint, ForwardDifferences, evaluate_gradient, solve
+from musclesim.ocp import Adjoint, ForwardDifferences, evaluate, evaluate_gradient, solve
 from musclesim.ocp.solve import _build
+from musclesim.tasks import cmj as C
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(), reason="needs a C compiler")
 
@@ -38,8 +39,12 @@ def test_lane_finite_differences_match_the_exact_gradient(jump):
     # the path integral (joint ranges, friction): its value carries ~1e-12 of rounding noise (a
     # sum over the steps of squared violations), which the sqrt(eps) step turns into ~1e-4
     # relative (measured 7.6e-5 on the lanes, 1.2e-4 by serial forward differences)
-    gP, fP = ex["dc"][0], fd["dc"][0]
+    gP, fP = ex["dc"][2], fd["dc"][2]  # c = [|F_h(t_f)| rows (2), path integral]
     assert np.linalg.norm(fP - gP) / np.linalg.norm(gP) < 5e-4
+    # the |F_h(t_f)| rows, read at the interpolated lift-off (measured 3.1e-5)
+    for i in (0, 1):
+        g, f = ex["dc"][i], fd["dc"][i]
+        assert np.linalg.norm(f - g) / np.linalg.norm(g) < 2e-4
     # the lanes ran: the base point and one lane run of base + nz perturbations (a base event
     # missed on the lanes falls back to serial differences: nz more integrations)
     assert fd["integrations"] == z0.size + 2
@@ -65,10 +70,14 @@ def test_solve_with_lane_fd_follows_the_exact_gradient_solve(jump):
     same path as with the exact gradient, to the FD error (measured 5e-7 in J and 1.1e-6 in z
     after 3 iterations)."""
     z = jump.clipped_z0()
-    r_ex = solve(jump.problem, jump.method("compiled", gradient=Adjoint(), max_iter=3), z0=z)
-    r_fd = solve(jump.problem, jump.method("compiled", gradient=ForwardDifferences(lanes=8),
-                                           max_iter=3), z0=z)
-    J0 = jump.sh_compiled.evaluate(z).J[0]
+    # without the |F_h(t_f)| rows: violated by 0.3 BW at this start, they steer the first SLSQP
+    # steps, and their forward differences (3e-5 relative, checked above) then move the path
+    # by ~1e-4; the point here is that the same NLP on FD gradients follows the exact one
+    problem = C.build_problem(jump.model, liftoff_fore_aft=False).with_horizon(jump.T).problem
+    r_ex = solve(problem, jump.method("compiled", gradient=Adjoint(), max_iter=3), z0=z)
+    r_fd = solve(problem, jump.method("compiled", gradient=ForwardDifferences(lanes=8),
+                                      max_iter=3), z0=z)
+    J0 = evaluate(problem, jump.compiled, z[None, :])["J"][0]
     assert r_fd.nit == r_ex.nit == 3
     assert r_fd.J < J0  # minimises -height: higher than the start
     assert r_fd.J == pytest.approx(r_ex.J, abs=1e-5)

@@ -99,7 +99,7 @@ def test_compiled_shooting_equals_the_casadi_vm_path(jump):
     assert n["J"] == pytest.approx(v["J"], rel=1e-12)
     assert jump.sh_compiled.event_time(z0) == pytest.approx(jump.sh_loop.event_time(z0),
                                                             rel=1e-12)
-    assert n["c"][0] + C.PATH_EPSILON == pytest.approx(v["c"][0] + C.PATH_EPSILON, rel=1e-9,
+    assert n["c"][2] + C.PATH_EPSILON == pytest.approx(v["c"][2] + C.PATH_EPSILON, rel=1e-9,
                                                        abs=1e-15)
     np.testing.assert_allclose(n["dJ"], v["dJ"], rtol=1e-9, atol=1e-10 * abs(v["dJ"]).max())
     np.testing.assert_allclose(n["dc"], v["dc"], rtol=1e-7,
@@ -141,13 +141,13 @@ def test_exact_gradient_of_the_full_cmj_map_matches_central_differences(model):
     z0 = C.countermovement_guess(model, 21, 1.0)
     r = evaluate_gradient(problem, meth, z0)
     assert r["ok"]
-    g, gP = r["dJ"], r["dc"][0]
+    g, gP = r["dJ"], r["dc"][2]  # c = [|F_h(t_f)| rows (2), path integral]
     eps = 1e-6
     E = eps * np.eye(z0.size)
     ev = evaluate(problem, meth, np.concatenate([z0 + E, z0 - E]))
     assert np.all(ev["ok"])
     n = z0.size
     c = (ev["J"][:n] - ev["J"][n:]) / (2 * eps)
-    cP = (ev["c"][:n, 0] - ev["c"][n:, 0]) / (2 * eps)
+    cP = (ev["c"][:n, 2] - ev["c"][n:, 2]) / (2 * eps)
     assert np.linalg.norm(c - g) / np.linalg.norm(g) < 1e-5
     assert np.linalg.norm(cP - gP) / np.linalg.norm(gP) < 2e-5

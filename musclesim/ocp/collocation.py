@@ -456,6 +456,12 @@ class RadauCollocation:
         gs[a:b] = np.tile(1.0 / sx, L.d * L.N)
         opts = {"ipopt.max_iter": self.method.max_iter, "ipopt.tol": self.method.tol,
                 "ipopt.constr_viol_tol": self.method.tol,
+                # stop once the point has been "acceptable" (100 tol, primal 10 tol) for 15
+                # iterations: near the jump's optimum IPOPT otherwise creeps for hundreds of
+                # iterations with steps of 1e-5 and gains < 1e-4 m
+                "ipopt.acceptable_tol": 100 * self.method.tol,
+                "ipopt.acceptable_constr_viol_tol": 10 * self.method.tol,
+                "ipopt.acceptable_iter": 15,
                 "ipopt.print_level": 5 if self.method.verbose else 0, "ipopt.sb": "yes",
                 "print_time": False, "ipopt.mu_strategy": "adaptive",
                 "ipopt.nlp_scaling_method": "gradient-based", "expand": self.method.expand}
@@ -550,7 +556,8 @@ class RadauCollocation:
                                for k, v in groups.items()})
         stats = dict(stats or {})
         status = str(stats.get("return_status", "evaluated (not optimised)"))
-        ok = bool(stats.get("success", False)) and viol <= max(1e-5, 100 * self.method.tol)
+        ok = (bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level") and \
+            viol <= max(1e-5, 100 * self.method.tol)
         X, _, _, tf = L.split(w)
         tf = self.tf_lo if tf is None else float(tf)
         active = []

@@ -128,3 +128,30 @@ def verify_intervals(model: Model, sol: Solution) -> dict:
         return interval_defects(model, t_mesh, traj.x[idx], sol.controls)
     except RuntimeError as exc:
         return {"error": str(exc)}
+
+
+def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes: int = 21,
+                                 segments: int = 12, steps: int | None = None,
+                                 max_iter: int = 300, verbose: bool = False):
+    """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
+    free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
+    ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
+    the nodes, its states at the segment boundaries). Returns (solution, interval
+    verification at the segment boundaries, the problem's CMJ)."""
+    from ...ocp.multiple_shooting import MultipleShooting, SegmentedShooting, nodal_guess
+    from .problem import DEFAULT_STEPS, build_paper_problem, method
+
+    sol_c = col.solution
+    cmj = build_paper_problem(model, tf_bounds=(0.3, HORIZON), tf_guess=float(sol_c.tf))
+    po = method(model, nodes=nodes, steps=steps or DEFAULT_STEPS, max_iter=max_iter,
+                verbose=verbose, tol=1e-7)
+    ms = SegmentedShooting(cmj.problem, MultipleShooting(segments=segments, shooting=po))
+    traj = sol_c.trajectory
+    sol = ms.solve(ms.guess_from(nodal_guess(ms, traj), traj))
+    tr = sol.trajectory
+    b = np.asarray(ms.bounds)
+    try:
+        iv = interval_defects(model, tr.t[b], tr.x[b], sol.controls)
+    except RuntimeError as exc:
+        iv = {"error": str(exc)}
+    return sol, iv, cmj

@@ -76,11 +76,15 @@ class CMJ:
 
 def build_problem(model: Model | None = None, *, horizon: float = 1.0,
                   path_scale: float = PATH_SCALE, x0: np.ndarray | None = None,
-                  smoothing: float | None = None) -> CMJ:
+                  smoothing: float | None = None, fibre_lengths: bool = True,
+                  liftoff_fore_aft: bool = True) -> CMJ:
     """Pose the countermovement jump (module docstring) on ``model`` (the shipped jumper by
     default); z = [nodal values muscle after muscle (Eq. 24), T] with T fixed at ``horizon``;
     ``x0``: another static initial state than standing (Eq. 2); ``smoothing``: None for the
-    exact model, a factor for the smoothed twin (``Model.smoothed``) that collocation needs."""
+    exact model, a factor for the smoothed twin (``Model.smoothed``) that collocation needs;
+    ``fibre_lengths`` and ``liftoff_fore_aft``: whether the fibre-length rows and the |F_h(t_f)|
+    terminal constraint are part of the problem (both are; the switches reproduce the earlier
+    problem for the regression test against its reference values)."""
     import casadi as ca
 
     model = load_model() if model is None else model
@@ -100,7 +104,8 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
 
     def validity(t, x, u):  # joint ranges, friction and fibre lengths, ≤ 0
         grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
-        rows = model.limits.rows(x[:nq], grf, bw, l_norm=S.fibre_lengths(x))
+        rows = model.limits.rows(x[:nq], grf, bw,
+                                 l_norm=S.fibre_lengths(x) if fibre_lengths else None)
         return path_scale * ca.vertcat(*rows)
 
     def foot_at_liftoff(t, x):  # |F_h(t_f)| ≤ LIFTOFF_FH_BW: no sideways push without F_v
@@ -113,7 +118,7 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         control_names=model.control_names,
         final_time=EventTime(vertical_grf_bw, direction="falling", horizon=horizon,
                              horizon_bounds=(horizon, horizon), name="liftoff"),
-        terminal_cost=height, terminal_inequality=foot_at_liftoff,
+        terminal_cost=height, terminal_inequality=foot_at_liftoff if liftoff_fore_aft else None,
         path_control_inequality=validity,
         control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
         name="countermovement jump")
@@ -175,7 +180,9 @@ def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS, gradien
 def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] = (0.3, 2.0),
                         tf_guess: float = 1.0, path_scale: float = PATH_SCALE) -> CMJ:
     """The literal formulation: free t_f (Eq. 24), F_v(t_f) = 0 (Eq. 35), F_v ≥ 0, the joint
-    ranges and friction during contact as integral path constraints."""
+    ranges, friction and fibre lengths during contact as integral path constraints, and
+    |F_h(t_f)| ≤ LIFTOFF_FH_BW: the lift-off as an explicit phase end, the form multiple
+    shooting solves (:mod:`musclesim.ocp.multiple_shooting`)."""
     import casadi as ca
 
     base = build_problem(model, path_scale=path_scale)
@@ -183,7 +190,9 @@ def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, f
     S, bw = model.symbolic, model.body_weight
 
     def path(t, x):
-        rows = [-S.grf(x)[1] / bw, *model.limits.rows(x[:model.nq], S.grf(x), bw)]
+        grf = S.grf(x)
+        rows = [-grf[1] / bw, *model.limits.rows(x[:model.nq], grf, bw,
+                                                 l_norm=S.fibre_lengths(x))]
         return path_scale * ca.vertcat(*rows)
 
     lo, up = tf_bounds
@@ -192,7 +201,8 @@ def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, f
         control_names=model.control_names,
         final_time=FreeFinalTime(lower=lo, upper=up, guess=min(max(tf_guess, lo), up)),
         terminal_cost=base.problem.terminal_cost,
-        terminal_equality=lambda tf, xf: S.grf(xf)[1] / bw, path_state_inequality=path,
+        terminal_equality=lambda tf, xf: S.grf(xf)[1] / bw,
+        terminal_inequality=base.problem.terminal_inequality, path_state_inequality=path,
         control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
         name="countermovement jump (paper)")
     return CMJ(model=model, problem=problem, x0=base.x0,

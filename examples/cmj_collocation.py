@@ -1,0 +1,155 @@
+"""The countermovement jump's optimum found by direct collocation and confirmed by multiple
+shooting (two transcriptions of the same jump, several starts).
+
+    python examples/cmj_collocation.py                      # 1 generic start, then confirmation
+    python examples/cmj_collocation.py --starts 3           # the spread over generic starts
+    python examples/cmj_collocation.py --meshes 50,100      # the collocation meshes in turn
+
+1. Radau collocation (``musclesim.ocp.collocation``) of the smoothed model from guesses that
+   know nothing of jumping (standing still with constant excitations; a down-up posture
+   sweep), on coarse to fine meshes, each verified interval by interval with the exact model.
+2. Multiple shooting (``musclesim.ocp.multiple_shooting``) of the paper's parameterisation (21
+   nodal excitations per muscle, free t_f, F_v(t_f) = 0, the exact model, 4200 Rosenbrock-W
+   steps) in 12 segments, seeded from the best collocation optimum.
+3. Both audited (the interval-wise check in place of the whole-motion Radau re-simulation,
+   which an open-loop-unstable motion fails whatever its accuracy); the best audited one is
+   written to ``--out`` like ``examples/cmj.py`` writes its jump, with every start's and each
+   transcription's height and lift-off time in ``summary.json`` (``transcriptions``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import musclesim as ms
+from musclesim.audit import audit
+from musclesim.tasks.cmj import collocation as CC
+from musclesim.tasks.cmj import report
+
+#: The generic starts, in order: (kind, t_f guess in s, excitation level).
+STARTS = (("rest", 1.0, 0.5), ("down-up", 1.2, 0.3), ("rest", 0.8, 0.2), ("down-up", 1.5, 0.5),
+          ("rest", 1.4, 0.4))
+
+
+@dataclass
+class Written:
+    """What the report writer needs of a jump result (tasks/cmj/report.py)."""
+
+    model: ms.Model
+    cmj: object
+    solution: object
+    trajectory: object
+    stages: list = field(default_factory=list)
+    starts: list | None = None
+    parameterization: str = "linear"
+    radau: dict | None = None
+    audit: object | None = None
+
+
+def _record(label: str, transcription: str, sol, cmj, iv: dict, a, wall: float) -> dict:
+    return {"label": label, "transcription": transcription,
+            "jump_height_m": -float(sol.J) - cmj.standing_com_height,
+            "liftoff_time_s": float(sol.tf), "success": bool(sol.success),
+            "iterations": int(sol.nit), "wall_time_s": wall, "audit_passed": bool(a.passed),
+            "audit_failed": [c.name for c in a.failures],
+            "interval_defects": {k: v for k, v in iv.items()
+                                 if k not in ("trajectory", "defects")}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/cmj_collocation", metavar="DIR")
+    parser.add_argument("--starts", type=int, default=1, help=f"generic starts (1-{len(STARTS)})")
+    parser.add_argument("--meshes", default=",".join(map(str, CC.MESHES)),
+                        help="collocation mesh intervals in turn, e.g. 50,100")
+    parser.add_argument("--segments", type=int, default=12, help="multiple-shooting segments")
+    parser.add_argument("--no-confirm", action="store_true", help="skip the multiple shooting")
+    args = parser.parse_args(argv)
+    try:
+        meshes = tuple(int(v) for v in args.meshes.split(","))
+        if not meshes or min(meshes) < 2:
+            raise ValueError
+    except ValueError:
+        print(f"cmj_collocation: --meshes must be integers >= 2 separated by commas, got "
+              f"'{args.meshes}'", file=sys.stderr)
+        return 2
+    if not 1 <= args.starts <= len(STARTS):
+        print(f"cmj_collocation: --starts must be 1..{len(STARTS)}, got {args.starts}",
+              file=sys.stderr)
+        return 2
+    if args.segments < 1:
+        print(f"cmj_collocation: --segments must be >= 1, got {args.segments}", file=sys.stderr)
+        return 2
+    model = ms.load_model()
+    records, results = [], []
+    for kind, tf, level in STARTS[: args.starts]:
+        label = f"{kind}, t_f {tf} s, u {level}"
+        t0 = time.perf_counter()
+        print(f"collocation from a generic guess ({label}), meshes {meshes} ...", flush=True)
+        res = CC.solve_collocation(model, CC.generic_guess(model, kind, tf=tf, level=level),
+                                   meshes=meshes, label=label)
+        a = audit(model, res.solution.trajectory, intervals=res.intervals)
+        rec = _record(label, f"radau N={meshes[-1]}", res.solution, res.cmj, res.intervals, a,
+                      time.perf_counter() - t0)
+        rec["stages"] = res.stages
+        records.append(rec)
+        results.append((res.solution, res.cmj, res.intervals, a, rec))
+        print(f"  {100 * rec['jump_height_m']:.1f} cm, lift-off {rec['liftoff_time_s']:.3f} s, "
+              f"audit {'passed' if a.passed else 'FAILED ' + ', '.join(rec['audit_failed'])}"
+              f" ({rec['wall_time_s']:.0f} s)", flush=True)
+    ok = [r for r in results if r[3].passed] or results
+    best_col = max(ok, key=lambda r: r[4]["jump_height_m"])
+    col_result = CC.CollocationResult(cmj=best_col[1], solution=best_col[0],
+                                      intervals=best_col[2])
+    if not args.no_confirm:
+        print(f"multiple shooting ({args.segments} segments, 21 nodes, exact model) seeded "
+              f"from the best collocation optimum ...", flush=True)
+        t0 = time.perf_counter()
+        sol, iv, cmj = CC.confirm_by_multiple_shooting(model, col_result,
+                                                       segments=args.segments)
+        a = audit(model, sol.trajectory, intervals=iv)
+        rec = _record("seeded from the best collocation optimum",
+                      f"multiple shooting K={args.segments}", sol, cmj, iv, a,
+                      time.perf_counter() - t0)
+        records.append(rec)
+        results.append((sol, cmj, iv, a, rec))
+        print(f"  {100 * rec['jump_height_m']:.1f} cm, lift-off {rec['liftoff_time_s']:.3f} s, "
+              f"audit {'passed' if a.passed else 'FAILED ' + ', '.join(rec['audit_failed'])}"
+              f" ({rec['wall_time_s']:.0f} s)", flush=True)
+    ok = [r for r in results if r[3].passed] or results
+    sol, cmj, iv, a, rec = max(ok, key=lambda r: r[4]["jump_height_m"])
+    heights = {r[4]["transcription"]: r[4]["jump_height_m"] for r in results}
+    out = Path(args.out)
+    written = Written(model=model, cmj=cmj, solution=sol, trajectory=sol.trajectory,
+                      stages=rec.get("stages", []), radau={"interval_defects": rec[
+                          "interval_defects"]}, audit=a)
+    paths = report.write_cmj_outputs(out, written)
+    summary = json.loads(paths["summary_json"].read_text(encoding="utf-8"))
+    summary["transcriptions"] = {
+        "runs": records, "shipped": rec["transcription"],
+        "height_spread_collocation_starts_m": (
+            max(r["jump_height_m"] for r in records if r["transcription"].startswith("radau"))
+            - min(r["jump_height_m"] for r in records if r["transcription"].startswith("radau"))),
+        "height_difference_between_transcriptions_m": (max(heights.values())
+                                                       - min(heights.values())),
+    }
+    summary["audit"] = a.to_dict()
+    paths["summary_json"].write_text(json.dumps(summary, indent=2, default=float) + "\n",
+                                     encoding="utf-8")
+    (out / "audit.txt").write_text(a.table() + "\n", encoding="utf-8")
+    print(a.table())
+    for r in records:
+        status = "pass" if r["audit_passed"] else "FAIL"
+        print(f"{r['transcription']:24s} {r['label']:40s} {100 * r['jump_height_m']:6.2f} cm "
+              f"lift-off {r['liftoff_time_s']:.3f} s  audit {status}")
+    print(f"written to {out}/ (summary.json, audit.txt, figures, replay.html)")
+    return 0 if a.passed else 3
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

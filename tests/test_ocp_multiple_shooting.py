@@ -1,0 +1,106 @@
+"""Multiple shooting (:mod:`musclesim.ocp.multiple_shooting`): exact derivatives against
+central differences, and the optimum of single shooting's parameterisation reproduced."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from musclesim.errors import MusclesimError
+from musclesim.ocp import FreeFinalTime, ParameterOptimization, Problem, solve
+from musclesim.ocp.multiple_shooting import (
+    MultipleShooting,
+    SegmentedShooting,
+    solve_multiple_shooting,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _leondes_wu():
+    spec = importlib.util.spec_from_file_location("leondes_wu", ROOT / "examples" / "leondes_wu.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.build_problem(backend="casadi")
+
+
+def _min_time() -> Problem:
+    """s'' = u, |u| <= 1, rest to rest over 1 m, in minimum time, with the speed limited to
+    0.9 m/s (an integral path constraint, Eqs. 12-15, so that its rows are differentiated)."""
+    return Problem(
+        dynamics=lambda t, x, u: ca.vertcat(x[1], u[0]), x0=[0.0, 0.0],
+        state_names=["s", "v"], control_names=["u"],
+        final_time=FreeFinalTime(lower=0.5, upper=5.0, guess=1.5),
+        terminal_cost=lambda tf, xf: tf,
+        terminal_equality=lambda tf, xf: ca.vertcat(xf[0] - 1.0, xf[1]),
+        path_state_inequality=lambda t, x: ca.vertcat(x[1] - 0.9),  # v <= 0.9 m/s
+        control_bounds={"u": (-1.0, 1.0)}, backend="casadi", name="min_time")
+
+
+PO = ParameterOptimization(nodes=21, steps=400, scheme="rk4", verbose=False, tol=1e-11,
+                           max_iter=300)
+
+
+@pytest.mark.parametrize("problem", [_leondes_wu, _min_time])
+def test_derivatives_equal_central_differences(problem):
+    p = problem()
+    ms = SegmentedShooting(p, MultipleShooting(segments=5, shooting=PO))
+    rng = np.random.default_rng(1)
+    z = np.clip(ms.tr.guess + rng.uniform(-0.3, 0.3, ms.nz), ms.tr.lb, ms.tr.ub)
+    w = ms.guess_from(z)
+    w[ms.nz:] += rng.normal(0, 0.1, w.size - ms.nz)  # off the continuous trajectory
+    gJ, Je, Ji = ms.derivatives(w)
+    h = 1e-6
+    for i in range(w.size):
+        wp, wm = w.copy(), w.copy()
+        wp[i] += h
+        wm[i] -= h
+        (Jp, ep, ip), (Jm, em, im) = ms.functions(wp), ms.functions(wm)
+        assert gJ[i] == pytest.approx((Jp - Jm) / (2 * h), rel=1e-5, abs=1e-6)
+        np.testing.assert_allclose(Je[:, i], (ep - em) / (2 * h), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(Ji[:, i], (ip - im) / (2 * h), rtol=1e-5, atol=1e-6)
+
+
+def test_leondes_wu_optimum_equals_single_shooting():
+    """The same parameterisation, grid and scheme: the same optimum, to the NLP tolerance."""
+    p = _leondes_wu()
+    single = solve(p, PO)
+    for K in (1, 4, 10):
+        multi = solve_multiple_shooting(p, MultipleShooting(segments=K, shooting=PO))
+        assert multi.success, multi.message
+        assert multi.J == pytest.approx(single.J, rel=1e-8)
+        assert multi.J == pytest.approx(5.9886, abs=1e-4)  # the 21-node optimum
+        assert multi.info["continuity_max"] < 1e-7
+
+
+def test_minimum_time_double_integrator_is_exact():
+    """Two constant pieces (the bang-bang optimum is one of them) and RK4, which integrates
+    piecewise-constant accelerations exactly: T = 2 s to the NLP tolerance."""
+    p = Problem(dynamics=lambda t, x, u: ca.vertcat(x[1], u[0]), x0=[0.0, 0.0],
+                state_names=["s", "v"], control_names=["u"],
+                final_time=FreeFinalTime(lower=0.5, upper=5.0, guess=1.5),
+                terminal_cost=lambda tf, xf: tf,
+                terminal_equality=lambda tf, xf: ca.vertcat(xf[0] - 1.0, xf[1]),
+                control_bounds={"u": (-1.0, 1.0)}, backend="casadi", name="min_time")
+    po = ParameterOptimization(nodes=2, parameterization="constant", steps=40, scheme="rk4",
+                               verbose=False, tol=1e-12, max_iter=200)
+    sol = solve_multiple_shooting(p, MultipleShooting(segments=4, shooting=po),
+                                  np.array([0.5, -0.5, 1.5]))
+    assert sol.success, sol.message
+    assert sol.tf == pytest.approx(2.0, rel=1e-7)
+    assert np.allclose(sol.z[:2], [1.0, -1.0], atol=1e-7)
+
+
+def test_what_it_cannot_do_is_named():
+    from test_ocp_event_time import push_off
+
+    with pytest.raises(MusclesimError, match="EventTime has no multiple-shooting form"):
+        SegmentedShooting(push_off("casadi"), MultipleShooting(shooting=PO))
+    with pytest.raises(MusclesimError, match="segments"):
+        MultipleShooting(segments=0)
+    with pytest.raises(MusclesimError, match="nodal controls"):
+        MultipleShooting(shooting=ParameterOptimization(parameterization="switching"))
