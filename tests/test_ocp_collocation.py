@@ -99,3 +99,15 @@ def test_bad_input_is_named():
         solve(numpy_problem, DirectCollocation(intervals=4, verbose=False))
     with pytest.raises(MusclesimError, match="guess vector needs"):
         solve(_min_time(4), DirectCollocation(intervals=4, verbose=False), np.zeros(3))
+
+
+def test_nodal_controls_on_a_finer_mesh_give_the_parameterised_optimum():
+    """21 nodal values (the paper's Eq. 23) on a 100-interval mesh: the optimum of the
+    parameterised problem, 5.9886 (reference README), which single and multiple shooting
+    reach too; a mesh that does not carry the nodes is refused."""
+    p = _leondes_wu()
+    sol = solve(p, DirectCollocation(intervals=100, control_nodes=21, verbose=False, tol=1e-10))
+    assert sol.success, sol.message
+    assert sol.J == pytest.approx(5.9886, abs=1e-4)
+    with pytest.raises(MusclesimError, match="multiple of control_nodes - 1"):
+        DirectCollocation(intervals=50, control_nodes=21)

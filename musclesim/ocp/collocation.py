@@ -93,6 +93,10 @@ class DirectCollocation:
         expand: expand the NLP to casadi's scalar graph (SX) before differentiating: the
             Hessian of the Lagrangian is then a sparse symbolic graph, several times cheaper than
             the matrix graph's forward-over-reverse sweeps.
+        control_nodes: linear controls only: the number of nodal values per control, uniform
+            over [0, t_f] and linear in between (the paper's parameterisation, Eq. 23, e.g.
+            21); ``intervals`` must be a multiple of ``control_nodes - 1`` so that every node
+            is a mesh point. None: a value at every mesh point.
         compile: compile the NLP's functions to C (cached per machine; the casadi VM when no
             compiler is found or ``MUSCLESIM_COMPILE=0``).
     """
@@ -108,6 +112,7 @@ class DirectCollocation:
     tol: float = 1e-6
     verbose: bool = True
     ipopt_options: Mapping[str, Any] | None = None
+    control_nodes: int | None = None
     compile: bool = False
     expand: bool = True
 
@@ -130,6 +135,13 @@ class DirectCollocation:
                                      f"upper, got {self.final_time_bounds!r}")
         if not isinstance(self.max_iter, int) or self.max_iter < 1:
             raise MusclesimError(f"DirectCollocation: max_iter must be >= 1: {self.max_iter!r}")
+        if self.control_nodes is not None:
+            w = self.control_nodes
+            if self.controls != "linear" or not isinstance(w, int) or w < 2 or \
+                    self.intervals % (w - 1):
+                raise MusclesimError(
+                    f"DirectCollocation: control_nodes={w!r} needs controls='linear', an integer "
+                    f">= 2 and intervals ({self.intervals}) a multiple of control_nodes - 1")
         if not float(self.tol) > 0.0:
             raise MusclesimError(f"DirectCollocation: tol must be > 0: {self.tol}")
 
@@ -143,6 +155,18 @@ class DirectCollocation:
         return {"transcription": "radau", "intervals": self.intervals, "degree": self.degree,
                 "controls": self.controls, "hessian": self.hessian, "tol": self.tol,
                 "max_iter": self.max_iter}
+
+
+def _interpolation(N: int, nodes: int) -> np.ndarray:
+    """W (N+1, nodes): the values at the N+1 mesh points of the linear interpolant of
+    ``nodes`` uniform nodal values (Eq. 23)."""
+    tau = np.linspace(0.0, 1.0, N + 1)
+    W = np.zeros((N + 1, nodes))
+    for j in range(nodes):
+        e = np.zeros(nodes)
+        e[j] = 1.0
+        W[:, j] = np.interp(tau, np.linspace(0.0, 1.0, nodes), e)
+    return W
 
 
 def radau_coefficients(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -178,6 +202,7 @@ class _Layout:
     d: int
     controls: str
     time_free: bool
+    control_nodes: int | None = None
 
     @property
     def n_mesh(self) -> int:
@@ -188,8 +213,15 @@ class _Layout:
         return self.n * self.N * (self.d - 1)
 
     @property
+    def n_ctrl(self) -> int:
+        """Control columns: nodal values (linear) or one per interval (constant)."""
+        if self.controls == "constant":
+            return self.N
+        return self.control_nodes or self.N + 1
+
+    @property
     def n_u(self) -> int:
-        return self.m * (self.N + 1 if self.controls == "linear" else self.N)
+        return self.m * self.n_ctrl
 
     @property
     def nw(self) -> int:
@@ -264,7 +296,7 @@ class RadauCollocation:
         p = problem
         n, m, N, d = p.n, p.m, method.intervals, method.degree
         free, self.tf_lo, self.tf_hi, self.tf_guess = _final_time(p, method)
-        self.layout = L = _Layout(n, m, N, d, method.controls, free)
+        self.layout = L = _Layout(n, m, N, d, method.controls, free, method.control_nodes)
         self.tau, C, B = radau_coefficients(d)
         self.scale = None  # set per solve (depends on the guess)
 
@@ -315,7 +347,11 @@ class RadauCollocation:
         hstep = tf / N
         t_mesh = ca.linspace(0, 1, N + 1).T * tf  # (1, N+1)
         if method.controls == "linear":
-            Ua, Ub, Umesh = U[:, :N], U[:, 1:], U
+            if method.control_nodes is not None:  # nodal values, linear onto the mesh points
+                Umesh = U @ ca.DM(_interpolation(N, method.control_nodes).T)
+            else:
+                Umesh = U
+            Ua, Ub = Umesh[:, :N], Umesh[:, 1:]
         else:
             Ua, Ub = U, U
             Umesh = ca.horzcat(U, U[:, -1])
@@ -382,7 +418,12 @@ class RadauCollocation:
         tm = np.linspace(0.0, tf, N + 1)
         h = tf / N
         tc = np.array([tm[i] + self.tau[j] * h for i in range(N) for j in range(1, d)])
-        tu = tm if self.layout.controls == "linear" else tm[:-1]
+        if self.layout.controls == "constant":
+            tu = tm[:-1]
+        elif self.layout.control_nodes is not None:
+            tu = np.linspace(0.0, tf, self.layout.control_nodes)
+        else:
+            tu = tm
         return tm, tc, tu
 
     def guess_from(self, guess: Trajectory | Solution | None,
@@ -579,7 +620,8 @@ class RadauCollocation:
             integrations=0, wall_time=wall_time, tf=tf, trajectory=self.trajectory(w),
             history=(), _control_fn=self.control_fn(w),
             info={"transcription": "radau", "intervals": L.N, "degree": L.d,
-                  "controls": L.controls, "build_time": build_time,
+                  "controls": L.controls, "control_nodes": L.control_nodes,
+                  "build_time": build_time,
                   "active_state_bounds": active, "state_scales": sx,
                   "defect_max": self.defect_violation(groups, sx),
                   "event_time": tf if self.problem.event is not None else None,

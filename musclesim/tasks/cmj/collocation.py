@@ -62,12 +62,14 @@ def build_collocation_problem(model: Model, smoothing: float = SMOOTHING) -> CMJ
 
 
 def collocation_method(model: Model, intervals: int, *, verbose: bool = False,
-                       max_iter: int = 3000) -> DirectCollocation:
-    """Radau IIA (d = 3) on ``intervals`` intervals, linear controls, exact Hessian, the
-    model's state boxes, t_f in [0.2, HORIZON] s."""
+                       max_iter: int = 3000, control_nodes: int | None = None
+                       ) -> DirectCollocation:
+    """Radau IIA (d = 3) on ``intervals`` intervals, linear controls (a value at every mesh
+    point, or ``control_nodes`` nodal values: the paper's 21), exact Hessian, the model's
+    state boxes, t_f in [0.2, HORIZON] s."""
     return DirectCollocation(intervals=intervals, degree=3, state_bounds=model.state_bounds(),
                              final_time_bounds=(0.2, HORIZON), tol=1e-6, max_iter=max_iter,
-                             verbose=verbose)
+                             verbose=verbose, control_nodes=control_nodes)
 
 
 def generic_guess(model: Model, kind: str, *, tf: float = 1.0, level: float = 0.5,
@@ -92,14 +94,18 @@ def generic_guess(model: Model, kind: str, *, tf: float = 1.0, level: float = 0.
 
 def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,
                       meshes: tuple[int, ...] = MESHES, verbose: bool = False,
-                      label: str = "", verify: bool = True) -> CollocationResult:
+                      label: str = "", verify: bool = True,
+                      control_nodes: int | None = None) -> CollocationResult:
     """Solve the jump on each mesh in turn from ``guess`` (then from the previous mesh's
-    solution), and verify the finest interval by interval with the exact model."""
+    solution), and verify the finest interval by interval with the exact model;
+    ``control_nodes``: the paper's nodal parameterisation (e.g. 21) instead of a control value
+    at every mesh point."""
     cmj = build_collocation_problem(model)
     stages, sol = [], None
     start = guess
     for N in meshes:
-        tr = RadauCollocation(cmj.problem, collocation_method(model, N, verbose=verbose))
+        tr = RadauCollocation(cmj.problem, collocation_method(model, N, verbose=verbose,
+                                                              control_nodes=control_nodes))
         sol = tr.solve(tr.guess_from(start), warm=isinstance(start, Solution))
         stages.append({"stage": f"radau-{N}", "intervals": N, "success": bool(sol.success),
                        "message": sol.message, "jump_height_m": -float(sol.J)
@@ -137,7 +143,7 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
     the nodes, its states at the segment boundaries). Returns (solution, interval
-    verification at the segment boundaries, the problem's CMJ)."""
+    verification on ~10 sub-intervals per segment, the problem's CMJ)."""
     from ...ocp.multiple_shooting import MultipleShooting, SegmentedShooting, nodal_guess
     from .problem import DEFAULT_STEPS, build_paper_problem, method
 
@@ -149,7 +155,10 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
     traj = sol_c.trajectory
     sol = ms.solve(ms.guess_from(nodal_guess(ms, traj), traj))
     tr = sol.trajectory
-    b = np.asarray(ms.bounds)
+    # verified on ~10 sub-intervals per segment (the grid states of each segment, and every
+    # segment boundary: there the new segment's start, so the continuity defect is included)
+    step = max(1, int(ms.R) // (10 * ms.K))
+    b = np.unique(np.concatenate([np.arange(0, ms.R + 1, step), ms.bounds]))
     try:
         iv = interval_defects(model, tr.t[b], tr.x[b], sol.controls)
     except RuntimeError as exc:
