@@ -15,10 +15,10 @@ from musclesim.tasks.cmj import collocation as CC
 def motion(model):
     """0.15 s of the smoothed twin (the NLP's dynamics: the exact model's rates differ from it
     by the smoothing, which would show as a first-order floor h (f - f_smooth)) from standing
-    under excitations rising linearly from 0.05 to 0.2 (RK4, 0.02 ms steps): a control every linear-control mesh represents
-    exactly, so the defects measure the transcription alone. (Its fibres stay inside
-    0.4-1.6 lM0, which the jump's rows require: below, f_L ~ 0 divides the smoothing of the
-    slack-tendon kink into large rate changes.)"""
+    under excitations rising linearly from 0.05 to 0.2 (RK4, 0.02 ms steps): a control every
+    linear-control mesh represents exactly, so the defects measure the transcription alone.
+    (Its fibres stay inside 0.4-1.6 lM0, which the jump's rows require: below, f_L ~ 0
+    divides the smoothing of the slack-tendon kink into large rate changes.)"""
 
     def ramp(t):
         return np.full(model.nu, 0.05 + t)
