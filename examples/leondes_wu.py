@@ -120,6 +120,33 @@ def study(*, nodes=(5, 11, 21, 41, 81), switches=(1, 2, 3), verbose: bool = Fals
     }
 
 
+def transcriptions(nodes: int = 21) -> dict[str, dict]:
+    """The ``nodes``-node problem three ways (casadi backend): single shooting, multiple
+    shooting (10 segments) and Radau collocation with the same nodal controls on a 100-interval
+    mesh; and collocation with a control value at every one of 160 mesh points (the
+    continuous problem's optimum, 5.6497, approached from above)."""
+    from musclesim.ocp import DirectCollocation
+    from musclesim.ocp.multiple_shooting import MultipleShooting, solve_multiple_shooting
+
+    p = build_problem(backend="casadi")
+    po = ParameterOptimization(nodes=nodes, steps=400, scheme="rk4", tol=1e-11, verbose=False)
+    runs = {
+        f"single shooting, {nodes} nodes": lambda: solve(p, po),
+        f"multiple shooting, {nodes} nodes, 10 segments":
+            lambda: solve_multiple_shooting(p, MultipleShooting(segments=10, shooting=po)),
+        f"radau collocation, {nodes} nodes, N=100": lambda: solve(p, DirectCollocation(
+            intervals=100, control_nodes=nodes, tol=1e-10, verbose=False)),
+        "radau collocation, N=160 (free controls)": lambda: solve(p, DirectCollocation(
+            intervals=160, tol=1e-10, verbose=False)),
+    }
+    out = {}
+    for name, fn in runs.items():
+        sol = fn()
+        out[name] = {"J": sol.J, "iterations": sol.nit, "wall_time": sol.wall_time,
+                     "success": sol.success}
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     import argparse
     import json
@@ -127,7 +154,18 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--verbose", action="store_true", help="print every iteration")
+    ap.add_argument("--transcriptions", action="store_true",
+                    help="the 21-node problem by single and multiple shooting and collocation")
     args = ap.parse_args(argv)
+    if args.transcriptions:
+        res = transcriptions()
+        if args.json:
+            print(json.dumps(res))
+            return
+        for name, r in res.items():
+            print(f"{name:<48} J = {r['J']:.6f}  {r['iterations']:4d} it  "
+                  f"{r['wall_time']:6.2f} s  {r['success']}")
+        return
     out = study(verbose=args.verbose)
     if args.json:
         print(json.dumps(out))
