@@ -70,7 +70,7 @@ def test_leondes_wu_optimum_equals_single_shooting():
     p = _leondes_wu()
     single = solve(p, PO)
     for K in (1, 4, 10):
-        multi = solve_multiple_shooting(p, MultipleShooting(segments=K, shooting=PO))
+        multi = solve(p, MultipleShooting(segments=K, shooting=PO))  # the front door
         assert multi.success, multi.message
         assert multi.J == pytest.approx(single.J, rel=1e-8)
         assert multi.J == pytest.approx(5.9886, abs=1e-4)  # the 21-node optimum

@@ -9,6 +9,7 @@ from musclesim.ocp.collocation import DirectCollocation
 from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
 from musclesim.ocp.differentiation import Adjoint, CentralDifferences, ForwardDifferences
 from musclesim.ocp.method import ParameterOptimization
+from musclesim.ocp.multiple_shooting import MultipleShooting
 from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.solution import Solution, Trajectory
@@ -26,6 +27,7 @@ __all__ = [
     "FreeFinalTime",
     "Heun",
     "IterationInfo",
+    "MultipleShooting",
     "NodalControls",
     "ParameterOptimization",
     "Problem",

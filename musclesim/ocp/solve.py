@@ -173,9 +173,12 @@ def solve(problem: Problem, method=None, z0=None) -> Solution:
     """
     method = method if method is not None else ParameterOptimization()
     from musclesim.ocp.collocation import DirectCollocation, solve_collocation
+    from musclesim.ocp.multiple_shooting import MultipleShooting, solve_multiple_shooting
 
     if isinstance(method, DirectCollocation):
         return solve_collocation(problem, method, z0)
+    if isinstance(method, MultipleShooting):
+        return solve_multiple_shooting(problem, method, z0)
     t_start = time.perf_counter()
     tr, shooting = _build(problem, method)
     if isinstance(tr.params, NodalControls) and tr.steps_per_arc % tr.params.intervals:
