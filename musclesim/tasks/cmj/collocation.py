@@ -29,9 +29,9 @@ log = logging.getLogger("musclesim.tasks.cmj")
 #: Upper bound of the lift-off time (s): the paper's model left the ground at 1.03 s, its
 #: subjects at 1.1-1.3 s.
 HORIZON = 2.0
-#: Mesh intervals of the stages: each warm-started from the previous stage's solution (the
-#: 20-interval stage finds the slow countermovement cheaply; on its own it is too coarse: it
-#: reaches its t_f bound and 44-48 cm that the finer meshes take back).
+#: Mesh intervals of the stages, each warm-started from the previous stage's solution (from a
+#: generic guess the 20-interval stage finds the slow countermovement; on its own it is too
+#: coarse: it reaches its t_f bound and 44-48 cm, which the finer meshes take back).
 MESHES = (20, 50, 100)
 #: The smoothing factor of the kinks (1: the widths documented beside each kink).
 SMOOTHING = 1.0
