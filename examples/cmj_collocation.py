@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import time
 from dataclasses import dataclass, field
@@ -69,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="collocation mesh intervals in turn, e.g. 50,100")
     parser.add_argument("--segments", type=int, default=12, help="multiple-shooting segments")
     parser.add_argument("--no-confirm", action="store_true", help="skip the multiple shooting")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no IPOPT / SLSQP progress lines (every 25th / 10th iteration)")
     args = parser.parse_args(argv)
     try:
         meshes = tuple(int(v) for v in args.meshes.split(","))
@@ -85,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.segments < 1:
         print(f"cmj_collocation: --segments must be >= 1, got {args.segments}", file=sys.stderr)
         return 2
+    if not args.quiet:  # the multiple-shooting progress lines (musclesim.ocp log, INFO)
+        logging.basicConfig(level=logging.INFO, format="%(message)s")
     model = ms.load_model()
     records, results = [], []
     for kind, tf, level in STARTS[: args.starts]:
@@ -92,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         print(f"collocation from a generic guess ({label}), meshes {meshes} ...", flush=True)
         res = CC.solve_collocation(model, CC.generic_guess(model, kind, tf=tf, level=level),
-                                   meshes=meshes, label=label)
+                                   meshes=meshes, label=label, verbose=not args.quiet)
         a = audit(model, res.solution.trajectory, intervals=res.intervals)
         rec = _record(label, f"radau N={meshes[-1]}", res.solution, res.cmj, res.intervals, a,
                       time.perf_counter() - t0)
@@ -111,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
               f"from the best collocation optimum ...", flush=True)
         t0 = time.perf_counter()
         sol, iv, cmj = CC.confirm_by_multiple_shooting(model, col_result,
-                                                       segments=args.segments)
+                                                       segments=args.segments,
+                                                       verbose=not args.quiet)
         a = audit(model, sol.trajectory, intervals=iv)
         rec = _record("seeded from the best collocation optimum",
                       f"multiple shooting K={args.segments}", sol, cmj, iv, a,

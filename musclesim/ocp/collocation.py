@@ -88,7 +88,7 @@ class DirectCollocation:
             are divided by it); unnamed states: max(|lower|, |upper|) of finite state bounds,
             else max(1, largest |x| of the guess and x0).
         max_iter, tol: IPOPT's iteration limit and tolerance (``constr_viol_tol`` = tol too).
-        verbose: print IPOPT's iteration lines (print_level 5) or nothing.
+        verbose: print IPOPT's header and every 25th iteration line, or nothing.
         ipopt_options: extra IPOPT options (names with or without the ``ipopt.`` prefix).
         expand: expand the NLP to casadi's scalar graph (SX) before differentiating: the
             Hessian of the Lagrangian is then a sparse symbolic graph, several times cheaper than
@@ -504,6 +504,7 @@ class RadauCollocation:
                 "ipopt.acceptable_constr_viol_tol": 10 * self.method.tol,
                 "ipopt.acceptable_iter": 15,
                 "ipopt.print_level": 5 if self.method.verbose else 0, "ipopt.sb": "yes",
+                "ipopt.print_frequency_iter": 25,
                 "print_time": False, "ipopt.mu_strategy": "adaptive",
                 "ipopt.nlp_scaling_method": "gradient-based", "expand": self.method.expand}
         if warm:  # near a solution: a small barrier parameter, points kept near their bounds
