@@ -8,6 +8,8 @@ $(BIN)/musclesim: pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
+	@# the OpenSim oracle tests need the opensim extra; where it cannot be installed they skip
+	$(BIN)/pip install --quiet -e '.[opensim]' || echo "opensim could not be installed: the OpenSim tests will skip"
 	@touch $@
 
 .PHONY: venv demo test lint bench clean
