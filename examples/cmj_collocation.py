@@ -143,6 +143,10 @@ def main(argv: list[str] | None = None) -> int:
             - min(r["jump_height_m"] for r in records if r["transcription"].startswith("radau"))),
         "height_difference_between_transcriptions_m": (max(heights.values())
                                                        - min(heights.values())),
+        "note": ("the collocation has a control value at every mesh point (N + 1 per muscle), "
+                 "the multiple shooting the paper's 21 nodes: their difference includes the "
+                 "control resolution (README: with 21 nodes both ways the jump agrees within "
+                 "0.3 cm)"),
     }
     summary["audit"] = a.to_dict()
     paths["summary_json"].write_text(json.dumps(summary, indent=2, default=float) + "\n",
