@@ -7,13 +7,13 @@ import importlib.util
 import math
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
+from _ocp_problems import minimum_time
 from test_ocp_event_time import J_STAR, T_STAR, push_off
 
 from musclesim.errors import MusclesimError
-from musclesim.ocp import DirectCollocation, FreeFinalTime, Problem, solve
+from musclesim.ocp import DirectCollocation, Problem, solve
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The true optimum of Leondes-Wu (bang-bang with optimised switching times,
@@ -65,21 +65,11 @@ def test_event_time_push_off_is_exact():
     assert sol.trajectory.events["full_extension"] == pytest.approx(T_STAR, rel=1e-8)
 
 
-def _min_time(N: int, controls: str = "constant") -> Problem:
-    return Problem(
-        dynamics=lambda t, x, u: ca.vertcat(x[1], u[0]), x0=[0.0, 0.0],
-        state_names=["s", "v"], control_names=["u"],
-        final_time=FreeFinalTime(lower=0.5, upper=5.0, guess=1.0),
-        terminal_cost=lambda tf, xf: tf,
-        terminal_equality=lambda tf, xf: ca.vertcat(xf[0] - 1.0, xf[1]),
-        control_bounds={"u": (-1.0, 1.0)}, backend="casadi", name="min_time")
-
-
 @pytest.mark.parametrize("N", [2, 10])
 def test_minimum_time_double_integrator(N):
     """s'' = u, |u| <= 1, rest to rest over 1 m: bang-bang, T* = 2 s, the switch at 1 s; with
     an even number of constant-control intervals the switch is on a mesh point: exact."""
-    sol = solve(_min_time(N), DirectCollocation(intervals=N, controls="constant",
+    sol = solve(minimum_time(guess=1.0), DirectCollocation(intervals=N, controls="constant",
                                                  verbose=False, tol=1e-12))
     assert sol.success, sol.message
     assert sol.tf == pytest.approx(2.0, rel=1e-8)
@@ -98,7 +88,7 @@ def test_bad_input_is_named():
     with pytest.raises(MusclesimError, match="backend='casadi'"):
         solve(numpy_problem, DirectCollocation(intervals=4, verbose=False))
     with pytest.raises(MusclesimError, match="guess vector needs"):
-        solve(_min_time(4), DirectCollocation(intervals=4, verbose=False), np.zeros(3))
+        solve(minimum_time(), DirectCollocation(intervals=4, verbose=False), np.zeros(3))
 
 
 def test_nodal_controls_on_a_finer_mesh_give_the_parameterised_optimum():

@@ -6,12 +6,12 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
+from _ocp_problems import minimum_time
 
 from musclesim.errors import MusclesimError
-from musclesim.ocp import FreeFinalTime, ParameterOptimization, Problem, solve
+from musclesim.ocp import ParameterOptimization, Problem, solve
 from musclesim.ocp.multiple_shooting import (
     MultipleShooting,
     SegmentedShooting,
@@ -29,16 +29,9 @@ def _leondes_wu():
 
 
 def _min_time() -> Problem:
-    """s'' = u, |u| <= 1, rest to rest over 1 m, in minimum time, with the speed limited to
-    0.9 m/s (an integral path constraint, Eqs. 12-15, so that its rows are differentiated)."""
-    return Problem(
-        dynamics=lambda t, x, u: ca.vertcat(x[1], u[0]), x0=[0.0, 0.0],
-        state_names=["s", "v"], control_names=["u"],
-        final_time=FreeFinalTime(lower=0.5, upper=5.0, guess=1.5),
-        terminal_cost=lambda tf, xf: tf,
-        terminal_equality=lambda tf, xf: ca.vertcat(xf[0] - 1.0, xf[1]),
-        path_state_inequality=lambda t, x: ca.vertcat(x[1] - 0.9),  # v <= 0.9 m/s
-        control_bounds={"u": (-1.0, 1.0)}, backend="casadi", name="min_time")
+    """The minimum-time problem with its speed limited to 0.9 m/s (an integral path
+    constraint, Eqs. 12-15, so that its rows are differentiated)."""
+    return minimum_time(speed_limit=0.9)
 
 
 PO = ParameterOptimization(nodes=21, steps=400, scheme="rk4", verbose=False, tol=1e-11,
@@ -80,12 +73,7 @@ def test_leondes_wu_optimum_equals_single_shooting():
 def test_minimum_time_double_integrator_is_exact():
     """Two constant pieces (the bang-bang optimum is one of them) and RK4, which integrates
     piecewise-constant accelerations exactly: T = 2 s to the NLP tolerance."""
-    p = Problem(dynamics=lambda t, x, u: ca.vertcat(x[1], u[0]), x0=[0.0, 0.0],
-                state_names=["s", "v"], control_names=["u"],
-                final_time=FreeFinalTime(lower=0.5, upper=5.0, guess=1.5),
-                terminal_cost=lambda tf, xf: tf,
-                terminal_equality=lambda tf, xf: ca.vertcat(xf[0] - 1.0, xf[1]),
-                control_bounds={"u": (-1.0, 1.0)}, backend="casadi", name="min_time")
+    p = minimum_time()
     po = ParameterOptimization(nodes=2, parameterization="constant", steps=40, scheme="rk4",
                                verbose=False, tol=1e-12, max_iter=200)
     sol = solve_multiple_shooting(p, MultipleShooting(segments=4, shooting=po),
