@@ -98,7 +98,9 @@ class DirectCollocation:
             21); ``intervals`` must be a multiple of ``control_nodes - 1`` so that every node
             is a mesh point. None: a value at every mesh point.
         compile: compile the NLP's functions to C (cached per machine; the casadi VM when no
-            compiler is found or ``MUSCLESIM_COMPILE=0``).
+            compiler is found or ``MUSCLESIM_COMPILE=0``). Off by default: the jump's NLP
+            (N = 50, not expanded) was 51 MB of C and took 356 s to compile at -O1, for
+            iterations about 5x faster than in the VM.
     """
 
     intervals: int = 100
@@ -298,7 +300,6 @@ class RadauCollocation:
         free, self.tf_lo, self.tf_hi, self.tf_guess = _final_time(p, method)
         self.layout = L = _Layout(n, m, N, d, method.controls, free, method.control_nodes)
         self.tau, C, B = radau_coefficients(d)
-        self.scale = None  # set per solve (depends on the guess)
 
         # --- one interval: defects and quadrature, mapped over the mesh
         x0s = ca.SX.sym("x0", n)
@@ -530,8 +531,7 @@ class RadauCollocation:
         D, sx = self._scales(w0)
         solver, gs = self._solver(D, sx, warm)
         t_built = time.perf_counter()
-        res = solver(x0=w0 / D, lbx=self.lbw / D, ubx=self.ubw / D, lbg=self.lbg / 1.0,
-                     ubg=self.ubg)
+        res = solver(x0=w0 / D, lbx=self.lbw / D, ubx=self.ubw / D, lbg=self.lbg, ubg=self.ubg)
         stats = solver.stats()
         w = np.asarray(res["x"], float).ravel() * D
         return self.solution(w, stats=stats, wall_time=time.perf_counter() - t_start,
