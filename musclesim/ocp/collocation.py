@@ -99,8 +99,8 @@ class DirectCollocation:
             is a mesh point. None: a value at every mesh point.
         compile: compile the NLP's functions to C (cached per machine; the casadi VM when no
             compiler is found or ``MUSCLESIM_COMPILE=0``). Off by default: the jump's NLP
-            (N = 50, not expanded) was 51 MB of C and took 356 s to compile at -O1, for
-            iterations about 5x faster than in the VM.
+            (N = 50, not expanded) was 51 MB of C and took 356 s to compile at -O1; an
+            iteration then took 0.13 s, against 0.63 s in the VM (0.22 s expanded).
     """
 
     intervals: int = 100
