@@ -17,6 +17,28 @@ import numpy as np
 from ..trajectory import Trajectory
 
 
+def _exact_rhs(model, excitation: Callable[[float], np.ndarray]):
+    """(f(t, x), ∂f/∂x(t, x), per-state magnitude) of the exact model (its casadi twin) under
+    ``excitation``: what every Radau check here integrates. The magnitudes are 1 (rad, rad/s,
+    activation) and F0 for the tendon forces (absolute tolerances are rtol times them)."""
+    import casadi as ca
+
+    S = model.symbolic
+    xs, us = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+    jac_fn = ca.Function("rhs_jac", [xs, us], [ca.jacobian(S.rhs(xs, us), xs)])
+    rhs = S.rhs
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return np.asarray(rhs(x, excitation(t))).ravel()
+
+    def jac(t: float, x: np.ndarray) -> np.ndarray:
+        return np.asarray(jac_fn(x, excitation(t)))
+
+    scale = np.ones(model.nx)
+    scale[model.slices["tendon_force"]] = model.muscles.F0
+    return f, jac, scale
+
+
 def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndarray],
                     t_final: float, *, t_eval: np.ndarray | None = None, rtol: float = 1e-9,
                     breakpoints: Sequence[float] = (),
@@ -27,27 +49,16 @@ def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndar
     point itself, event ``"liftoff"``, when ``stop_at_liftoff`` and it happens); ``extra``
     holds ``nfev`` and ``njev`` (one-element arrays).
     """
-    import casadi as ca
     from scipy.integrate import solve_ivp
 
-    S = model.symbolic
-    xs, us = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
-    jac_fn = ca.Function("rhs_jac", [xs, us], [ca.jacobian(S.rhs(xs, us), xs)])
-    rhs, grf = S.rhs, S.grf
-
-    def f(t: float, x: np.ndarray) -> np.ndarray:
-        return np.asarray(rhs(x, excitation(t))).ravel()
-
-    def jac(t: float, x: np.ndarray) -> np.ndarray:
-        return np.asarray(jac_fn(x, excitation(t)))
+    f, jac, scale = _exact_rhs(model, excitation)
+    grf = model.symbolic.grf
 
     def liftoff(t: float, x: np.ndarray) -> float:
         return float(grf(x)[1])
 
     liftoff.terminal = True  # type: ignore[attr-defined]
     liftoff.direction = -1  # type: ignore[attr-defined]
-    scale = np.ones(model.nx)
-    scale[model.slices["tendon_force"]] = model.muscles.F0
     atol = rtol * scale
     t_eval = np.linspace(0.0, t_final, 2) if t_eval is None else np.asarray(t_eval, float)
     edges = np.unique(np.r_[0.0, [b for b in breakpoints if 0.0 < b < t_final], t_final])
@@ -96,27 +107,16 @@ def interval_defects(model, t_nodes: np.ndarray, x_nodes: np.ndarray,
     re-simulation (``samples`` points per interval, each interval's start included), on which
     a trajectory audit sees the exact model between the nodes.
     """
-    import casadi as ca
     from scipy.integrate import solve_ivp
 
     S = model.symbolic
-    xs, us = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
-    jac_fn = ca.Function("rhs_jac", [xs, us], [ca.jacobian(S.rhs(xs, us), xs)])
+    f, jac, scale = _exact_rhs(model, lambda t: controls(np.array([t]))[0])
     t_nodes = np.asarray(t_nodes, float)
     x_nodes = np.asarray(x_nodes, float)
-    scale = np.ones(model.nx)
-    scale[model.slices["tendon_force"]] = model.muscles.F0
     atol = rtol * scale
     ends, ts, xs_out = [], [], []
     for k in range(t_nodes.size - 1):
         a, b = t_nodes[k], t_nodes[k + 1]
-
-        def f(t, x):
-            return np.asarray(S.rhs(x, controls(np.array([t]))[0])).ravel()
-
-        def jac(t, x):
-            return np.asarray(jac_fn(x, controls(np.array([t]))[0]))
-
         sol = solve_ivp(f, (a, b), x_nodes[k], method="Radau", jac=jac, rtol=rtol, atol=atol,
                         dense_output=True)
         if not sol.success:
