@@ -33,9 +33,15 @@ them). Constraints:
   zero (>= 0 for "falling", <= 0 for "rising") at every mesh point before it, so t_f is the
   first crossing at the mesh's resolution; t_f in (0, horizon] (or the horizon bounds' upper).
 
-All intervals' defects and quadratures are one casadi Function mapped over the mesh; IPOPT
-gets the exact sparse Jacobian and, by default, the exact Hessian of the Lagrangian (casadi
-algorithmic differentiation). The dynamics must be C2 where the solution goes: a model's kinks
+The NLP is assembled from blocks (:mod:`musclesim.ocp.blocknlp`): the dynamics (and the
+running cost's integrand) at every collocation point, the path rows and the event signal at
+every mesh point, and the terminal functions, each a function of that point's state, control
+and t_f; the defects' polynomial slopes are a constant sparse matrix. Each block's Jacobian
+and Hessian are derived once on its few inputs and compiled to C (cached per machine), so
+IPOPT gets the exact sparse Jacobian and Hessian of the Lagrangian without casadi deriving
+them for the whole mesh (the jump at N = 100: 2 s to build the NLP, against 46 s for the
+expanded whole-mesh graph, and 0.02 s of derivatives an iteration, against 0.2 s).
+The dynamics must be C2 where the solution goes: a model's kinks
 (heel law, slack tendon, fibre guards) are smoothed for the NLP (``Model.smoothed``), and the
 result is checked interval by interval with the exact model
 (:func:`musclesim.integrate.reference.interval_defects`).
@@ -50,8 +56,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
 from musclesim.errors import MusclesimError, closest
+from musclesim.ocp.blocknlp import Block, BlockNLP
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.solution import Solution
 from musclesim.trajectory import Trajectory
@@ -60,9 +68,7 @@ log = logging.getLogger("musclesim.ocp")
 
 CONTROL_KINDS = ("linear", "constant")
 HESSIANS = ("exact", "limited-memory")
-#: gcc flags of the compiled NLP: -O1 compiles the Hessian code several times faster than -O2
-#: for a small loss in run time (measured in ``benchmarks/collocation.py``).
-COMPILE_FLAGS = ("-O1", "-fPIC", "-shared")
+PARALLEL = ("serial", "thread")
 #: IPOPT's initial barrier parameter for a warm start (a mesh refinement).
 WARM_MU = 1e-5
 
@@ -90,17 +96,15 @@ class DirectCollocation:
         max_iter, tol: IPOPT's iteration limit and tolerance (``constr_viol_tol`` = tol too).
         verbose: print IPOPT's header and every 25th iteration line, or nothing.
         ipopt_options: extra IPOPT options (names with or without the ``ipopt.`` prefix).
-        expand: expand the NLP to casadi's scalar graph (SX) before differentiating: the
-            Hessian of the Lagrangian is then a sparse symbolic graph, several times cheaper than
-            the matrix graph's forward-over-reverse sweeps.
         control_nodes: linear controls only: the number of nodal values per control, uniform
             over [0, t_f] and linear in between (the paper's parameterisation, Eq. 23, e.g.
             21); ``intervals`` must be a multiple of ``control_nodes - 1`` so that every node
             is a mesh point. None: a value at every mesh point.
-        compile: compile the NLP's functions to C (cached per machine; the casadi VM when no
-            compiler is found or ``MUSCLESIM_COMPILE=0``). Off by default: the jump's NLP
-            (N = 50, not expanded) was 51 MB of C and took 356 s to compile at -O1; an
-            iteration then took 0.13 s, against 0.63 s in the VM (0.22 s expanded).
+        compile: compile the blocks' functions and derivatives (the dynamics at a point, the
+            path rows, the event signal; :mod:`musclesim.ocp.blocknlp`) to C, once per
+            machine; the casadi VM when False, when no compiler is found or with
+            ``MUSCLESIM_COMPILE=0``.
+        parallel: "serial" or "thread": evaluate the blocks' instances on two threads.
     """
 
     intervals: int = 100
@@ -115,8 +119,8 @@ class DirectCollocation:
     verbose: bool = True
     ipopt_options: Mapping[str, Any] | None = None
     control_nodes: int | None = None
-    compile: bool = False
-    expand: bool = True
+    compile: bool = True
+    parallel: str = "serial"
 
     def __post_init__(self) -> None:
         if not isinstance(self.intervals, int) or self.intervals < 1:
@@ -144,6 +148,9 @@ class DirectCollocation:
                 raise MusclesimError(
                     f"DirectCollocation: control_nodes={w!r} needs controls='linear', an integer "
                     f">= 2 and intervals ({self.intervals}) a multiple of control_nodes - 1")
+        if self.parallel not in PARALLEL:
+            raise MusclesimError(f"DirectCollocation: parallel='{self.parallel}' is not valid; "
+                                 f"valid: {', '.join(PARALLEL)}")
         if not float(self.tol) > 0.0:
             raise MusclesimError(f"DirectCollocation: tol must be > 0: {self.tol}")
 
@@ -301,102 +308,32 @@ class RadauCollocation:
         self.layout = L = _Layout(n, m, N, d, method.controls, free, method.control_nodes)
         self.tau, C, B = radau_coefficients(d)
 
-        # --- one interval: defects and quadrature, mapped over the mesh
-        x0s = ca.SX.sym("x0", n)
-        Xi = ca.SX.sym("Xi", n, d)  # points 1..d (the last one is the next mesh point)
-        ua, ub = ca.SX.sym("ua", m), ca.SX.sym("ub", m)
-        t0, h = ca.SX.sym("t0"), ca.SX.sym("h")
-        pts = [x0s] + [Xi[:, j] for j in range(d)]
-        defects, quad = [], 0
-        for j in range(1, d + 1):
-            tj = t0 + self.tau[j] * h
-            uj = ua + self.tau[j] * (ub - ua) if method.controls == "linear" else ua
-            fj = _col(p.dynamics(tj, pts[j], uj))
-            slope = sum(C[r, j] * pts[r] for r in range(d + 1))
-            defects.append(slope - h * fj)
-            if p.running_cost is not None:
-                quad += B[j] * h * _col(p.running_cost(tj, pts[j], uj))
-        interval = ca.Function("radau_interval", [x0s, Xi, ua, ub, t0, h],
-                               [ca.vertcat(*defects), quad], {"cse": True})
-        self.interval = interval
-
-        # --- pointwise functions at a mesh point (path rows, event signal)
-        xs, us, ts = ca.SX.sym("x", n), ca.SX.sym("u", m), ca.SX.sym("t")
-        rows, names = [], []
+        self.C, self.B = C, B
+        # --- pointwise functions of z = [x, u, t_f], q = [t / t_f] at a mesh point
+        z, q = ca.SX.sym("z", n + m + 1), ca.SX.sym("q", 1)
+        xs, us, ts = z[:n], z[n:n + m], q[0] * z[n + m]
+        rows = []
         if p.path_state_inequality is not None:
-            r = _col(p.path_state_inequality(ts, xs))
-            rows.append(r)
-            names += [f"state path {i}" for i in range(r.shape[0])]
+            rows.append(_col(p.path_state_inequality(ts, xs)))
         if p.path_control_inequality is not None:
-            r = _col(p.path_control_inequality(ts, xs, us))
-            rows.append(r)
-            names += [f"control path {i}" for i in range(r.shape[0])]
-        self.path_rows = len(names)
-        self.path_fn = ca.Function("path", [ts, xs, us], [ca.vertcat(*rows) if rows else
-                                                          ca.SX(0, 1)], {"cse": True})
+            rows.append(_col(p.path_control_inequality(ts, xs, us)))
+        self.path_rows = int(sum(r.shape[0] for r in rows))
+        self._path_point = ca.Function("path", [z, q], [ca.vertcat(*rows)]) if rows else None
         ev = p.event
         if ev is not None:
             sig = _col(ev.signal(ts, xs, us, _col(p.dynamics(ts, xs, us))))
             sign = 1.0 if ev.direction == "falling" else -1.0
-            self.event_fn = ca.Function("event", [ts, xs, us], [sign * sig], {"cse": True})
-
-        # --- the NLP in physical variables; scaling is applied in solve()
-        w = ca.MX.sym("w", L.nw)
-        X, Xc, U, tf = L.split(w)
-        if tf is None:
-            tf = self.tf_lo
-        hstep = tf / N
-        t_mesh = ca.linspace(0, 1, N + 1).T * tf  # (1, N+1)
-        if method.controls == "linear":
-            if method.control_nodes is not None:  # nodal values, linear onto the mesh points
-                Umesh = U @ ca.DM(_interpolation(N, method.control_nodes).T)
-            else:
-                Umesh = U
-            Ua, Ub = Umesh[:, :N], Umesh[:, 1:]
-        else:
-            Ua, Ub = U, U
-            Umesh = ca.horzcat(U, U[:, -1])
-        Xin = []
-        for i in range(N):
-            inner = [Xc[:, i * (d - 1) + j] for j in range(d - 1)] if d > 1 else []
-            Xin.append(ca.horzcat(*inner, X[:, i + 1]))
-        mapped = interval.map(N)
-        dfx, qx = mapped(X[:, :N], ca.horzcat(*Xin), Ua, Ub, t_mesh[:, :N],
-                         ca.repmat(hstep, 1, N))
-        g_parts = [ca.vec(dfx)]  # defects (n d N), = 0
-        groups = {"defects": (0, n * d * N, "eq")}
-        k = n * d * N
-        J = ca.sum2(qx) if p.running_cost is not None else 0
-        xf = X[:, N]
-        if p.terminal_cost is not None:
-            J = J + _col(p.terminal_cost(tf, xf))
-        for key, fn, kind in (("terminal_equality", p.terminal_equality, "eq"),
-                              ("terminal_inequality", p.terminal_inequality, "ineq")):
-            if fn is not None:
-                v = _col(fn(tf, xf))
-                g_parts.append(v)
-                groups[key] = (k, k + v.shape[0], kind)
-                k += v.shape[0]
-        if self.path_rows:
-            P = self.path_fn.map(N + 1)(t_mesh, X, Umesh)
-            g_parts.append(ca.vec(P))
-            groups["path"] = (k, k + self.path_rows * (N + 1), "ineq")
-            k += self.path_rows * (N + 1)
-        if ev is not None:
-            E = self.event_fn.map(N + 1)(t_mesh, X, Umesh)
-            g_parts.append(E[:, N].T)
-            groups["event"] = (k, k + 1, "eq")
-            k += 1
-            g_parts.append(-E[:, :N].T)
-            groups["event_side"] = (k, k + N, "ineq")
-            k += N
-        self.groups = groups
-        self.ng = k
-        self.w, self.J, self.g = w, J, ca.vertcat(*g_parts)
+            self._event_point = ca.Function("event", [z, q], [sign * sig])
+        t_build = time.perf_counter()
+        blocks, S, P, c, pobj, self.groups = self._assemble()
+        self.ng = S.shape[0]
+        self.nlp = BlockNLP(blocks, L.nw, S, P, c, pobj, compile=method.compile,
+                            label="radau")
         self.lbg = np.concatenate([np.zeros(b - a) if kind == "eq" else np.full(b - a, -np.inf)
-                                   for a, b, kind in groups.values()])
-        self.ubg = np.zeros(k)
-        self._fg = ca.Function("fg", [w], [J, self.g])
+                                   for a, b, kind in self.groups.values()])
+        self.ubg = np.zeros(self.ng)
+        self.build_time = time.perf_counter() - t_build
+        self._fg = None
         self._built = {}
 
         # --- bounds in physical units
@@ -411,6 +348,193 @@ class RadauCollocation:
         ubu = np.repeat(p.control_upper[:, None], nu_cols, axis=1)
         self.lbw = L.join(lbx, lbc, lbu, self.tf_lo if free else None)
         self.ubw = L.join(ubx, ubc, ubu, self.tf_hi if free else None)
+
+    # --- the NLP as blocks (musclesim.ocp.blocknlp) ---------------------------------------
+    def _index(self) -> tuple[Callable, Callable, Callable, int | None]:
+        """Index functions of w: mesh state k, interior point (i, j), control column; t_f's."""
+        L = self.layout
+        n, m, d = L.n, L.m, L.d
+        b_u = L.n_mesh + L.n_inner
+
+        def ix(k: int) -> np.ndarray:
+            return k * n + np.arange(n)
+
+        def ic(i: int, j: int) -> np.ndarray:
+            return L.n_mesh + (i * (d - 1) + j - 1) * n + np.arange(n)
+
+        def iu(col: int) -> np.ndarray:
+            return b_u + col * m + np.arange(m)
+
+        return ix, ic, iu, (L.nw - 1 if L.time_free else None)
+
+    def _control_weights(self, i: int, tau: float) -> np.ndarray:
+        """Weights of the control columns giving u at normalised time (i + tau) / N (the
+        linear interpolant through the mesh values, or the nodal values of Eq. 23; the
+        interval's value for constant controls)."""
+        L = self.layout
+        wts = np.zeros(L.n_ctrl)
+        if L.controls == "constant":
+            wts[min(i, L.N - 1)] = 1.0
+            return wts
+        W = _interpolation(L.N, L.control_nodes) if L.control_nodes is not None else None
+        for k, c in ((i, 1.0 - tau), (i + 1, tau)):
+            if c == 0.0 or k > L.N:
+                continue
+            if W is None:
+                wts[k] += c
+            else:
+                wts += c * W[k]
+        return wts
+
+    def _point_rows(self, x_idx: np.ndarray, weights: np.ndarray) -> tuple[list, list, list]:
+        """Triplets (row, col, value) of A for z = [x, u, t_f] at one point."""
+        L = self.layout
+        n, m = L.n, L.m
+        _, _, iu, itf = self._index()
+        rows, cols, vals = list(range(n)), list(x_idx), [1.0] * n
+        for col in np.flatnonzero(weights):
+            rows += list(n + np.arange(m))
+            cols += list(iu(int(col)))
+            vals += [float(weights[col])] * m
+        if itf is not None:
+            rows.append(n + m)
+            cols.append(itf)
+            vals.append(1.0)
+        return rows, cols, vals
+
+    def _assemble(self):
+        """(blocks, S, P, c, p, groups) of the collocation NLP (module docstring): the
+        dynamics at every collocation point, the path rows and the event signal at every mesh
+        point, and the terminal functions are blocks; the defects' polynomial slopes are S."""
+        import casadi as ca
+
+        p, L = self.problem, self.layout
+        n, m, N, d = L.n, L.m, L.N, L.d
+        ix, ic, iu, itf = self._index()
+        tf_const = 0.0 if L.time_free else self.tf_lo
+        nzp = n + m + 1
+        z, q = ca.SX.sym("z", nzp), ca.SX.sym("q", 1)
+        xs, us, tfs = z[:n], z[n:n + m], z[n + m]
+        ts = q[0] * tfs
+        has_L = p.running_cost is not None
+        h = tfs / N
+        out = [h * _col(p.dynamics(ts, xs, us))]
+        if has_L:
+            out.append(h * _col(p.running_cost(ts, xs, us)))
+        point_fn = ca.Function("point", [z, q], [ca.vertcat(*out)])
+        nr_pt = n + (1 if has_L else 0)
+
+        def point_block(name: str, fn, instances: list[tuple[np.ndarray, np.ndarray, float]]):
+            rows, cols, vals = [], [], []
+            for k, (x_idx, wts, _) in enumerate(instances):
+                r, c_, v = self._point_rows(x_idx, wts)
+                rows += [k * nzp + ri for ri in r]
+                cols += c_
+                vals += v
+            K = len(instances)
+            A = sp.csr_matrix((vals, (rows, cols)), shape=(K * nzp, L.nw))
+            a = np.zeros(K * nzp)
+            a[nzp - 1::nzp] = tf_const
+            Q = np.array([[tq for _, _, tq in instances]])
+            return Block(name, fn, A, a, Q)
+
+        blocks = []
+        # dynamics at the collocation points, instance i d + j - 1
+        pts = []
+        for i in range(N):
+            for j in range(1, d + 1):
+                x_idx = ic(i, j) if j < d else ix(i + 1)
+                pts.append((x_idx, self._control_weights(i, self.tau[j]), (i + self.tau[j]) / N))
+        blocks.append(point_block("dynamics", point_fn, pts))
+        nr_all = [N * d * nr_pt]
+        # defects: sum_r C[r, j] x_{i,r} (S) - h f (P)
+        S_r, S_c, S_v, P_r, P_c, P_v = [], [], [], [], [], []
+        pobj = []
+        for i in range(N):
+            xr = [ix(i)] + [ic(i, r) for r in range(1, d)] + [ix(i + 1)]
+            for j in range(1, d + 1):
+                row0 = i * n * d + (j - 1) * n
+                for r in range(d + 1):
+                    if self.C[r, j] != 0.0:
+                        S_r += list(row0 + np.arange(n))
+                        S_c += list(xr[r])
+                        S_v += [self.C[r, j]] * n
+                inst = i * d + j - 1
+                P_r += list(row0 + np.arange(n))
+                P_c += list(inst * nr_pt + np.arange(n))
+                P_v += [-1.0] * n
+                if has_L:
+                    pobj.append((inst * nr_pt + n, self.B[j]))
+        groups = {"defects": (0, n * d * N, "eq")}
+        k = n * d * N
+        r_base = nr_all[0]
+        # terminal functions of (t_f, x_N): cost, equalities, inequalities
+        zt = ca.SX.sym("zt", n + 1)
+        xf, tff = zt[:n], zt[n]
+        t_out, t_rows = [], {}
+        cost_row = None
+        if p.terminal_cost is not None:
+            cost_row = 0
+            t_out.append(_col(p.terminal_cost(tff, xf)))
+        pos = len(t_out)
+        for key, fn in (("terminal_equality", p.terminal_equality),
+                        ("terminal_inequality", p.terminal_inequality)):
+            if fn is not None:
+                v = _col(fn(tff, xf))
+                t_out.append(v)
+                t_rows[key] = (pos, pos + v.shape[0])
+                pos += v.shape[0]
+        if t_out:
+            tfn = ca.Function("terminal", [zt, ca.SX.sym("q", 0)], [ca.vertcat(*t_out)])
+            rows = list(range(n)) + ([n] if itf is not None else [])
+            cols = list(ix(N)) + ([itf] if itf is not None else [])
+            A = sp.csr_matrix(([1.0] * len(rows), (rows, cols)), shape=(n + 1, L.nw))
+            a = np.zeros(n + 1)
+            a[n] = tf_const
+            blocks.append(Block("terminal", tfn, A, a, np.zeros((0, 1))))
+            if cost_row is not None:
+                pobj.append((r_base + cost_row, 1.0))
+            for key in ("terminal_equality", "terminal_inequality"):
+                if key in t_rows:
+                    lo, up = t_rows[key]
+                    P_r += list(k + np.arange(up - lo))
+                    P_c += list(r_base + np.arange(lo, up))
+                    P_v += [1.0] * (up - lo)
+                    groups[key] = (k, k + up - lo,
+                                   "eq" if key == "terminal_equality" else "ineq")
+                    k += up - lo
+            r_base += pos
+        # path rows at the mesh points
+        mesh = [(ix(kk), self._control_weights(kk, 0.0) if kk < N else
+                 self._control_weights(N - 1, 1.0), kk / N) for kk in range(N + 1)]
+        if self.path_rows:
+            pr = self.path_rows
+            blocks.append(point_block("path", self._path_point, mesh))
+            P_r += list(k + np.arange(pr * (N + 1)))
+            P_c += list(r_base + np.arange(pr * (N + 1)))
+            P_v += [1.0] * (pr * (N + 1))
+            groups["path"] = (k, k + pr * (N + 1), "ineq")
+            k += pr * (N + 1)
+            r_base += pr * (N + 1)
+        if p.event is not None:
+            blocks.append(point_block("event", self._event_point, mesh))
+            P_r.append(k)
+            P_c.append(r_base + N)
+            P_v.append(1.0)
+            groups["event"] = (k, k + 1, "eq")
+            k += 1
+            P_r += list(k + np.arange(N))
+            P_c += list(r_base + np.arange(N))
+            P_v += [-1.0] * N
+            groups["event_side"] = (k, k + N, "ineq")
+            k += N
+            r_base += N + 1
+        S = sp.csr_matrix((S_v, (S_r, S_c)), shape=(k, L.nw))
+        P = sp.csr_matrix((P_v, (P_r, P_c)), shape=(k, r_base))
+        pv = np.zeros(r_base)
+        for r, v in pobj:
+            pv[r] += v
+        return blocks, S, P, np.zeros(L.nw), pv, groups
 
     # --- guesses --------------------------------------------------------------------------
     def times(self, tf: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -490,8 +614,6 @@ class RadauCollocation:
         if key in self._built:
             return self._built[key]
         L = self.layout
-        wh = ca.MX.sym("wh", L.nw)
-        J, g = self._fg(ca.DM(D) * wh)
         # defects in units of each state's scale
         gs = np.ones(self.ng)
         a, b, _ = self.groups["defects"]
@@ -507,7 +629,9 @@ class RadauCollocation:
                 "ipopt.print_level": 5 if self.method.verbose else 0, "ipopt.sb": "yes",
                 "ipopt.print_frequency_iter": 25,
                 "print_time": False, "ipopt.mu_strategy": "adaptive",
-                "ipopt.nlp_scaling_method": "gradient-based", "expand": self.method.expand}
+                "ipopt.nlp_scaling_method": "gradient-based",
+                # the derivatives come from the blocks (no casadi AD through the NLP graph)
+                "calc_lam_p": False, "no_nlp_grad": True}
         if warm:  # near a solution: a small barrier parameter, points kept near their bounds
             opts.update({"ipopt.mu_init": WARM_MU, "ipopt.bound_push": 1e-8,
                          "ipopt.bound_frac": 1e-8, "ipopt.mu_strategy": "monotone"})
@@ -515,10 +639,10 @@ class RadauCollocation:
             opts["ipopt.hessian_approximation"] = "limited-memory"
         for k, v in (self.method.ipopt_options or {}).items():
             opts[k if "." in k or k == "print_time" else f"ipopt.{k}"] = v
-        nlp = {"x": wh, "f": J, "g": ca.DM(gs) * g}
-        solver = ca.nlpsol("radau", "ipopt", nlp, opts)
-        if self.method.compile:
-            solver = _compiled(solver, opts)
+        fns = self.nlp.functions(D, gs, parallel=self.method.parallel)
+        for name in ("grad_f", "jac_g", "hess_lag"):
+            opts[name] = fns[name]
+        solver = ca.nlpsol("radau", "ipopt", fns["nlp"], opts)
         self._built[key] = (solver, gs)
         return solver, gs
 
@@ -539,6 +663,8 @@ class RadauCollocation:
 
     # --- reading a point ------------------------------------------------------------------
     def constraints(self, w: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+        if self._fg is None:
+            self._fg = self.nlp.functions(np.ones(self.layout.nw), np.ones(self.ng))["fg"]
         J, g = self._fg(w)
         g = np.asarray(g, float).ravel()
         return float(J), {name: g[a:b] for name, (a, b, _) in self.groups.items()}
@@ -628,37 +754,6 @@ class RadauCollocation:
                   "event_time": tf if self.problem.event is not None else None,
                   "ipopt_status": status},
         )
-
-
-def _compiled(solver, opts: dict):
-    """The same IPOPT solver on the NLP's functions (objective, constraints, their Jacobian
-    and the Hessian of the Lagrangian) compiled to C once per machine
-    (:func:`musclesim.native.compiled.build_library`); the VM solver if compilation fails."""
-    import tempfile
-    from pathlib import Path
-
-    import casadi as ca
-
-    from musclesim.native.compiled import build_library, compilation_enabled
-
-    if not compilation_enabled():
-        return solver
-    try:
-        with tempfile.TemporaryDirectory() as tmp:
-            c_file = Path(tmp) / "radau_nlp.c"
-            solver.generate_dependencies(c_file.name, {"with_header": False})
-            # casadi writes into the working directory
-            Path(c_file.name).replace(c_file)
-            src = c_file.read_text()
-        t0 = time.perf_counter()
-        lib = build_library(src, "radau_nlp", flags=COMPILE_FLAGS, key_extra=ca.__version__)
-        log.info("radau collocation: NLP functions compiled (%.1f s, cached in %s)",
-                 time.perf_counter() - t0, lib.parent)
-        return ca.nlpsol("radau", "ipopt", str(lib), opts)
-    except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
-        log.warning("radau collocation: C compilation failed (%s: %s); using the casadi VM",
-                    type(exc).__name__, exc)
-        return solver
 
 
 def solve_collocation(problem: Problem, method: DirectCollocation,
