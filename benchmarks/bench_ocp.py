@@ -28,7 +28,7 @@ from musclesim.ocp import FreeFinalTime, ParameterOptimization, Problem, solve
 from musclesim.ocp.evaluation import Evaluator
 from musclesim.ocp.gradients import BatchRunner
 from musclesim.ocp.scaling import Scaling
-from musclesim.ocp.solve import _build
+from musclesim.ocp.transcription import transcribe
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -79,7 +79,8 @@ def _best(fn, repeat: int) -> float:
 
 def _gradient_cost(problem, method, z, repeat: int) -> tuple[float, float]:
     """(seconds per forward integration, seconds per gradient), cache bypassed."""
-    tr, sh = _build(problem, method)
+    _t = transcribe(problem, method)
+    tr, sh = _t.layout, _t.shooting
     D = Scaling.variables(tr.lb, tr.ub, z, method.scaling)
     runner = BatchRunner(sh, method.executor)
 
@@ -149,7 +150,8 @@ def main(argv: list[str] | None = None) -> None:
             m = ParameterOptimization(nodes=21, steps=steps, gradient="exact",
                                       path_constraints=mode, path_points=50, verbose=False)
             t0 = time.perf_counter()
-            tr, sh = _build(prob, m)
+            _t = transcribe(prob, m)
+            tr, sh = _t.layout, _t.shooting
             tb = time.perf_counter() - t0
             sh.exact(zbig)
             te = _best(lambda sh=sh: sh.evaluate(zbig[None, :]), rep)

@@ -25,7 +25,7 @@ import musclesim as ms
 from musclesim.ocp import Adjoint, ForwardDifferences
 from musclesim.ocp.evaluation import Evaluator
 from musclesim.ocp.gradients import BatchRunner
-from musclesim.ocp.solve import _build
+from musclesim.ocp.transcription import transcribe
 from musclesim.tasks import cmj as C
 
 BASELINE = json.loads((Path(__file__).parent / "baseline_liftoff.json").read_text())
@@ -44,7 +44,8 @@ def median_ms(fn, repeat: int) -> float:
 def point(model, z: np.ndarray, repeat: int) -> dict[str, float]:
     cmj = C.build_problem(model).with_horizon(float(z[-1]))
     meth = C.method(model, nodes=21, steps=C.DEFAULT_STEPS, verbose=False, engine="compiled")
-    _, sh = _build(cmj.problem, meth)
+    _t = transcribe(cmj.problem, meth)
+    _, sh = _t.layout, _t.shooting
     out = {"J": -float(sh.evaluate(z[None, :]).J[0])}
 
     def fresh_eval():
@@ -64,7 +65,8 @@ def point(model, z: np.ndarray, repeat: int) -> dict[str, float]:
     out["exact_forward_reverse_ms"] = median_ms(fresh_exact, repeat)
     lanes = C.method(model, nodes=21, steps=C.DEFAULT_STEPS, verbose=False, engine="compiled",
                      gradient=ForwardDifferences(lanes=8))
-    tr, shl = _build(cmj.problem, lanes)
+    _t = transcribe(cmj.problem, lanes)
+    tr, shl = _t.layout, _t.shooting
 
     def lane_fd():
         Evaluator(tr, shl, BatchRunner(shl), np.ones(tr.nz)).gradient(z)
@@ -90,7 +92,8 @@ def main(argv: list[str] | None = None) -> dict:
     names = list(BASELINE["points"])
     cmj = C.build_problem(model).with_horizon(1.0)
     meth = C.method(model, nodes=21, steps=C.DEFAULT_STEPS, verbose=False, engine="compiled")
-    _, sh = _build(cmj.problem, meth)
+    _t = transcribe(cmj.problem, meth)
+    _, sh = _t.layout, _t.shooting
     t1 = sh.event_time(z1)
     z2 = C.resample(z1, model.nu, 21, 1.0, 1.1 * t1, 21)
     rows = []

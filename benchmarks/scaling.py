@@ -33,7 +33,7 @@ from bench_model import table, time_per_call
 
 import musclesim as ms
 from musclesim.ocp import ParameterOptimization
-from musclesim.ocp.solve import _build
+from musclesim.ocp.transcription import transcribe
 from musclesim.tasks.cmj import rosenbrock_scheme
 from musclesim.tasks.generated import chain_initial_state, chain_problem, write_chain_model
 
@@ -67,7 +67,8 @@ def measure(n_links: int, n_muscles: int, *, steps: int, repeat: int, workdir: P
                                    gradient="exact", path_constraints="integral",
                                    scaling=False, verbose=False)
     t0 = time.perf_counter()
-    tr, sh = _build(problem, method)
+    _t = transcribe(problem, method)
+    tr, sh = _t.layout, _t.shooting
     z = np.r_[np.full(tr.nz - 1, 0.05), 0.2]
     J, c, _, _ = sh.exact(z)  # builds the derivative graph
     t_build = time.perf_counter() - t0

@@ -50,17 +50,17 @@ class SmallJump:
 
     @cached_property
     def sh_loop(self):
-        from musclesim.ocp.solve import _build
+        from musclesim.ocp.transcription import transcribe
 
-        return _build(self.problem, self.loop)[1]
+        return transcribe(self.problem, self.loop).shooting
 
     @cached_property
     def sh_compiled(self):
-        from musclesim.ocp.solve import _build
+        from musclesim.ocp.transcription import transcribe
 
         if self.compiled is None:
             pytest.skip("needs a C compiler")
-        return _build(self.problem, self.compiled)[1]
+        return transcribe(self.problem, self.compiled).shooting
 
     def clipped_z0(self) -> np.ndarray:
         """z0 with its controls clipped into [0, 1] (a start inside the bounds)."""

@@ -133,7 +133,7 @@ def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
     """The optimum musclesim shipped before joint ranges and friction (tests/data): the hip
     flexes to 275 deg, the trunk through the thighs, and the toe needs mu > 2."""
     from musclesim.ocp import solution_at
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
     from musclesim.tasks import cmj as C
 
     d = json.loads(FIXTURE.read_text())
@@ -159,7 +159,8 @@ def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
     # step's start state weighted by the fraction s of the step before the crossing (the
     # integral state is read on the chord at the crossing, like every output)
     P = sol.constraints["path"][0] + C.PATH_EPSILON
-    _, sh = _build(problem, meth)
+    _t = transcribe(problem, meth)
+    _, sh = _t.layout, _t.shooting
     Y, _, _ = sh.engine.forward(sh.map.y0, sh.controls.values(z), sh.stop_row)
     h = d["horizon_s"] / d["steps"]
     k = traj.t.size - 1  # grid points 0 .. k-1, then the crossing inside step k-1 -> k

@@ -92,11 +92,12 @@ def test_grid_signals_are_the_models_at_the_grid_states(model):
     functions there: F_v/BW (Model.ground_reaction, Pinocchio), -(Eq. 33) from
     Model.center_of_mass, and the scaled path rows (Model.limits.rows); and the grid states
     equal ms.simulate with the same fixed steps."""
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
 
     cmj = C.build_problem(model).with_horizon(0.2)
-    _, sh = _build(cmj.problem, C.method(model, nodes=4, steps=200, verbose=False,
+    _t = transcribe(cmj.problem, C.method(model, nodes=4, steps=200, verbose=False,
                                          engine="loop"))
+    _, sh = _t.layout, _t.shooting
     z = np.r_[np.full(4 * model.nu, 0.05), 0.2]
     Cm = sh.controls.values(z)
     Y, O, done = sh.engine.forward(sh.map.y0, Cm)

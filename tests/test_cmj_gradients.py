@@ -64,7 +64,7 @@ def test_lane_fd_equals_serial(jump) -> None:
     C(z) + h dC/dz_i, not C(z + h e_i), and the kernel is compiled with -ffast-math. A wrong
     restart state or control window would be O(1) wrong on its columns."""
     from musclesim.native.lane_fd import LaneFD
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
 
     model, task, z = jump
     serial = evaluate_gradient(task.problem, _method(model, ForwardDifferences()), z)
@@ -81,7 +81,7 @@ def test_lane_fd_equals_serial(jump) -> None:
                                        atol=5e-5 * np.abs(serial["dc"][i]).max(), err_msg=i)
     # nodes j >= 2 start at tau_{j-1}: blocks of lanes sorted by their first differing row skip
     # that prefix (t_f changes every row: its lane runs in full); measured 43 % saved
-    cache = _build(task.problem, meth)[1]._cache  # the kernels of (problem, method)
+    cache = transcribe(task.problem, meth).shooting._cache  # the kernels of (problem, method)
     (lane_fd,) = [v for v in cache.values() if isinstance(v, LaneFD)]
     full = 8 * int(np.ceil(170 / 8)) * (STEPS + 1)
     saved = 1.0 - lane_fd.lane_steps / full

@@ -15,7 +15,7 @@ from musclesim.errors import MusclesimError
 from musclesim.native.compiled import compilation_enabled
 from musclesim.native.lane_fd import LaneFD
 from musclesim.ocp import Adjoint, ForwardDifferences, evaluate, evaluate_gradient, solve
-from musclesim.ocp.solve import _build
+from musclesim.ocp.transcription import transcribe
 from musclesim.tasks import cmj as C
 
 pytestmark = pytest.mark.skipif(not compilation_enabled(), reason="needs a C compiler")
@@ -48,7 +48,7 @@ def test_lane_finite_differences_match_the_exact_gradient(jump):
     # the lanes ran: the base point and one lane run of base + nz perturbations (a base event
     # missed on the lanes falls back to serial differences: nz more integrations)
     assert fd["integrations"] == z0.size + 2
-    sh = _build(jump.problem, meth)[1]  # the step map and kernels built for meth (cached)
+    sh = transcribe(jump.problem, meth).shooting  # the step map and kernels built for meth (cached)
     lane_fds = [v for v in sh._cache.values() if isinstance(v, LaneFD) and v.lanes == 8]
     assert len(lane_fds) == 1
     lanes = lane_fds[0]

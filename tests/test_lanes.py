@@ -133,12 +133,12 @@ def jump():
     """The countermovement jump's step map (y, c) -> (y_next, o) (musclesim.ocp.stepmap) at
     standing states and mid-range controls: c = [t, h, u(t_k), u(t_k + h)]."""
     import musclesim as ms
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
     from musclesim.tasks import cmj as C
 
     m = ms.load_model()
-    sh = _build(C.build_problem(m).problem,
-                C.method(m, nodes=21, steps=4200, verbose=False, engine="loop"))[1]
+    sh = transcribe(C.build_problem(m).problem,
+                C.method(m, nodes=21, steps=4200, verbose=False, engine="loop")).shooting
     f = sh.map.step
     rng = np.random.default_rng(7)
     B = 13

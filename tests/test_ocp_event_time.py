@@ -264,10 +264,11 @@ def test_trial_point_without_event_gets_the_penalty():
     from musclesim.ocp.evaluation import Evaluator
     from musclesim.ocp.gradients import BatchRunner
     from musclesim.ocp.nlp import PENALTY, Progress, ScaledFunctions
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
 
     m = method(gradient="exact", scaling=False)
-    tr, sh = _build(push_off("casadi", control_bounds={"u": (0.0, 1.0)}), m)
+    _t = transcribe(push_off("casadi", control_bounds={"u": (0.0, 1.0)}), m)
+    tr, sh = _t.layout, _t.shooting
     ev = Evaluator(tr, sh, BatchRunner(sh), np.ones(tr.nz))
     good, weak = np.full(NODES, 0.9), np.full(NODES, 0.3)
     prog = Progress(tr, ev, None, 0.0, None, good)

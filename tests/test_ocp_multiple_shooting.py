@@ -46,7 +46,7 @@ def test_derivatives_equal_central_differences(problem):
     z = np.clip(ms.tr.guess + rng.uniform(-0.3, 0.3, ms.nz), ms.tr.lb, ms.tr.ub)
     w = ms.guess_from(z)
     w[ms.nz:] += rng.normal(0, 0.1, w.size - ms.nz)  # off the continuous trajectory
-    gJ, Je, Ji = ms.derivatives(w)
+    gJ, Je, Ji = ms.split_derivatives(w)
     h = 1e-6
     for i in range(w.size):
         wp, wm = w.copy(), w.copy()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from musclesim.ocp import ParameterOptimization
-from musclesim.ocp.solve import _build
+from musclesim.ocp.transcription import transcribe
 
 _spec = importlib.util.spec_from_file_location(
     "bench_ocp", Path(__file__).resolve().parents[1] / "benchmarks" / "bench_ocp.py")
@@ -29,7 +29,8 @@ def _timed(fn):
 @pytest.mark.parametrize("steps", [2000, pytest.param(8000, marks=pytest.mark.slow)])
 def test_169_variables_evaluation_and_exact_gradient_are_fast(steps: int) -> None:
     m = ParameterOptimization(nodes=21, steps=steps, gradient="exact", verbose=False)
-    tr, sh = _build(bench.synthetic_muscle_problem(), m)
+    _t = transcribe(bench.synthetic_muscle_problem(), m)
+    tr, sh = _t.layout, _t.shooting
     assert tr.nz == 169 and tr.n_grid_steps == steps
     z = np.r_[np.full(168, 0.3), 1.0]
     ev, t_eval = _timed(lambda: sh.evaluate(z[None, :]))

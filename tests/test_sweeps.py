@@ -124,9 +124,9 @@ def test_nothing_lifts_off_is_a_failed_evaluation(jump):
     assert "no falling zero crossing" in ev["errors"][0]
     r = evaluate_gradient(problem, jump.compiled, z)
     assert not r["ok"]
-    from musclesim.ocp.solve import _build
+    from musclesim.ocp.transcription import transcribe
 
-    assert np.isnan(_build(problem, jump.compiled)[1].event_time(z))
+    assert np.isnan(transcribe(problem, jump.compiled).shooting.event_time(z))
 
 
 def test_exact_gradient_of_the_full_cmj_map_matches_central_differences(model):

@@ -27,6 +27,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,6 +78,61 @@ def _source(fn: Any, name: str) -> str:
     return cg.dump()
 
 
+def _run_parallel(cmds: list[list[str]], cc: str) -> None:
+    """Run the compile commands, as many at once as the machine has cores."""
+    jobs = max(1, os.cpu_count() or 1)
+    pending, running = list(cmds), []
+    while pending or running:
+        while pending and len(running) < jobs:
+            running.append(subprocess.Popen(pending.pop(0), stdout=subprocess.PIPE,
+                                            stderr=subprocess.PIPE, text=True))
+        proc = running.pop(0)
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            for other in running:
+                other.kill()
+            raise RuntimeError(f"{cc} failed: {err.strip()[:2000]}")
+
+
+def library_path(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
+                 flags: tuple[str, ...] = DEFAULT_FLAGS, key_extra: str = "",
+                 link_flags: tuple[str, ...] = ("-shared",)) -> Path:
+    """Where :func:`build_library` caches the library of these arguments (it may not exist)."""
+    cc = compiler() or ""
+    parts = [(src, flags)] if isinstance(src, str) else [(s, tuple(f)) for s, f in src]
+    key_items = [cc, key_extra] + (["one-step"] if isinstance(src, str) else list(link_flags))
+    for s_, f_ in parts:
+        key_items += [s_, *f_, "\1"]
+    key = hashlib.sha256("\0".join(key_items).encode()).hexdigest()
+    if isinstance(src, str):  # the key of libraries cached before parts existed
+        key = hashlib.sha256("\0".join([src, cc, *flags, key_extra]).encode()).hexdigest()
+    return cache_dir() / f"{name}_{key[:20]}.so"
+
+
+_BACKGROUND: dict[Path, threading.Thread] = {}
+
+
+def build_in_background(src: Sequence[tuple[str, tuple[str, ...]]], name: str, *,
+                        key_extra: str = "") -> Path:
+    """Start :func:`build_library` on a daemon thread (once per library) and return the path
+    the library will have; a later caller finds it with ``path.exists()``. A process that
+    exits first leaves no partial library (the build renames a finished file into place)."""
+    path = library_path(src, name, key_extra=key_extra)
+    if path.exists() or (path in _BACKGROUND and _BACKGROUND[path].is_alive()):
+        return path
+
+    def work() -> None:
+        try:
+            build_library(src, name, key_extra=key_extra)
+        except Exception as exc:  # noqa: BLE001 - the fast build stays in use
+            log.warning("background build of %s failed: %s", name, exc)
+
+    thread = threading.Thread(target=work, name=f"build {name}", daemon=True)
+    _BACKGROUND[path] = thread
+    thread.start()
+    return path
+
+
 def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
                   flags: tuple[str, ...] = DEFAULT_FLAGS, key_extra: str = "",
                   link_flags: tuple[str, ...] = ("-shared",)) -> Path:
@@ -97,15 +153,9 @@ def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *
     cc = compiler()
     assert cc is not None
     parts = [(src, flags)] if isinstance(src, str) else [(s, tuple(f)) for s, f in src]
-    key_items = [cc, key_extra] + (["one-step"] if isinstance(src, str) else list(link_flags))
-    for s_, f_ in parts:
-        key_items += [s_, *f_, "\1"]
-    key = hashlib.sha256("\0".join(key_items).encode()).hexdigest()
-    if isinstance(src, str):  # the key of libraries cached before parts existed
-        key = hashlib.sha256("\0".join([src, cc, *flags, key_extra]).encode()).hexdigest()
-    d = cache_dir()
+    lib = library_path(src, name, flags=flags, key_extra=key_extra, link_flags=link_flags)
+    d = lib.parent
     d.mkdir(parents=True, exist_ok=True)
-    lib = d / f"{name}_{key[:20]}.so"
     if lib.exists():
         return lib
     t0 = time.perf_counter()
@@ -124,10 +174,10 @@ def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *
         if isinstance(src, str):
             run([cc, *flags, "-o", str(out), str(files[0]), "-lm"])
         else:
-            objs = []
-            for (_, f_), c_file in zip(parts, files, strict=True):
-                objs.append(c_file.with_suffix(".o"))
-                run([cc, "-c", "-fPIC", *f_, "-o", str(objs[-1]), str(c_file)])
+            objs = [c_file.with_suffix(".o") for c_file in files]
+            cmds = [[cc, "-c", "-fPIC", *f_, "-o", str(o), str(c_file)]
+                    for (_, f_), c_file, o in zip(parts, files, objs, strict=True)]
+            _run_parallel(cmds, cc)
             run([cc, *link_flags, "-o", str(out), *map(str, objs), "-lm"])
         os.replace(out, lib)
     log.info("compiled %s (%d kB of C) in %.2f s -> %s", name,

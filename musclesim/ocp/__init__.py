@@ -14,6 +14,7 @@ from musclesim.ocp.nlp import IterationInfo
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.solution import Solution, Trajectory
 from musclesim.ocp.solve import evaluate, evaluate_gradient, solution_at, solve
+from musclesim.ocp.transcription import Transcription, transcribe
 
 __all__ = [
     "Adjoint",
@@ -36,8 +37,10 @@ __all__ = [
     "Solution",
     "SwitchingControls",
     "Trajectory",
+    "Transcription",
     "evaluate",
     "evaluate_gradient",
     "solution_at",
     "solve",
+    "transcribe",
 ]

@@ -38,9 +38,14 @@ import scipy.sparse as sp
 
 log = logging.getLogger("musclesim.ocp")
 
-#: gcc flags of the compiled blocks (-O1: a few seconds to compile, measured in
-#: ``benchmarks/transcriptions.py``).
-BLOCK_FLAGS = ("-O1", "-fPIC", "-shared")
+#: gcc flags of the quick build of the blocks: the jump's 4.4 MB of derivative code compiles in
+#: ~6 s at -O0 (one file per function, as many at once as there are cores) against ~90 s at
+#: -O1; an iteration at N = 100 then spends 0.04 s in the blocks against 0.013 s (IPOPT's
+#: linear algebra: ~0.16 s).
+BLOCK_FLAGS = ("-O0",)
+#: ... and the optimised build, made on a background thread after the first quick one and used
+#: by every NLP built once it exists (its derivatives cost 3x less per iteration).
+OPTIMISED_FLAGS = ("-O1",)
 
 
 @dataclass
@@ -161,20 +166,33 @@ class BlockNLP:
 
     # --- compilation ---------------------------------------------------------------------
     @staticmethod
-    def _compile(fns: list, label: str) -> list:
+    def _compile(fns: list, label: str, background: bool = True) -> list:
         import casadi as ca
 
-        from musclesim.native.compiled import build_library, compilation_enabled
+        from musclesim.native.compiled import (
+            build_in_background,
+            build_library,
+            compilation_enabled,
+            library_path,
+        )
 
         if not compilation_enabled():
             return fns
         try:
-            cg = ca.CodeGenerator(f"{label}_blocks.c", {"with_header": False})
+            sources = []
             for trio in fns:
                 for f in trio:
+                    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
                     cg.add(f)
-            lib = build_library(cg.dump(), f"{label}_blocks", flags=BLOCK_FLAGS,
-                                key_extra=ca.__version__)
+                    sources.append(cg.dump())
+            name = f"{label}_blocks"
+            optimised = [(src, OPTIMISED_FLAGS) for src in sources]
+            lib = library_path(optimised, name, key_extra=ca.__version__)
+            if not lib.exists():  # the quick build now, the optimised one for later NLPs
+                lib = build_library([(src, BLOCK_FLAGS) for src in sources], name,
+                                    key_extra=ca.__version__)
+                if background:
+                    build_in_background(optimised, name, key_extra=ca.__version__)
             return [tuple(ca.external(f.name(), str(lib)) for f in trio) for trio in fns]
         except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
             log.warning("%s: compiling the blocks failed (%s: %s); using the casadi VM", label,

@@ -62,6 +62,7 @@ from musclesim.errors import MusclesimError, closest
 from musclesim.ocp.blocknlp import Block, BlockNLP
 from musclesim.ocp.problem import EventTime, FreeFinalTime, Problem
 from musclesim.ocp.solution import Solution
+from musclesim.ocp.transcription import Transcription
 from musclesim.trajectory import Trajectory
 
 log = logging.getLogger("musclesim.ocp")
@@ -291,9 +292,12 @@ def _col(v) -> Any:
     return ca.vertcat(*v) if isinstance(v, (list, tuple)) else v
 
 
-class RadauCollocation:
+class RadauCollocation(Transcription):
     """The collocation NLP of one problem (module docstring): built once, solved from any
     guess with :meth:`solve`."""
+
+    name = "radau collocation"
+    supports = staticmethod(supports)
 
     def __init__(self, problem: Problem, method: DirectCollocation) -> None:
         reason = supports(problem, method)
@@ -333,7 +337,7 @@ class RadauCollocation:
                                    for a, b, kind in self.groups.values()])
         self.ubg = np.zeros(self.ng)
         self.build_time = time.perf_counter() - t_build
-        self._fg = None
+        self._fns1 = None
         self._built = {}
 
         # --- bounds in physical units
@@ -413,11 +417,12 @@ class RadauCollocation:
         ix, ic, iu, itf = self._index()
         tf_const = 0.0 if L.time_free else self.tf_lo
         nzp = n + m + 1
-        z, q = ca.SX.sym("z", nzp), ca.SX.sym("q", 1)
+        # q = [t / t_f, h / t_f]: the function (and its compiled code) does not depend on N
+        z, q = ca.SX.sym("z", nzp), ca.SX.sym("q", 2)
         xs, us, tfs = z[:n], z[n:n + m], z[n + m]
         ts = q[0] * tfs
         has_L = p.running_cost is not None
-        h = tfs / N
+        h = q[1] * tfs
         out = [h * _col(p.dynamics(ts, xs, us))]
         if has_L:
             out.append(h * _col(p.running_cost(ts, xs, us)))
@@ -435,7 +440,7 @@ class RadauCollocation:
             A = sp.csr_matrix((vals, (rows, cols)), shape=(K * nzp, L.nw))
             a = np.zeros(K * nzp)
             a[nzp - 1::nzp] = tf_const
-            Q = np.array([[tq for _, _, tq in instances]])
+            Q = np.array([tq for _, _, tq in instances]).T
             return Block(name, fn, A, a, Q)
 
         blocks = []
@@ -444,7 +449,8 @@ class RadauCollocation:
         for i in range(N):
             for j in range(1, d + 1):
                 x_idx = ic(i, j) if j < d else ix(i + 1)
-                pts.append((x_idx, self._control_weights(i, self.tau[j]), (i + self.tau[j]) / N))
+                pts.append((x_idx, self._control_weights(i, self.tau[j]),
+                            ((i + self.tau[j]) / N, 1.0 / N)))
         blocks.append(point_block("dynamics", point_fn, pts))
         nr_all = [N * d * nr_pt]
         # defects: sum_r C[r, j] x_{i,r} (S) - h f (P)
@@ -506,7 +512,7 @@ class RadauCollocation:
             r_base += pos
         # path rows at the mesh points
         mesh = [(ix(kk), self._control_weights(kk, 0.0) if kk < N else
-                 self._control_weights(N - 1, 1.0), kk / N) for kk in range(N + 1)]
+                 self._control_weights(N - 1, 1.0), (kk / N,)) for kk in range(N + 1)]
         if self.path_rows:
             pr = self.path_rows
             blocks.append(point_block("path", self._path_point, mesh))
@@ -535,6 +541,43 @@ class RadauCollocation:
         for r, v in pobj:
             pv[r] += v
         return blocks, S, P, np.zeros(L.nw), pv, groups
+
+    # --- the Transcription interface -------------------------------------------------------
+    @property
+    def nw(self) -> int:
+        return self.layout.nw
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lbw.copy(), self.ubw.copy()
+
+    def guess(self, start: Trajectory | Solution | np.ndarray | None = None) -> np.ndarray:
+        """w from a w vector, a Trajectory or Solution (resampled), or None (generic)."""
+        if isinstance(start, np.ndarray):
+            w0 = start.reshape(-1)
+            if w0.size != self.layout.nw:
+                raise MusclesimError(f"a collocation guess vector needs {self.layout.nw} "
+                                     f"entries, got {w0.size}")
+            return w0.astype(float)
+        return self.guess_from(start)
+
+    def evaluate(self, w: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+        return self.constraints(np.asarray(w, float))
+
+    def constraint_kinds(self) -> dict[str, str]:
+        return {name: kind for name, (_, _, kind) in self.groups.items()}
+
+    def derivatives(self, w: np.ndarray) -> tuple[np.ndarray, sp.csc_matrix]:
+        """dJ/dw and the sparse dc/dw (exact: the blocks' compiled derivatives)."""
+
+        fns = self._unscaled()
+        _, grad = fns["grad_f"](w, [])
+        _, jac = fns["jac_g"](w, [])
+        return np.asarray(grad, float).ravel(), _dm_to_scipy(jac)
+
+    def _unscaled(self) -> dict:
+        if self._fns1 is None:
+            self._fns1 = self.nlp.functions(np.ones(self.layout.nw), np.ones(self.ng))
+        return self._fns1
 
     # --- guesses --------------------------------------------------------------------------
     def times(self, tf: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -663,9 +706,7 @@ class RadauCollocation:
 
     # --- reading a point ------------------------------------------------------------------
     def constraints(self, w: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
-        if self._fg is None:
-            self._fg = self.nlp.functions(np.ones(self.layout.nw), np.ones(self.ng))["fg"]
-        J, g = self._fg(w)
+        J, g = self._unscaled()["fg"](w)
         g = np.asarray(g, float).ravel()
         return float(J), {name: g[a:b] for name, (a, b, _) in self.groups.items()}
 
@@ -756,16 +797,16 @@ class RadauCollocation:
         )
 
 
+def _dm_to_scipy(M) -> sp.csc_matrix:
+    """A casadi sparse matrix (DM) as scipy CSC."""
+    spc = M.sparsity()
+    return sp.csc_matrix((np.asarray(M.nonzeros(), float), np.asarray(spc.row()),
+                          np.asarray(spc.colind())), shape=(M.size1(), M.size2()))
+
+
 def solve_collocation(problem: Problem, method: DirectCollocation,
                       guess: Trajectory | Solution | np.ndarray | None = None) -> Solution:
     """Transcribe ``problem`` by Radau collocation and solve it from ``guess`` (a Trajectory,
     a previous Solution — e.g. on a coarser mesh —, a w vector, or None: the generic guess)."""
     tr = RadauCollocation(problem, method)
-    if isinstance(guess, np.ndarray):
-        w0 = guess.reshape(-1)
-        if w0.size != tr.layout.nw:
-            raise MusclesimError(f"a collocation guess vector needs {tr.layout.nw} entries, got "
-                                 f"{w0.size}")
-    else:
-        w0 = tr.guess_from(guess)
-    return tr.solve(w0, warm=isinstance(guess, Solution))
+    return tr.solve(tr.guess(guess), warm=isinstance(guess, Solution))

@@ -15,7 +15,7 @@ import numpy as np
 from musclesim.ocp.checkpoint import Checkpoint, zkey
 from musclesim.ocp.differentiation import Adjoint
 from musclesim.ocp.gradients import BatchRunner, FDResult, finite_difference, forward_steps
-from musclesim.ocp.transcription import Transcription
+from musclesim.ocp.layout import ShootingLayout
 
 log = logging.getLogger("musclesim.ocp")
 
@@ -43,7 +43,7 @@ class Record:
 class Evaluator:
     """Point values and gradients at scaled parameters zhat (z = D * zhat)."""
 
-    def __init__(self, tr: Transcription, shooting, runner: BatchRunner, D: np.ndarray,
+    def __init__(self, tr: ShootingLayout, shooting, runner: BatchRunner, D: np.ndarray,
                  checkpoint: Checkpoint | None = None) -> None:
         self.tr, self.shooting, self.runner, self.D = tr, shooting, runner, np.asarray(D, float)
         self.lb_hat = tr.lb / self.D

@@ -26,10 +26,10 @@ import numpy as np
 
 from musclesim.errors import MusclesimError
 from musclesim.integrate.events import first_crossing
+from musclesim.ocp.layout import ShootingLayout
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.shooting import EvalBatch, NumpyShooting, _Columns, _vec, grid_controls, grid_tau
-from musclesim.ocp.transcription import Transcription
 
 
 def check_event_method(problem: Problem, method: ParameterOptimization) -> None:
@@ -64,7 +64,7 @@ class NumpyEventShooting(NumpyShooting):
     the signal's ``xdot`` argument (N + 1 extra calls per batch).
     """
 
-    def __init__(self, tr: Transcription) -> None:
+    def __init__(self, tr: ShootingLayout) -> None:
         super().__init__(tr)
         ev = tr.problem.event
         assert ev is not None

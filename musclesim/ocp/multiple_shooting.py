@@ -46,6 +46,7 @@ from musclesim.errors import MusclesimError
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.solution import Solution
+from musclesim.ocp.transcription import Transcription
 from musclesim.trajectory import Trajectory
 
 log = logging.getLogger("musclesim.ocp")
@@ -99,8 +100,11 @@ def supports(problem: Problem, method: MultipleShooting) -> str | None:
     return None
 
 
-class SegmentedShooting:
+class SegmentedShooting(Transcription):
     """The multiple-shooting NLP of one problem: evaluation, exact Jacobians, solve."""
+
+    name = "multiple shooting"
+    supports = staticmethod(supports)
 
     def __init__(self, problem: Problem, method: MultipleShooting) -> None:
         reason = supports(problem, method)
@@ -109,12 +113,12 @@ class SegmentedShooting:
         import casadi as ca
 
         from musclesim.native.compiled import compile_function
+        from musclesim.ocp.layout import build_layout
         from musclesim.ocp.stepmap import ControlMap, build_step_map, probe_dims_casadi
-        from musclesim.ocp.transcription import build_transcription
 
         self.problem, self.method = problem, method
         po = method.shooting
-        self.tr = tr = build_transcription(problem, po, probe_dims_casadi(problem))
+        self.tr = tr = build_layout(problem, po, probe_dims_casadi(problem))
         self.map = build_step_map(tr)
         self.controls = ControlMap(tr)
         self.R = self.controls.rows - 1  # steps; row R is the zero-length last step
@@ -153,7 +157,7 @@ class SegmentedShooting:
         self.run = 1 if problem.running_cost is not None else 0
         self.n_path = tr.n_path  # integral states after the running cost
         self.nz = tr.nz
-        self.nw = tr.nz + n * (K - 1)
+        self._nw = tr.nz + n * (K - 1)
         self.n_cont = n * (K - 1)
         self.nceq = self.n_cont + self.eq_rows.size
         self.ncin = self.ineq_rows.size + self.n_path
@@ -211,7 +215,7 @@ class SegmentedShooting:
         cin = np.concatenate([oR[self.ineq_rows], path])
         return float(J), ceq, cin
 
-    def derivatives(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def split_derivatives(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """dJ/dw (nw,), dc_eq/dw (nceq, nw), dc_in/dw (ncin, nw), exact (module docstring)."""
         key = np.asarray(w, float).tobytes()
         if self._dcache is not None and self._dcache[0] == key:
@@ -278,6 +282,40 @@ class SegmentedShooting:
                    aug[self.run:]]
         return gJ, np.vstack(rows_eq), np.vstack(rows_in)
 
+    # --- the Transcription interface -------------------------------------------------------
+    @property
+    def nw(self) -> int:
+        return self._nw
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.lbw.copy(), self.ubw.copy()
+
+    def guess(self, start: np.ndarray | Trajectory | Solution | None = None) -> np.ndarray:
+        """w from z (the parameterisation's parameters; the segment states by integrating
+        it), w (z and the segment states), a Trajectory or Solution (controls resampled onto
+        the nodes, states at the segment boundaries), or None (the parameterisation's
+        default guess, integrated)."""
+        if start is None or isinstance(start, np.ndarray) and start.size == self.nz:
+            return self.guess_from(start)
+        if isinstance(start, np.ndarray):
+            if start.size != self.nw:
+                raise MusclesimError(f"a multiple-shooting guess has {self.nz} (z) or "
+                                     f"{self.nw} (w) entries, got {start.size}")
+            return np.asarray(start, float).reshape(-1)
+        traj = start.trajectory if isinstance(start, Solution) else start
+        return self.guess_from(nodal_guess(self, traj), traj)
+
+    def evaluate(self, w: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+        J, ceq, cin = self.functions(w)
+        return J, {"equality": ceq, "inequality": cin}
+
+    def constraint_kinds(self) -> dict[str, str]:
+        return {"equality": "eq", "inequality": "ineq"}
+
+    def derivatives(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dJ, deq, din = self.split_derivatives(w)
+        return dJ, np.vstack([deq, din])
+
     # --- guesses and solving --------------------------------------------------------------
     def guess_from(self, z0: np.ndarray | None, trajectory: Trajectory | None = None
                    ) -> np.ndarray:
@@ -316,8 +354,9 @@ class SegmentedShooting:
         self.state_scale = sx
         return np.concatenate([Dz, np.tile(sx, self.K - 1)])
 
-    def solve(self, w0: np.ndarray) -> Solution:
-        """SLSQP from w0 (physical units) on the scaled NLP."""
+    def solve(self, w0: np.ndarray, *, warm: bool = False) -> Solution:
+        """SLSQP from w0 (physical units) on the scaled NLP (``warm`` changes nothing: SQP
+        has no barrier parameter)."""
         from scipy.optimize import minimize
 
         t0 = time.perf_counter()
@@ -335,20 +374,20 @@ class SegmentedShooting:
 
         def jac(wh):
             counts["g"] += 1
-            gJ, _, _ = self.derivatives(wh * D)
+            gJ, _, _ = self.split_derivatives(wh * D)
             return gJ * D
 
         def ceq(wh):
             return self.functions(wh * D)[1] * ceq_scale
 
         def ceq_jac(wh):
-            return self.derivatives(wh * D)[1] * ceq_scale[:, None] * D[None, :]
+            return self.split_derivatives(wh * D)[1] * ceq_scale[:, None] * D[None, :]
 
         def cin(wh):
             return -self.functions(wh * D)[2]
 
         def cin_jac(wh):
-            return -self.derivatives(wh * D)[2] * D[None, :]
+            return -self.split_derivatives(wh * D)[2] * D[None, :]
 
         def callback(wh):
             J, ce, ci = self.functions(wh * D)
@@ -434,17 +473,7 @@ def solve_multiple_shooting(problem: Problem, method: MultipleShooting,
     segment states), a Trajectory or Solution (controls resampled onto the nodes, states at
     the segment boundaries), or None (the parameterisation's default guess)."""
     ms = SegmentedShooting(problem, method)
-    if guess is None or isinstance(guess, np.ndarray) and guess.size == ms.nz:
-        w0 = ms.guess_from(guess)
-    elif isinstance(guess, np.ndarray):
-        if guess.size != ms.nw:
-            raise MusclesimError(f"a multiple-shooting guess has {ms.nz} (z) or {ms.nw} (w) "
-                                 f"entries, got {guess.size}")
-        w0 = guess
-    else:
-        traj = guess.trajectory if isinstance(guess, Solution) else guess
-        w0 = ms.guess_from(nodal_guess(ms, traj), traj)
-    return ms.solve(w0)
+    return ms.solve(ms.guess(guess))
 
 
 def nodal_guess(ms: SegmentedShooting, traj: Trajectory) -> np.ndarray:

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from musclesim.ocp.evaluation import Evaluator, Record
-from musclesim.ocp.transcription import Transcription
+from musclesim.ocp.layout import ShootingLayout
 
 log = logging.getLogger("musclesim.ocp")
 
@@ -86,7 +86,7 @@ class NLPOutcome:
 class Progress:
     """Per-iteration reporting, checkpointing and the safeguard's reference point."""
 
-    def __init__(self, tr: Transcription, ev: Evaluator, checkpoint, t_start: float,
+    def __init__(self, tr: ShootingLayout, ev: Evaluator, checkpoint, t_start: float,
                  user_callback: Callable[[IterationInfo], None] | None, zhat0: np.ndarray) -> None:
         self.tr, self.ev, self.checkpoint = tr, ev, checkpoint
         self.t_start, self.user_callback = t_start, user_callback
@@ -136,7 +136,7 @@ class Progress:
 class ScaledFunctions:
     """Scaled objective and constraints with the safeguard's rejection (module docstring)."""
 
-    def __init__(self, tr: Transcription, ev: Evaluator, sJ: float, sc: np.ndarray,
+    def __init__(self, tr: ShootingLayout, ev: Evaluator, sJ: float, sc: np.ndarray,
                  progress: Progress) -> None:
         self.tr, self.ev, self.sJ, self.sc, self.progress = tr, ev, sJ, sc, progress
         self.margin = tr.method.safeguard_margin

@@ -16,8 +16,8 @@ import numpy as np
 
 from musclesim.integrate.schemes import numpy_namespace
 from musclesim.ocp.controls import NodalControls
+from musclesim.ocp.layout import Dims, ShootingLayout
 from musclesim.ocp.problem import Problem
-from musclesim.ocp.transcription import Dims, Transcription
 
 
 @dataclass
@@ -72,7 +72,7 @@ def probe_dims_numpy(problem: Problem, tf: float) -> Dims:
     )
 
 
-def grid_tau(tr: Transcription, z: np.ndarray) -> np.ndarray:
+def grid_tau(tr: ShootingLayout, z: np.ndarray) -> np.ndarray:
     """Normalised times of the integration grid points 0..N for one parameter vector z."""
     N = tr.steps_per_arc
     if isinstance(tr.params, NodalControls):
@@ -83,7 +83,7 @@ def grid_tau(tr: Transcription, z: np.ndarray) -> np.ndarray:
     return np.concatenate(pts + [[1.0]])
 
 
-def grid_controls(tr: Transcription, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def grid_controls(tr: ShootingLayout, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Controls at grid indices ``idx`` for every row of Z: (len(idx), m, B), right-continuous."""
     Z = np.atleast_2d(np.asarray(Z, float))
     B = Z.shape[0]
@@ -130,7 +130,7 @@ class NumpyShooting:
 
     backend = "numpy"
 
-    def __init__(self, tr: Transcription) -> None:
+    def __init__(self, tr: ShootingLayout) -> None:
         self.tr = tr
         p = tr.problem
         d = tr.dims

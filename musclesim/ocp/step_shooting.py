@@ -32,15 +32,15 @@ import numpy as np
 from musclesim.errors import MusclesimError
 from musclesim.integrate.events import crossing
 from musclesim.ocp.engines import CompiledEngine, LoopEngine
+from musclesim.ocp.layout import ShootingLayout
 from musclesim.ocp.shooting import EvalBatch
 from musclesim.ocp.stepmap import ControlMap, StepMap, build_step_map
-from musclesim.ocp.transcription import Transcription
 
 _BUILT: dict[tuple, dict[str, Any]] = {}
 _MAX_BUILT = 8
 
 
-def _built(tr: Transcription) -> dict[str, Any]:
+def _built(tr: ShootingLayout) -> dict[str, Any]:
     """The step map and engines of a problem under a method's step settings, built once per
     process: the step depends on the problem's functions, x0 and the event, and on the
     method's scheme and path mode, but not on the nodes, the steps, the horizon or z; so the
@@ -67,7 +67,7 @@ class StepShooting:
 
     backend = "casadi"
 
-    def __init__(self, tr: Transcription) -> None:
+    def __init__(self, tr: ShootingLayout) -> None:
         self.tr = tr
         p = tr.problem
         self._cache = _built(tr)

@@ -43,8 +43,8 @@ import numpy as np
 from musclesim.errors import MusclesimError
 from musclesim.integrate.schemes import casadi_namespace
 from musclesim.ocp.controls import NodalControls, PulseControls, SwitchingControls
+from musclesim.ocp.layout import Dims, ShootingLayout
 from musclesim.ocp.problem import Problem
-from musclesim.ocp.transcription import Dims, Transcription
 
 
 def _col(value: Any):
@@ -105,7 +105,7 @@ class StepMap:
     no: int
 
 
-def build_step_map(tr: Transcription) -> StepMap:
+def build_step_map(tr: ShootingLayout) -> StepMap:
     """The step map of a casadi-backend transcription (module docstring)."""
     import casadi as ca
 
@@ -191,7 +191,7 @@ class ControlMap:
     evaluated by casadi.
     """
 
-    def __init__(self, tr: Transcription) -> None:
+    def __init__(self, tr: ShootingLayout) -> None:
         import casadi as ca
 
         self.tr = tr
