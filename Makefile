@@ -15,8 +15,11 @@ $(BIN)/musclesim: pyproject.toml
 .PHONY: venv demo test lint bench clean
 venv: $(BIN)/musclesim
 
+# the quick single-shooting jump, then the real optimum by collocation (from standing still)
+# confirmed by multiple shooting; results/cmj_best ships the best audited one
 demo: venv
 	$(BIN)/python examples/cmj.py --out results/cmj
+	$(BIN)/python examples/cmj_collocation.py --out results/cmj_best --single-shooting results/cmj
 
 test: venv
 	$(BIN)/python -m pytest -q

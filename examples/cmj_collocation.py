@@ -4,10 +4,14 @@ shooting (two transcriptions of the same jump, several starts).
     python examples/cmj_collocation.py                      # 1 generic start, then confirmation
     python examples/cmj_collocation.py --starts 3           # the spread over generic starts
     python examples/cmj_collocation.py --meshes 50,100      # the collocation meshes in turn
+    python examples/cmj_collocation.py --nodes 0            # a control value at every mesh point
+    python examples/cmj_collocation.py --single-shooting results/cmj   # + examples/cmj.py's jump
 
 1. Radau collocation (``musclesim.ocp.collocation``) of the smoothed model from guesses that
    know nothing of jumping (standing still with constant excitations; a down-up posture
-   sweep), on coarse to fine meshes, each verified interval by interval with the exact model.
+   sweep), on coarse to fine meshes, each verified interval by interval with the exact model;
+   the excitations are the paper's 21 nodal values per muscle, linear in between (Eq. 23;
+   ``--nodes``), so that the second transcription below has the same parameterisation.
 2. Multiple shooting (``musclesim.ocp.multiple_shooting``) of the paper's parameterisation (21
    nodal excitations per muscle, free t_f, F_v(t_f) = 0, the exact model, 4200 Rosenbrock-W
    steps) in 12 segments, seeded from the best collocation optimum.
@@ -66,13 +70,28 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/cmj_collocation", metavar="DIR")
     parser.add_argument("--starts", type=int, default=1, help=f"generic starts (1-{len(STARTS)})")
-    parser.add_argument("--meshes", default=",".join(map(str, CC.MESHES)),
-                        help="collocation mesh intervals in turn, e.g. 50,100")
+    parser.add_argument("--meshes", default=None,
+                        help="collocation mesh intervals in turn, e.g. 50,100 (default: "
+                             f"{','.join(map(str, CC.NODAL_MESHES))} with --nodes 21, "
+                             f"{','.join(map(str, CC.MESHES))} with --nodes 0)")
+    parser.add_argument("--nodes", type=int, default=21,
+                        help="nodal excitation values per muscle (the paper's 21; every mesh "
+                             "interval count must be a multiple of nodes - 1), or 0: a value "
+                             "at every mesh point")
+    parser.add_argument("--single-shooting", metavar="DIR", default=None,
+                        help="a results folder of examples/cmj.py: its jump joins the "
+                             "comparison (summary.json 'transcriptions')")
     parser.add_argument("--segments", type=int, default=12, help="multiple-shooting segments")
     parser.add_argument("--no-confirm", action="store_true", help="skip the multiple shooting")
     parser.add_argument("--quiet", action="store_true",
                         help="no IPOPT / SLSQP progress lines (every 25th / 10th iteration)")
     args = parser.parse_args(argv)
+    nodes = args.nodes or None
+    if nodes is not None and nodes < 2:
+        print(f"cmj_collocation: --nodes must be 0 or >= 2, got {args.nodes}", file=sys.stderr)
+        return 2
+    if args.meshes is None:
+        args.meshes = ",".join(map(str, CC.NODAL_MESHES if nodes else CC.MESHES))
     try:
         meshes = tuple(int(v) for v in args.meshes.split(","))
         if not meshes or min(meshes) < 2:
@@ -85,6 +104,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"cmj_collocation: --starts must be 1..{len(STARTS)}, got {args.starts}",
               file=sys.stderr)
         return 2
+    if nodes is not None and any(N % (nodes - 1) for N in meshes):
+        print(f"cmj_collocation: every mesh ({args.meshes}) must be a multiple of nodes - 1 = "
+              f"{nodes - 1} (each node a mesh point)", file=sys.stderr)
+        return 2
+    single = None
+    if args.single_shooting is not None:
+        try:
+            single = json.loads((Path(args.single_shooting) / "summary.json").read_text())
+        except (OSError, ValueError) as exc:
+            print(f"cmj_collocation: --single-shooting {args.single_shooting}: cannot read its "
+                  f"summary.json ({exc}); run examples/cmj.py --out {args.single_shooting} "
+                  f"first", file=sys.stderr)
+            return 2
     if args.segments < 1:
         print(f"cmj_collocation: --segments must be >= 1, got {args.segments}", file=sys.stderr)
         return 2
@@ -97,10 +129,11 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         print(f"collocation from a generic guess ({label}), meshes {meshes} ...", flush=True)
         res = CC.solve_collocation(model, CC.generic_guess(model, kind, tf=tf, level=level),
-                                   meshes=meshes, label=label, verbose=not args.quiet)
+                                   meshes=meshes, label=label, verbose=not args.quiet,
+                                   control_nodes=nodes)
         a = audit(model, res.solution.trajectory, intervals=res.intervals)
-        rec = _record(label, f"radau N={meshes[-1]}", res.solution, res.cmj, res.intervals, a,
-                      time.perf_counter() - t0)
+        rec = _record(label, f"radau N={meshes[-1]}" + (f", {nodes} nodes" if nodes else ""),
+                      res.solution, res.cmj, res.intervals, a, time.perf_counter() - t0)
         rec["stages"] = res.stages
         records.append(rec)
         results.append((res.solution, res.cmj, res.intervals, a, rec))
@@ -143,11 +176,24 @@ def main(argv: list[str] | None = None) -> int:
             - min(r["jump_height_m"] for r in records if r["transcription"].startswith("radau"))),
         "height_difference_between_transcriptions_m": (max(heights.values())
                                                        - min(heights.values())),
-        "note": ("the collocation has a control value at every mesh point (N + 1 per muscle), "
-                 "the multiple shooting the paper's 21 nodes: their difference includes the "
-                 "control resolution (README: with 21 nodes both ways the jump agrees within "
-                 "0.3 cm)"),
+        "note": (f"the collocation has {nodes} nodal values per muscle, the multiple shooting "
+                 f"the paper's 21: the same parameterisation" if nodes == 21 else
+                 "the collocation has a control value at every mesh point, the multiple "
+                 "shooting the paper's 21 nodes: their difference includes the control "
+                 "resolution (README: with 21 nodes both ways the jump agrees within 0.3 cm)"),
     }
+    if single is not None:
+        summary["transcriptions"]["single_shooting"] = {
+            "folder": str(args.single_shooting),
+            "jump_height_m": single["jump_height_m"],
+            "liftoff_time_s": single["liftoff_time_s"],
+            "countermovement_depth_m": single["countermovement_depth_m"],
+            "audit_passed": bool(single["audit"]["passed"]),
+            "below_shipped_m": rec["jump_height_m"] - single["jump_height_m"],
+            "why_lower": ("single shooting integrates the whole motion from standing: the slow, "
+                          "deep countermovement balances on the toe hinge for ~0.7 s, which is "
+                          "unstable open-loop, so the optimiser stays with a quick, shallow jump "
+                          "(README: 'The jump's real optimum')")}
     summary["audit"] = a.to_dict()
     paths["summary_json"].write_text(json.dumps(summary, indent=2, default=float) + "\n",
                                      encoding="utf-8")
@@ -157,6 +203,12 @@ def main(argv: list[str] | None = None) -> int:
         status = "pass" if r["audit_passed"] else "FAIL"
         print(f"{r['transcription']:24s} {r['label']:40s} {100 * r['jump_height_m']:6.2f} cm "
               f"lift-off {r['liftoff_time_s']:.3f} s  audit {status}")
+    if single is not None:
+        ss = summary["transcriptions"]["single_shooting"]
+        print(f"{'single shooting':24s} {'examples/cmj.py: ' + str(args.single_shooting):40s} "
+              f"{100 * ss['jump_height_m']:6.2f} cm lift-off {ss['liftoff_time_s']:.3f} s  audit "
+              f"{'pass' if ss['audit_passed'] else 'FAIL'} (the quick local optimum)")
+    print(f"shipped: {rec['transcription']}, {100 * rec['jump_height_m']:.2f} cm")
     print(f"written to {out}/ (summary.json, audit.txt, figures, replay.html)")
     return 0 if a.passed else 3
 

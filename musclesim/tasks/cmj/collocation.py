@@ -33,6 +33,12 @@ HORIZON = 2.0
 #: generic guess the 20-interval stage finds the slow countermovement; on its own it is too
 #: coarse: it reaches its t_f bound and 44-48 cm, which the finer meshes take back).
 MESHES = (20, 50, 100)
+#: The meshes with the paper's 21 nodal excitation values (each a multiple of 20 intervals).
+NODAL_MESHES = (40, 100)
+#: Radau points per interval (3: the 5th-order scheme). With 2 (3rd order) the jump's 50- and
+#: 100-interval meshes both reach the 2 s bound at 47.0 and 41.7 cm: the coarser scheme's
+#: error is exploited.
+DEGREE = 3
 #: The smoothing factor of the kinks (1: the widths documented beside each kink).
 SMOOTHING = 1.0
 #: A posture of a deep squat by joint role (rad; ankle dorsiflexion, knee extension, hip
@@ -64,12 +70,13 @@ def build_collocation_problem(model: Model, smoothing: float = SMOOTHING) -> CMJ
 
 
 def collocation_method(model: Model, intervals: int, *, verbose: bool = False,
-                       max_iter: int = 3000, control_nodes: int | None = None
-                       ) -> DirectCollocation:
+                       max_iter: int = 3000, control_nodes: int | None = None,
+                       degree: int | None = None) -> DirectCollocation:
     """Radau IIA (d = 3) on ``intervals`` intervals, linear controls (a value at every mesh
     point, or ``control_nodes`` nodal values: the paper's 21), exact Hessian, the model's
     state boxes, t_f in [0.2, HORIZON] s."""
-    return DirectCollocation(intervals=intervals, degree=3, state_bounds=model.state_bounds(),
+    return DirectCollocation(intervals=intervals, degree=degree or DEGREE,
+                             state_bounds=model.state_bounds(),
                              final_time_bounds=(0.2, HORIZON), tol=1e-6, max_iter=max_iter,
                              verbose=verbose, control_nodes=control_nodes)
 
