@@ -130,7 +130,7 @@ class SegmentedShooting(Transcription):
         aligned = np.round(np.linspace(0, self.R, nodes)).astype(int)
         if K < nodes and (nodes - 1) % K == 0:  # boundaries on control nodes
             bounds = aligned[:: (nodes - 1) // K]
-        self.bounds = bounds
+        self.edges = bounds
         self.K = K
         step = self.map.step
         y, c = ca.SX.sym("y", ny), ca.SX.sym("c", self.nc)
@@ -187,7 +187,7 @@ class SegmentedShooting(Transcription):
         aug0 = np.zeros(self.ny - self.n)
         ends = []
         for j in range(self.K):
-            a, b = self.bounds[j], self.bounds[j + 1]
+            a, b = self.edges[j], self.edges[j + 1]
             start = np.concatenate([self.problem.x0 if j == 0 else S[j - 1], aug0])
             Yj, _ = self._forward(b - a)(start, C[a:b].T)
             Yj = np.asarray(Yj, float).T
@@ -239,7 +239,7 @@ class SegmentedShooting(Transcription):
         # d(end_j)/d(start_j) and d(end_j)/dz, by the backward chain through each segment
         d_start, d_z = [], []
         for j in range(self.K):
-            a, b = self.bounds[j], self.bounds[j + 1]
+            a, b = self.edges[j], self.edges[j + 1]
             lam = np.eye(ny)
             Cbar = np.zeros((b, self.nc, ny))
             for k in range(b - 1, a - 1, -1):
@@ -328,7 +328,7 @@ class SegmentedShooting(Transcription):
                                  f"{self.nz}")
         z0 = np.clip(z0, self.tr.lb, self.tr.ub)
         tf = float(self.tr.tf(z0))
-        tb = self.bounds[1:-1] * tf / self.R
+        tb = self.edges[1:-1] * tf / self.R
         if trajectory is not None:
             s = trajectory.t[-1] / tf
             S = np.array([[np.interp(t * s, trajectory.t, trajectory.x[:, i])
@@ -338,7 +338,7 @@ class SegmentedShooting(Transcription):
             Y, _ = self._forward(self.R)(np.concatenate([self.problem.x0,
                                                          np.zeros(self.ny - self.n)]), C[:-1].T)
             Y = np.asarray(Y, float).T
-            S = Y[self.bounds[1:-1] - 1, : self.n]
+            S = Y[self.edges[1:-1] - 1, : self.n]
         return np.concatenate([z0, S.ravel()]) if S.size else z0
 
     def _scales(self, w0: np.ndarray) -> np.ndarray:
@@ -460,7 +460,7 @@ class SegmentedShooting(Transcription):
             integrations=counts.get("f", 0), wall_time=wall_time, tf=span,
             trajectory=self.trajectory(w), history=history, _control_fn=control_fn,
             info={"transcription": "multiple shooting", "segments": self.K,
-                  "segment_bounds": self.bounds.tolist(), "steps": self.R,
+                  "segment_bounds": self.edges.tolist(), "steps": self.R,
                   "parameters": z.copy(), "continuity_max": float(np.max(np.abs(cont),
                                                                          initial=0))})
 

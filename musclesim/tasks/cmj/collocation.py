@@ -147,17 +147,21 @@ def verify_intervals(model: Model, sol: Solution) -> dict:
 
 def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes: int = 21,
                                  segments: int = 12, steps: int | None = None,
-                                 max_iter: int = 300, verbose: bool = False):
+                                 max_iter: int = 300, verbose: bool = False,
+                                 paper: CMJ | None = None):
     """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
     the nodes, its states at the segment boundaries). Returns (solution, interval
-    verification on ~10 sub-intervals per segment, the problem's CMJ)."""
+    verification on ~10 sub-intervals per segment, the problem's CMJ). ``paper``: the
+    phase-end problem to solve (default: :func:`.problem.build_paper_problem` of the jump,
+    t_f in (0.3, HORIZON) s)."""
     from ...ocp.multiple_shooting import MultipleShooting, SegmentedShooting, nodal_guess
     from .problem import DEFAULT_STEPS, build_paper_problem, method
 
     sol_c = col.solution
-    cmj = build_paper_problem(model, tf_bounds=(0.3, HORIZON), tf_guess=float(sol_c.tf))
+    cmj = paper or build_paper_problem(model, tf_bounds=(0.3, HORIZON),
+                                       tf_guess=float(sol_c.tf))
     po = method(model, nodes=nodes, steps=steps or DEFAULT_STEPS, max_iter=max_iter,
                 verbose=verbose, tol=1e-7)
     ms = SegmentedShooting(cmj.problem, MultipleShooting(segments=segments, shooting=po))
@@ -167,7 +171,7 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
     # verified on ~10 sub-intervals per segment (the grid states of each segment, and every
     # segment boundary: there the new segment's start, so the continuity defect is included)
     step = max(1, int(ms.R) // (10 * ms.K))
-    b = np.unique(np.concatenate([np.arange(0, ms.R + 1, step), ms.bounds]))
+    b = np.unique(np.concatenate([np.arange(0, ms.R + 1, step), ms.edges]))
     try:
         iv = interval_defects(model, tr.t[b], tr.x[b], sol.controls)
     except RuntimeError as exc:

@@ -22,7 +22,9 @@ F_v ≥ 0 as a path constraint), kept for comparison.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -178,14 +180,18 @@ def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS, gradien
 
 
 def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] = (0.3, 2.0),
-                        tf_guess: float = 1.0, path_scale: float = PATH_SCALE) -> CMJ:
+                        tf_guess: float = 1.0, path_scale: float = PATH_SCALE,
+                        x0: np.ndarray | None = None,
+                        extra_path: Callable[[Any], Any] | None = None) -> CMJ:
     """The literal formulation: free t_f (Eq. 24), F_v(t_f) = 0 (Eq. 35), F_v ≥ 0, the joint
     ranges, friction and fibre lengths during contact as integral path constraints, and
     |F_h(t_f)| ≤ LIFTOFF_FH_BW: the lift-off as an explicit phase end, the form multiple
-    shooting solves (:mod:`musclesim.ocp.multiple_shooting`)."""
+    shooting solves (:mod:`musclesim.ocp.multiple_shooting`). ``x0``: another static start
+    (Eq. 2); ``extra_path(x)``: more state path rows (<= 0, already scaled), e.g. a squat
+    jump's no-sinking row."""
     import casadi as ca
 
-    base = build_problem(model, path_scale=path_scale)
+    base = build_problem(model, path_scale=path_scale, x0=x0)
     model = base.model
     S, bw = model.symbolic, model.body_weight
 
@@ -193,7 +199,8 @@ def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, f
         grf = S.grf(x)
         rows = [-grf[1] / bw, *model.limits.rows(x[:model.nq], grf, bw,
                                                  l_norm=S.fibre_lengths(x))]
-        return path_scale * ca.vertcat(*rows)
+        out = path_scale * ca.vertcat(*rows)
+        return out if extra_path is None else ca.vertcat(out, extra_path(x))
 
     lo, up = tf_bounds
     problem = Problem(
