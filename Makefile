@@ -16,10 +16,13 @@ $(BIN)/musclesim: pyproject.toml
 venv: $(BIN)/musclesim
 
 # the quick single-shooting jump, then the real optimum by collocation (from standing still)
-# confirmed by multiple shooting; results/cmj_best ships the best audited one
+# confirmed by multiple shooting; results/cmj_best ships the best audited one. One OpenMP/BLAS
+# thread for the second, as the README's numbers were measured (39.34 and 39.51 cm): a run
+# without it (in a clean clone, the only difference we know of) gave 39.24 and 39.43 cm
 demo: venv
 	$(BIN)/python examples/cmj.py --out results/cmj
-	$(BIN)/python examples/cmj_collocation.py --out results/cmj_best --single-shooting results/cmj
+	OMP_NUM_THREADS=1 $(BIN)/python examples/cmj_collocation.py --out results/cmj_best \
+		--single-shooting results/cmj
 
 test: venv
 	$(BIN)/python -m pytest -q
