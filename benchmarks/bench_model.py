@@ -8,7 +8,7 @@ Prints, as tables:
    a = 0.05 (Eq. 32 steady state), fixed-step RK4 at dt = 0.2 ms, both rhs variants;
 3. the linearisation at the standing state: eigenvalues of ∂f/∂x of the symbolic rhs, the most
    negative one and the explicit RK4 limit 2.785/|λ| (2.785 = extent of RK4's stability region on
-   the negative real axis), compared with default-model.md §6 (−5767 s⁻¹; heel mode
+   the negative real axis), compared with assets/README.md §6 (−5767 s⁻¹; heel mode
    −151.1 ± 20.2j s⁻¹ standing and 1793 s⁻¹ → 1.55 ms over the CMJ range);
 4. the largest stable RK4 step found empirically: bisection on the number of steps of a 0.3 s
    simulation from standing, "stable" meaning finite and within tolerance of a fine
@@ -33,7 +33,7 @@ import musclesim as ms
 from musclesim.model.musculotendon import tendon_force_rate_dF
 
 RK4_REAL_AXIS = 2.785293563405282  # RK4 stability interval on the negative real axis: h|λ| < this
-REF_TENDON_EIG = -5767.0  # default-model.md §6: GMAX at the standing state, 1/s
+REF_TENDON_EIG = -5767.0  # assets/README.md §6: GMAX at the standing state, 1/s
 REF_HEEL_EIG_STANDING = complex(-151.1, 20.2)  # §6
 REF_HEEL_EIG_MAX = 1793.0  # §6: largest |λ| of the heel mode over the CMJ range, 1/s
 REF_HEEL_RK4_LIMIT = 1.55e-3  # §6, s
@@ -172,7 +172,7 @@ def main() -> None:
          f"{RK4_REAL_AXIS / heel_w_max / REF_HEEL_RK4_LIMIT:.4f}"],
     ]
     table("3. linearisation at the standing state (symbolic twin, exact Jacobian)",
-          ["quantity", "ours", "default-model.md §6", "ours / ref"], rows)
+          ["quantity", "ours", "assets/README.md §6", "ours / ref"], rows)
     srt = np.sort_complex(eig)
     print("   10 most negative eigenvalues (1/s): "
           + ", ".join(f"{e.real:.1f}" + (f"{e.imag:+.1f}j" if abs(e.imag) > 1e-6 else "")

@@ -19,6 +19,7 @@ import argparse
 import sys
 
 import musclesim as ms
+from musclesim.errors import guarded
 from musclesim.tasks import cmj as C
 from musclesim.tasks.cmj import run as cmj_run
 
@@ -34,27 +35,26 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     cmj_run.add_arguments(parser)
     args = parser.parse_args(argv)
-    try:  # bad options (--nodes 1, an --out that cannot be made, a broken model) before work
-        cmj_run.check_arguments(args)
-        model = ms.load_model(args.model)
-        jump = build(model)
-    except ms.MusclesimError as exc:
-        print(f"cmj: {exc}", file=sys.stderr)
-        return 2
+    # a bad input (--nodes 1, an --out holding an unfinished run, a broken model) exits 2 with
+    # one line, a failed solve 1, a failed audit 3, Ctrl-C 130 (checkpoints kept for --resume)
+    return guarded("cmj", lambda: run(args), resumable=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    cmj_run.check_arguments(args)  # before any work, before anything is written
+    model = ms.load_model(args.model)
+    jump = build(model)
+    cmj_run.prepare_out(args)
     print(f"model {model.description.name}: {model.nu} muscles, body weight "
           f"{model.body_weight:.1f} N, standing COM height {jump.standing_com_height:.3f} m; "
           f"{model.nu} x {args.nodes} nodes + T = {model.nu * args.nodes + 1} variables")
 
     # Solve: solve(problem, method) in stages (tasks/cmj/strategy.py), then the Eq. 31
     # bang-bang comparator from the nodal solution if asked; checkpoints in --out
-    try:
-        solved = cmj_run.solve(model, out=args.out, nodes=args.nodes, quick=args.quick,
-                               starts=args.starts, seed=args.seed, workers=args.workers,
-                               gradient=args.gradient, bang_bang=args.bang_bang,
-                               resume=args.resume)
-    except ms.MusclesimError as exc:
-        print(f"cmj: {exc}", file=sys.stderr)
-        return 1
+    solved = cmj_run.solve(model, out=args.out, nodes=args.nodes, quick=args.quick,
+                           starts=args.starts, seed=args.seed, workers=args.workers,
+                           gradient=args.gradient, bang_bang=args.bang_bang,
+                           resume=args.resume)
     sol = solved.nodal.solution
     print(f"solved in {solved.wall_times_s['nodal']:.0f} s: jump "
           f"{100 * (-sol.J - jump.standing_com_height):.1f} cm, lift-off {sol.tf:.3f} s")

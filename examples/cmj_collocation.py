@@ -33,6 +33,7 @@ from pathlib import Path
 
 import musclesim as ms
 from musclesim.audit import audit
+from musclesim.errors import guarded
 from musclesim.tasks.cmj import collocation as CC
 from musclesim.tasks.cmj import report
 
@@ -67,6 +68,11 @@ def _record(label: str, transcription: str, sol, cmj, iv: dict, a, wall: float) 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Exit status as every musclesim command: 2 bad input, 3 a failed audit, 130 Ctrl-C."""
+    return guarded("cmj_collocation", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/cmj_collocation", metavar="DIR")
     parser.add_argument("--starts", type=int, default=1, help=f"generic starts (1-{len(STARTS)})")

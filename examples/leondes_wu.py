@@ -106,6 +106,7 @@ def study(*, nodes=(5, 11, 21, 41, 81), switches=(1, 2, 3), verbose: bool = Fals
               for i, (name, r) in enumerate(results.items())]
     _, _, best_name = min(ranked)
     best = (best_name, results[best_name])
+    judge(results, best_switching.J)
     return {
         "results": results,
         "best": {"parameterization": best[0], "J": best[1]["J"]},
@@ -118,6 +119,71 @@ def study(*, nodes=(5, 11, 21, 41, 81), switches=(1, 2, 3), verbose: bool = Fals
             "note": f"single switch u=-0.8 -> +0.8 at t={float(ts[0]):.4f} s",
         },
     }
+
+
+def one_switch_scan(first: str, *, grid: int = 501, steps: int = 5000) -> tuple[float, float]:
+    """The best one-switch bang-bang control that starts at the ``first`` level, by brute force:
+    J(t_s) on ``grid`` switch times (RK4, ``steps`` steps, the switching step split exactly
+    by its fraction at each level). Returns (t_s, J). An oracle for the switching solves: a
+    1-D scan cannot stop at a stationary point the way SLSQP can."""
+    ts = np.linspace(0.0, T_FINAL, grid)
+    h = T_FINAL / steps
+    first_u, then_u = (-U_MAX, U_MAX) if first == "lower" else (U_MAX, -U_MAX)
+    x = np.tile(np.asarray(X0, float), (grid, 1))
+    J = np.zeros(grid)
+    for k in range(steps):
+        w = np.clip((ts - k * h) / h, 0.0, 1.0)  # share of this step before the switch
+        u = w * first_u + (1.0 - w) * then_u
+        k1 = _F(0, x, u[:, None])
+        k2 = _F(0, x + 0.5 * h * k1, u[:, None])
+        k3 = _F(0, x + 0.5 * h * k2, u[:, None])
+        k4 = _F(0, x + h * k3, u[:, None])
+        xn = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        J += 0.5 * h * (_Lb(0, x, None) + _Lb(0, xn, None))
+        x = xn
+    best = int(np.argmin(J))
+    return float(ts[best]), float(J[best])
+
+
+def judge(results: dict[str, dict], j_star: float, *, rtol: float = 1e-6,
+          scan_tol: float = 1e-3) -> None:
+    """Give every run a ``verdict`` against the true optimum ``j_star`` (the one-switch
+    bang-bang control from the lower level, Pontryagin-checked) and against each other:
+
+    * ``switching-k-first``: a class that can represent the optimum (first level lower, or
+      k >= 2: the first switch at t = 0) must reach J* (to ``rtol``); a higher J is a *local
+      optimum*. The one class that cannot (one switch from the upper level) is judged against
+      its own best, found by :func:`one_switch_scan` (to ``scan_tol``, the scan's grid error).
+    * ``linear-w``: nodal controls approximate the bang-bang optimum from above; where the
+      coarser node set is a subset of the finer (w_fine - 1 a multiple of w_coarse - 1) the finer
+      J must not be higher; a J above a nested coarser one is a local optimum.
+    * a run that did not converge is ``not converged``; J below J* would be a bug.
+    """
+    nodal = {int(k.split("-")[1]): r for k, r in results.items() if k.startswith("linear-")}
+    for name, r in results.items():
+        J = r["J"]
+        r["excess_over_optimum_percent"] = 100.0 * (J - j_star) / j_star
+        if not r["success"]:
+            r["verdict"] = "not converged"
+        elif J < j_star * (1 - rtol):
+            r["verdict"] = "below the optimum (a bug)"
+        elif name.startswith("switching-"):
+            _, k, first = name.split("-")
+            if first == "lower" or int(k) >= 2:
+                r["verdict"] = "optimum" if J <= j_star * (1 + rtol) else "local optimum"
+            else:
+                ts, jc = r.get("class_optimum") or one_switch_scan(first)
+                r["class_optimum"] = (ts, jc)
+                r["verdict"] = (f"best of its class (t_s = {ts:.2f} s), which cannot reach J*"
+                                if J <= jc * (1 + scan_tol) else
+                                f"local optimum (its class reaches {jc:.4f} at t_s = {ts:.2f} "
+                                "s)")
+        else:
+            w = int(name.split("-")[1])
+            worse = [c for c, rc in nodal.items() if c < w and (w - 1) % (c - 1) == 0
+                     and rc["success"] and J > rc["J"] * (1 + rtol)]
+            r["verdict"] = (f"local optimum (above linear-{worse[0]})" if worse
+                            else "approximation")
 
 
 def transcriptions(nodes: int = 21) -> dict[str, dict]:
@@ -170,10 +236,15 @@ def main(argv: list[str] | None = None) -> None:
     if args.json:
         print(json.dumps(out))
         return
-    print(f"{'parameterisation':<24} {'J':>12} {'iterations':>10} {'wall [s]':>9}  ok")
+    print(f"{'parameterisation':<24} {'J':>12} {'vs J*':>9} {'iterations':>10} {'wall [s]':>9}"
+          "  verdict")
     for name, r in out["results"].items():
-        print(f"{name:<24} {r['J']:12.6f} {r['iterations']:10d} {r['wall_time']:9.2f}  "
-              f"{r['success']}")
+        print(f"{name:<24} {r['J']:12.6f} {r['excess_over_optimum_percent']:+8.3f}% "
+              f"{r['iterations']:10d} {r['wall_time']:9.2f}  {r['verdict']}")
+    local = [n for n, r in out["results"].items() if r["verdict"].startswith("local")]
+    if local:
+        print(f"local optima (a higher J than the parameterisation can reach): "
+              f"{', '.join(local)}")
     tru = out["true_optimum"]
     print(f"\nbest J found: {out['best']['J']:.6f} ({out['best']['parameterization']})")
     print(f"true optimum of the continuous problem: J* = {tru['J']:.6f}, bang-bang, "

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import musclesim as ms
+from musclesim.errors import guarded
 from musclesim.model.equilibrium import static_state
 from musclesim.tasks import cmj as C
 
@@ -124,6 +125,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--transcriptions", action="store_true",
                     help="also by collocation and multiple shooting (a few minutes)")
     args = ap.parse_args(argv)
+    return guarded("squat_jump", lambda: run(args))
+
+
+def run(args: argparse.Namespace) -> int:
     model = ms.load_model(args.model) if args.model else ms.load_model()
     sj = build(model)
     nodes = 11 if args.quick else 21

@@ -2,7 +2,7 @@
 
 Subcommands register themselves in :data:`COMMANDS` as ``name -> (add_arguments, run)``; add one
 (e.g. ``musclesim cmj ...``) by writing the two functions and one entry. ``run`` returns the exit
-status; a :class:`~musclesim.errors.MusclesimError` is reported as one line on stderr, status 1.
+status; errors are reported by :func:`musclesim.errors.guarded` (one line, status 2 for bad input).
 
     musclesim replay RESULTS [--html out.html] [--speed S] [--fps F] [--model model.toml]
     musclesim cmj [--out DIR] [--nodes W] [--quick] [--resume] [--bang-bang] [--starts N] [--seed S]
@@ -14,11 +14,10 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import sys
 import time
 from collections.abc import Callable, Sequence
 
-from .errors import MusclesimError
+from .errors import UsageError, guarded
 
 
 # --- replay ------------------------------------------------------------------------------------
@@ -43,9 +42,9 @@ def _replay(args: argparse.Namespace) -> int:
     from .results import io, replay
 
     if args.speed <= 0:
-        raise MusclesimError(f"--speed must be positive, got {args.speed}")
+        raise UsageError(f"--speed must be positive, got {args.speed}")
     if args.fps <= 0:
-        raise MusclesimError(f"--fps must be positive, got {args.fps}")
+        raise UsageError(f"--fps must be positive, got {args.fps}")
     model = load_model(args.model)
     path = io.find_trajectory(args.results)
     traj = io.read_trajectory(path, model)
@@ -136,11 +135,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(name)s: %(message)s")
-    try:
-        return args.run(args)
-    except MusclesimError as exc:
-        print(f"musclesim {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+    # one line and the same status as every entry point: 2 bad input, 1 a failed run, 3 a
+    # failed audit, 130 Ctrl-C (errors.guarded)
+    return guarded(f"musclesim {args.command}", lambda: args.run(args),
+                   resumable=args.command == "cmj")
 
 
 if __name__ == "__main__":

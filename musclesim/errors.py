@@ -50,3 +50,44 @@ def closest(name: str, choices: Iterable[str]) -> str:
     choices = list(choices)
     hit = difflib.get_close_matches(name, choices, n=1, cutoff=0.0)
     return f"did you mean '{hit[0]}'?" if hit else ""
+
+
+class UsageError(MusclesimError, ValueError):
+    """A command-line flag or an argument of a public call is invalid (the message names it and
+    what is valid)."""
+
+
+# --- exit statuses, the same in every entry point ------------------------------------------------
+EXIT_OK = 0
+EXIT_FAILED = 1  # the work itself failed (a solve, an integration)
+EXIT_BAD_INPUT = 2  # a flag, a model file or another input is invalid (argparse's status too)
+EXIT_AUDIT = 3  # the result was written but fails its physical-validity audit
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, the shell's convention)
+
+
+def exit_status(exc: BaseException) -> int:
+    """The exit status of a command that stopped on ``exc``."""
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    if isinstance(exc, (ModelFileError, UsageError)):
+        return EXIT_BAD_INPUT
+    return EXIT_FAILED
+
+
+def guarded(prog: str, run, *, resumable: bool = False) -> int:
+    """Call ``run()`` (returning an exit status) the way every musclesim command does: a
+    :class:`MusclesimError` becomes one line ``<prog>: error: <message>`` on stderr and the
+    status of :func:`exit_status`; Ctrl-C one line ``<prog>: interrupted`` (with
+    ``resumable``: "; rerun with --resume to continue", the checkpoints being on disk) and 130.
+    Anything else is a bug and keeps its traceback."""
+    import sys
+
+    try:
+        return run()
+    except MusclesimError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
+        return exit_status(exc)
+    except KeyboardInterrupt:
+        hint = "; rerun with --resume to continue" if resumable else ""
+        print(f"\n{prog}: interrupted{hint}", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED

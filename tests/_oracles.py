@@ -1,10 +1,10 @@
-"""Oracle data for the model tests: a verbatim copy of shared/reference/default-model.json.
+"""Oracle data for the model tests: ``tests/data/default-model.json``.
 
-The reference directory is not part of the repository, so the JSON the oracle tables come from
-(default-model.md §7-§8, same numbers, more digits) is copied to ``tests/data``.
-``test_skeleton.py::test_oracle_copy_matches_reference`` checks the copy against the reference
-when the reference directory is available (``MUSCLESIM_REFERENCE``, default
-``/work/shared/reference``).
+The JSON holds the oracle tables of assets/README.md §7-§8 (same numbers, more digits). It is a
+verbatim copy of the project's original reference data set, which lives outside the repository;
+``test_skeleton.py::test_oracle_copy_matches_reference`` checks the copy against that original
+only when it is available (``MUSCLESIM_REFERENCE``, default ``/work/shared/reference``) and is
+skipped otherwise.
 """
 
 from __future__ import annotations

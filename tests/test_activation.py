@@ -1,4 +1,4 @@
-"""Oracle tests of the activation dynamics, Eqs. 31 and 32 (default-model.md §4, §7, §8e)."""
+"""Oracle tests of the activation dynamics, Eqs. 31 and 32 (assets/README.md §4, §7, §8e)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from musclesim.model.backend import CA
 
 REFERENCE = Path(os.environ.get("MUSCLESIM_REFERENCE", "/work/shared/reference"))
 
-# default-model.md §8e (= default-model.json oracles.muscle_curves), 8 significant figures
+# assets/README.md §8e (= default-model.json oracles.muscle_curves), 8 significant figures
 A_SS_EQ32 = {
     0.0: 0.02, 0.02: 0.036949153, 0.05: 0.063793103, 0.1: 0.11052632, 0.25: 0.25615385,
     0.5: 0.50363636, 0.75: 0.75258065, 1.0: 1.002,

@@ -129,7 +129,7 @@ def test_unknown_activation_equation(assets):
     row = line_of(toml, 'equation = "eq32"')
     edit(toml, 'equation = "eq32"', 'equation = "eq33"')
     err = load_error(assets)
-    check(err, toml, row, "activation.equation", "'eq33'", "eq31, eq32")
+    check(err, toml, row, "activation.equation", "'eq33'", '"eq31", "eq32"')
 
 
 def test_bad_number_in_model_file(assets):
@@ -137,7 +137,8 @@ def test_bad_number_in_model_file(assets):
     row = line_of(toml, "stiffness_Nm_per_rad = 20000.0")
     edit(toml, "stiffness_Nm_per_rad = 20000.0", "stiffness_Nm_per_rad = -20000.0")
     err = load_error(assets)
-    check(err, toml, row, "heel_spring.stiffness_Nm_per_rad", "must be positive")
+    check(err, toml, row, "heel_spring.stiffness_Nm_per_rad", "-20000 N m/rad is outside its range",
+          "(0, inf) N m/rad")
 
 
 def test_error_is_a_musclesim_error(assets):

@@ -339,11 +339,13 @@ def test_bad_flags_are_named_before_any_work(tmp_path):
     for argv, words in ((["--nodes", "1"], "--nodes must be at least 2"),
                         (["--starts", "0"], "--starts must be at least 1"),
                         (["--workers", "0"], "--workers must be at least 1"),
-                        (["--out", str(blocker / "sub")], "cannot create this folder"),
+                        (["--out", str(blocker / "sub")], "cannot be made"),
                         (["--out", str(blocker)], "is a file, not a folder")):
         with pytest.raises(ms.MusclesimError, match=words):
             cmj_run.check_arguments(p.parse_args(["--out", str(tmp_path / "o"), *argv]))
+    assert not (tmp_path / "o").exists()  # checked, not made
     said: list[str] = []
-    cmj_run.check_arguments(p.parse_args(["--out", str(tmp_path / "new"), "--resume"]),
-                            echo=said.append)
+    args = p.parse_args(["--out", str(tmp_path / "new"), "--resume"])
+    cmj_run.check_arguments(args)
+    cmj_run.prepare_out(args, echo=said.append)
     assert said and "no checkpoints" in said[0] and "starting afresh" in said[0]

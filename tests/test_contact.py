@@ -1,4 +1,4 @@
-"""Oracle tests of the heel spring (default-model.md §6, default-model.json ``heel_spring`` and
+"""Oracle tests of the heel spring (assets/README.md §6, default-model.json ``heel_spring`` and
 ``oracles.heel_spring_law``)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Oracle tests of the muscle curves (default-model.md §8e, default-model.json
+"""Oracle tests of the muscle curves (assets/README.md §8e, default-model.json
 ``oracles.muscle_curves``).
 
 The oracle tables are copied here (printed to 8 significant figures) because the reference
@@ -22,7 +22,7 @@ from musclesim.model.backend import CA
 
 REFERENCE = Path(os.environ.get("MUSCLESIM_REFERENCE", "/work/shared/reference"))
 
-# default-model.md §8e (= default-model.json oracles.muscle_curves), 8 significant figures
+# assets/README.md §8e (= default-model.json oracles.muscle_curves), 8 significant figures
 F_ACTIVE = {
     0.4: 0.025568448, 0.5: 0.053754354, 0.6: 0.29977118, 0.7: 0.68257794, 0.8: 0.83484291,
     0.9: 0.93580526, 1.0: 0.99933348, 1.1: 0.952581, 1.2: 0.79252204, 1.3: 0.57935379,

@@ -66,22 +66,28 @@ def test_lane_finite_differences_match_the_exact_gradient(jump):
 
 
 def test_solve_with_lane_fd_follows_the_exact_gradient_solve(jump):
-    """A few SLSQP iterations with forward differences (the paper's Fig. 1 step 4) take the
-    same path as with the exact gradient, to the FD error (measured 5e-7 in J and 1.1e-6 in z
-    after 3 iterations)."""
+    """SLSQP iterations with forward differences (the paper's Fig. 1 step 4) take the same path
+    as with the exact gradient, to the FD error: the first step to 1e-6 in z (measured 7e-8);
+    after 3 iterations J to 1e-5 (measured 3e-7). z itself is not compared after 3: from the
+    second QP on, one excitation sits on a flat direction of J (z[4] at its bound 1.0 with the
+    exact gradient, 0.99 with FD; J differs by 2e-7), so the bound's activity, not the
+    gradient's accuracy, decides it (seen with scipy 1.17's SLSQP)."""
     z = jump.clipped_z0()
     # without the |F_h(t_f)| rows: violated by 0.3 BW at this start, they steer the first SLSQP
     # steps, and their forward differences (3e-5 relative, checked above) then move the path
     # by ~1e-4; the point here is that the same NLP on FD gradients follows the exact one
     problem = C.build_problem(jump.model, liftoff_fore_aft=False).with_horizon(jump.T).problem
-    r_ex = solve(problem, jump.method("compiled", gradient=Adjoint(), max_iter=3), z0=z)
-    r_fd = solve(problem, jump.method("compiled", gradient=ForwardDifferences(lanes=8),
-                                      max_iter=3), z0=z)
+
+    def run(gradient, k):
+        return solve(problem, jump.method("compiled", gradient=gradient, max_iter=k), z0=z)
+
+    one_ex, one_fd = run(Adjoint(), 1), run(ForwardDifferences(lanes=8), 1)
+    np.testing.assert_allclose(one_fd.z, one_ex.z, rtol=0, atol=1e-6)
+    r_ex, r_fd = run(Adjoint(), 3), run(ForwardDifferences(lanes=8), 3)
     J0 = evaluate(problem, jump.compiled, z[None, :])["J"][0]
     assert r_fd.nit == r_ex.nit == 3
-    assert r_fd.J < J0  # minimises -height: higher than the start
+    assert r_fd.J < one_fd.J < J0  # minimises -height: higher than the start, step by step
     assert r_fd.J == pytest.approx(r_ex.J, abs=1e-5)
-    np.testing.assert_allclose(r_fd.z, r_ex.z, rtol=0, atol=1e-4)
     # the lanes are a kernel of the compiled engine
     with pytest.raises(MusclesimError, match="compiled"):
         jump.method("loop", gradient=ForwardDifferences(lanes=8))

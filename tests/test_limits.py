@@ -85,7 +85,7 @@ def test_bad_friction_and_passive_tables_are_named(assets):
     toml = assets / "jumper.toml"
     edit(toml, "friction_coefficient = 0.8", "friction_coefficient = -0.1")
     err = load_error(assets)
-    assert err.field == "ground.friction_coefficient" and "positive" in str(err)
+    assert err.field == "ground.friction_coefficient" and "-0.1 is outside" in str(err)
     edit(toml, "friction_coefficient = -0.1", "friction_coefficient = 0.8")
     edit(toml, "knee = { k = [", "kne = { k = [")
     err = load_error(assets)

@@ -1,6 +1,6 @@
 """Oracle and physics tests of the assembled model (Eqs. 29–32, 35).
 
-* Standing initial state vs default-model.md §7 (JSON ``standing_initial_state``).
+* Standing initial state vs assets/README.md §7 (JSON ``standing_initial_state``).
 * Energy conservation of the passive skeleton (no muscles, no heel spring), RK4.
 * A 1 s forward simulation of the full model at the excitation holding a = 0.05 stays physical.
 * Isometric torque–angle tables and peaks of §8c (JSON ``oracles.torque_angle``) and the strength
@@ -23,7 +23,7 @@ from musclesim.model.musculotendon import fibre_state, tendon_force_rate_dF
 SS = reference()["standing_initial_state"]
 TA = reference()["oracles"]["torque_angle"]
 CAL = reference()["strength_calibration"]
-REL = 1e-6  # default-model.md §8: torque–angle and standing state to 1e-6 relative
+REL = 1e-6  # assets/README.md §8: torque–angle and standing state to 1e-6 relative
 U_HOLD = SS["excitation_holding_a_0p05"]  # Eq. 32 steady state a_ss(u) = 0.05
 
 

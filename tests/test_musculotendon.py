@@ -1,4 +1,4 @@
-"""Oracle tests of the musculotendon model, Eq. 30 (default-model.md §3, §4, §7, §8e).
+"""Oracle tests of the musculotendon model, Eq. 30 (assets/README.md §3, §4, §7, §8e).
 
 Oracle values are copied from default-model.json (the reference directory is not part of the
 repository); ``test_embedded_oracles_match_reference_json`` checks the copy when it is there.
@@ -42,7 +42,7 @@ MUSCLES = [
     ("HAMS", 3634.0, 0.11082, 0.32832, 0.0),
     ("GMAX", 2616.0, 0.14945, 0.11601, 0.0),
 ]
-# default-model.md §3 printed columns: w [m] (5 decimals), kT [N/m] (4 significant figures)
+# assets/README.md §3 printed columns: w [m] (5 decimals), kT [N/m] (4 significant figures)
 WIDTH_KT = {
     "SOL": (0.02148, 7.416e05), "GAS": (0.01783, 2.364e05), "OPF": (0.00655, 4.207e05),
     "TA": (0.00868, 4.046e05), "VAS": (0.00463, 1.264e06), "RF": (0.01010, 1.362e05),
@@ -176,7 +176,7 @@ def test_eq30_spot_checks(p, name):
     assert not fibre_guard_active(F, l_mt, p).any()
 
 
-# --- standing initial state (default-model.md §7) -------------------------------------------
+# --- standing initial state (assets/README.md §7) -------------------------------------------
 def test_standing_uniaxial_isometric_forces(p):
     F = isometric_tendon_force(_standing(p, 2), _standing(p, 0), p)
     for name in UNIAXIAL:
@@ -295,7 +295,7 @@ def test_fibre_guard(p):
     assert not fibre_guard_active(F, p.lTs + F / p.kT + 1.01 * floor, p).any()
 
 
-# default-model.md §4 / JSON oracles.fibre_length_range_cmj_box: shortest zero-force fibre
+# assets/README.md §4 / JSON oracles.fibre_length_range_cmj_box: shortest zero-force fibre
 # length l/lM0 of each muscle over the countermovement-jump box
 L_NORM_MIN_CMJ = {
     "SOL": 0.527, "GAS": 0.293, "OPF": 0.995, "TA": 0.578, "VAS": 0.522, "RF": 0.236,

@@ -117,7 +117,7 @@ def test_cli_export_osim(tmp_path, capsys, model):
     assert etree.parse(str(out)).getroot().tag == "OpenSimDocument"
     edited = tmp_path / "m.osim"
     assert main(["export-osim", "--model", str(model.description.file), str(edited)]) == 0
-    assert main(["export-osim", "--model", str(tmp_path / "missing.toml"), str(edited)]) == 1
+    assert main(["export-osim", "--model", str(tmp_path / "missing.toml"), str(edited)]) == 2
 
 
 def test_missing_file(tmp_path):

@@ -1,6 +1,6 @@
 """Oracle tests of the muscle paths: l_MT and moment arms r = −∂l_MT/∂q.
 
-Oracles: default-model.md §8b (JSON ``oracles.muscle_paths``: l_MT to 1e-9 m, moment arms to
+Oracles: assets/README.md §8b (JSON ``oracles.muscle_paths``: l_MT to 1e-9 m, moment arms to
 1e-8 m at four postures) and the one-joint sweeps of §3.2 (JSON
 ``oracles.moment_arm_sweeps_cm_ours_vs_reference``, 'ours' column, printed to 0.01 cm). The
 moment arms come from Pinocchio frame Jacobians; here they are also checked against central

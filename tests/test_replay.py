@@ -265,7 +265,7 @@ def test_cli_writes_html(traj, tmp_path, capsys):
 
 
 def test_cli_folder_without_trajectory(tmp_path, capsys):
-    assert main(["replay", str(tmp_path), "--html", str(tmp_path / "x.html")]) == 1
+    assert main(["replay", str(tmp_path), "--html", str(tmp_path / "x.html")]) == 2  # bad input
     err = capsys.readouterr().err
     assert str(tmp_path) in err and "no trajectory" in err and "trajectories.csv" in err
     assert not (tmp_path / "x.html").exists()
@@ -276,6 +276,6 @@ def test_cli_columns_not_matching_model(traj, tmp_path, capsys):
     lines = path.read_text().splitlines()
     keep = [i for i, c in enumerate(lines[0].split(",")) if not c.startswith("activation/")]
     path.write_text("\n".join(",".join(line.split(",")[i] for i in keep) for line in lines))
-    assert main(["replay", str(tmp_path), "--html", str(tmp_path / "x.html")]) == 1
+    assert main(["replay", str(tmp_path), "--html", str(tmp_path / "x.html")]) == 2  # bad input
     err = capsys.readouterr().err
     assert str(path) in err and "'activation/SOL'" in err and "missing" in err

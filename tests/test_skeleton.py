@@ -1,6 +1,6 @@
 """Oracle tests of the skeleton (Eq. 29) and the Eq. 35 ground reaction.
 
-Oracles: default-model.md §8a (JSON ``oracles.dynamics``: M(q), g(q), C(q, q̇) q̇ and the
+Oracles: assets/README.md §8a (JSON ``oracles.dynamics``: M(q), g(q), C(q, q̇) q̇ and the
 whole-body COM at three configurations; ``oracles.ground_reaction_eq35``), §1 and §7 (segment and
 anatomical angles of the standing posture). The symbolic (casadi) twin is checked against the
 Pinocchio model at random states.
@@ -17,7 +17,7 @@ from _oracles import DATA, REFERENCE, model, reference
 from musclesim.model.musculotendon import isometric_tendon_force
 from musclesim.model.skeleton import THETA1_0, joint_angles_from_segments
 
-RTOL = 1e-9  # default-model.md §8: M, g, C q̇ to 1e-9 relative
+RTOL = 1e-9  # assets/README.md §8: M, g, C q̇ to 1e-9 relative
 
 CASES = reference()["oracles"]["dynamics"]
 

@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- musclesim default jumper: planar four-segment skeleton (foot, shank, thigh, HAT) of
-     Pandy, Anderson & Hull (1992), with the substitute data set of shared/reference/default-model.md:
+     Pandy, Anderson & Hull (1992), with the substitute data set of assets/README.md:
      masses, COM and Iyy from Winter (Table 4.1) for a 1.83 m, 78 kg subject (legs lumped: foot,
      shank and thigh carry both legs); joint centres from OpenSim gait10dof18musc scaled 1.83/1.80.
      Frames: x anterior, z superior, y = every joint axis. Each link frame sits at its parent joint.

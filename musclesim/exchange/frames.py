@@ -1,6 +1,6 @@
 """Axes and rotations shared by the OpenSim exporter and importer.
 
-musclesim frames (default-model.md §1): x anterior, z superior, y = every joint axis, pointing
+musclesim frames (assets/README.md §1): x anterior, z superior, y = every joint axis, pointing
 to the subject's left. OpenSim frames: x anterior, y superior, z to the subject's right. A
 vector with musclesim components v has the OpenSim components ``OSIM_FROM_MS @ v``:
 (x, y, z)_ms -> (x, z, -y)_osim. The matrix is a proper rotation (Rx(-90 deg)) with entries 0

@@ -7,7 +7,7 @@ with ``opensim`` 4.6 and compare it with musclesim (``tests/test_opensim_export.
 What maps to what
     * Bodies: one OpenSim ``Body`` per URDF link (the URDF's root link is OpenSim's ``ground``)
       with the mass, COM and inertia Pinocchio reads from the URDF. The URDF masses already carry
-      both legs (default-model.md §2), so nothing is doubled here.
+      both legs (assets/README.md §2), so nothing is doubled here.
     * Axes: musclesim frames are x anterior, z superior, y left (every joint axis); OpenSim's
       are x anterior, y superior, z right. Every vector is written as (x, z, -y)
       (:data:`musclesim.exchange.frames.OSIM_FROM_MS`, exact). Each body frame is its link frame
@@ -49,7 +49,7 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from ..errors import EquilibriumError
+from ..errors import EquilibriumError, UsageError
 from .frames import OSIM_FROM_MS, body_xyz_from_matrix, frame_with_z_along
 
 log = logging.getLogger("musclesim.exchange.osim_export")
@@ -184,7 +184,7 @@ def _settings_toml(model) -> str:
 
 MUSCLE_MODEL_NOTE = (
     "Muscles: DeGrooteFregly2016Muscle stands in for musclesim's Hill-type musculotendon "
-    "(default-model.md section 4). The same in both: the state normalized_tendon_force = "
+    "(assets/README.md section 4). The same in both: the state normalized_tendon_force = "
     "musclesim's F_T/F0 (per leg); constant-width pennation; the force-velocity curve of De "
     "Groote et al. 2016 (same constants); the passive fibre curve's exponential "
     "exp(4 (l - 1)/0.6); fibre damping 0. Different: "
@@ -427,7 +427,7 @@ def build_osim_tree(model) -> etree._ElementTree:
         _muscle(fobjs, row.name, row, points, legs, d.activation, a0[i], f0[i])
     contact = d.joints["contact"]
     k, c_ = d.heel.stiffness, d.heel.damping
-    _comment(fobjs, f"Heel spring (default-model.md section 6): generalized force on {contact}, "
+    _comment(fobjs, f"Heel spring (assets/README.md section 6): generalized force on {contact}, "
              f"tau = max(0, -k q - c qdot) if q < 0 else 0, k = {_f(k)} N m/rad, "
              f"c = {_f(c_)} N m s/rad. Lepton's step(x) is 1 for x >= 0, so (1-step(q)) is 1 "
              "exactly where q < 0.")
@@ -458,9 +458,18 @@ def export_osim(model, path: str | Path) -> Path:
     musclesim's q; see the module doc for the mapping and what differs.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.is_dir():
+        raise UsageError(f"{path}: is a folder; give the .osim file to write, e.g. "
+                         f"{path / 'model.osim'}")
+    if path.suffix.lower() != ".osim":
+        raise UsageError(f"{path}: an OpenSim model file ends in .osim")
     tree = build_osim_tree(model)
     etree.indent(tree, space="\t")
-    tree.write(str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tree.write(str(path), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    except (OSError, etree.SerialisationError) as exc:
+        raise UsageError(f"{path}: cannot write the model file ({exc.strerror or exc}); give "
+                         "a path you can write to") from None
     log.info("wrote %s", path)
     return path

@@ -64,7 +64,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | N
     excitation : callable t -> u (n_muscles,), or a constant array/scalar
     t_final : end time, s
     dt : step, s; default 0.5 ms (Rosenbrock-W) or 0.2 ms (RK4). RK4 needs dt ≲ 0.2 ms for the
-        tendon states at low activation (default-model.md §6); the benchmark prints the
+        tendon states at low activation (assets/README.md §6); the benchmark prints the
         largest stable step of each scheme.
     scheme : "rosenbrock" (semi-implicit, compiled twin) or "rk4" (explicit, Pinocchio model
         or ``rhs``)
@@ -92,7 +92,7 @@ def simulate(model, x0: np.ndarray, excitation, t_final: float, *, dt: float | N
     for k in range(n):
         x_new = step(t, x, h)
         # Slack tendon, discrete time: Eq. 30 holds F_T at 0 (dF_T/dt = max(rate, 0) at
-        # F_T <= 0, default-model.md §4), but a finite step can overshoot below 0. Hold it at 0.
+        # F_T <= 0, assets/README.md §4), but a finite step can overshoot below 0. Hold it at 0.
         neg = x_new[f_slice] < 0.0
         if np.any(neg):
             x_new[f_slice] = np.where(neg, 0.0, x_new[f_slice])

@@ -9,11 +9,11 @@ Eq. 32 (parameter optimisation; nonlinear in u)::
 
     da/dt = (u - a) u / tau_rise + [u - (a - a_min) - (u - a) u] / tau_fall
 
-tau_rise = 20 ms, tau_fall = 200 ms (paper, after Eq. 32); a_min = 0.02 (default-model.md §4).
+tau_rise = 20 ms, tau_fall = 200 ms (paper, after Eq. 32); a_min = 0.02 (assets/README.md §4).
 
 Eq. 32 taken literally has the steady state a_ss(u) = u + a_min / (1 + u (tau_fall/tau_rise - 1)),
 so a_ss(1) = 1 + a_min tau_rise / tau_fall = 1.002: activation may exceed 1 slightly. We do not
-clip it (default-model.md §4: "Do not clip it silently").
+clip it (assets/README.md §4: "Do not clip it silently").
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ TAU_RISE = 0.02
 TAU_FALL = 0.2
 """Activation decay time constant [s] (Pandy et al. 1992, after Eq. 32)."""
 A_MIN = 0.02
-"""Lower bound of activation a_min [-] (default-model.md §4)."""
+"""Lower bound of activation a_min [-] (assets/README.md §4)."""
 
 
 def eq32_rate(
@@ -98,7 +98,7 @@ def excitation_for_activation(
     Inverts a = u + a_min / (1 + k u), k = tau_fall/tau_rise - 1, i.e. the quadratic
     k u^2 + (1 - a k) u + (a_min - a) = 0, taking the root that is 0 at a = a_min (written in
     the cancellation-free form u = 2 (a - a_min) / (b + sqrt(b^2 + 4 k (a - a_min))),
-    b = 1 - a k). Example: a = 0.05 needs u = 0.03477 (default-model.md §7).
+    b = 1 - a k). Example: a = 0.05 needs u = 0.03477 (assets/README.md §7).
 
     Raises
     ------

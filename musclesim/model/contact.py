@@ -1,4 +1,4 @@
-"""Heel contact: one-sided torsional spring-damper at the MTP hinge (default-model.md §6).
+"""Heel contact: one-sided torsional spring-damper at the MTP hinge (assets/README.md §6).
 
 The paper keeps the foot flat before heel-off with a "highly-stiff, damped, torsional spring"
 at the toes, T(theta, theta-dot) in Eq. 29 (Pandy, Anderson & Hull 1992). Its form and values
@@ -6,7 +6,7 @@ are not published; the law below and its constants are the model file's (*our ch
 
     tau = max(0, -k q_mtp - c qd_mtp)  if q_mtp < 0, else 0,
 
-with k = 20000 N m/rad and c = 260 N m s/rad in default-model.json ``heel_spring``. It acts on
+with k = 20000 N m/rad and c = 260 N m s/rad (assets/README.md §6, ``[heel_spring]``). It acts on
 q_mtp only and pushes the heel up; max(0, .) keeps the damper from pulling the heel down as it
 leaves the ground. The constants are required arguments, read from the model file.
 """

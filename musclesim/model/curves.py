@@ -3,7 +3,7 @@
 Every function is element-wise and takes the array namespace ``xp`` (``musclesim.model.backend``):
 ``NP`` evaluates numpy arrays, ``CA`` builds casadi expressions of the same formula.
 
-Conventions (default-model.md §4): normalised fibre length ``l = lM / lM0``; normalised fibre
+Conventions (assets/README.md §4): normalised fibre length ``l = lM / lM0``; normalised fibre
 velocity ``v = vM / (vmax lM0)``, lengthening positive, so ``v = -1`` is maximal shortening.
 
 Provenance of the constants
@@ -12,19 +12,19 @@ Active force-length, f_L
     De Groote F., Kinney A.L., Rao A.V., Fregly B.J. (2016) Ann Biomed Eng 44:2922-2936,
     supplementary material, Eq. S2: sum of three Gaussian-like terms
     ``b1i exp(-1/2 (l - b2i)^2 / (b3i + b4i l)^2)``. The coefficients are the values printed in
-    the supplement (rounded to three decimals), as tabulated in default-model.md §4 and
-    default-model.json ``muscle_model.active_force_length``. With these rounded values
+    the supplement (rounded to three decimals), as tabulated in assets/README.md §4 and
+    tests/data/default-model.json ``muscle_model.active_force_length``. With these rounded values
     f_L(1) = 0.99933 and the maximum is 1.00047 at l = 1.0136; the curve is used as is, not
     renormalised (OpenSim Moco instead carries unrounded coefficients with f_L(1) = 1).
 Passive force-length, f_PE
     Thelen D.G. (2003) J Biomech Eng 125:70-77, Eq. 3 form
     ``(exp(kPE (l - 1)/e0) - 1) / (exp(kPE) - 1)`` for l > 1, zero otherwise, with kPE = 4 and
-    e0 = 0.6 (default-model.md §4), so f_PE(1.6) = 1. No offset at short lengths.
+    e0 = 0.6 (assets/README.md §4), so f_PE(1.6) = 1. No offset at short lengths.
 Force-velocity, f_V
     De Groote et al. (2016) supplement, Eq. S4: ``d1 asinh(d2 v + d3) + d4`` with d2 = -8.149,
     d3 = -0.374 as printed; d1 and d4 are re-solved so that f_V(0) = 1 and f_V(-1) = 0 exactly
     (the printed d1 = -0.318, d4 = 0.886 miss those points). The re-solved values are the ones
-    used by OpenSim Moco's DeGrooteFregly2016Muscle and by default-model.json
+    used by OpenSim Moco's DeGrooteFregly2016Muscle and by tests/data/default-model.json
     ``muscle_model.force_velocity``. Its closed-form inverse is
     ``v = (sinh((f - d4)/d1) - d3)/d2``, defined for every real f.
 """
@@ -37,7 +37,7 @@ import numpy as np
 
 from musclesim.model.backend import NP
 
-# --- Active force-length: De Groote et al. 2016, suppl. Eq. S2 (default-model.md §4) ---------
+# --- Active force-length: De Groote et al. 2016, suppl. Eq. S2 (assets/README.md §4) ---------
 # One row per Gaussian-like term: (b1i amplitude, b2i centre, b3i width offset, b4i width slope).
 FL_TERMS: tuple[tuple[float, float, float, float], ...] = (
     (0.815, 1.055, 0.162, 0.063),  # (b11, b21, b31, b41)
@@ -45,7 +45,7 @@ FL_TERMS: tuple[tuple[float, float, float, float], ...] = (
     (0.1, 1.0, 0.354, 0.0),  # (b13, b23, b33, b43)
 )
 FL_PEAK_LENGTH = 1.0136
-"""Normalised length of the f_L maximum (default-model.md §4: 1.00047 at 1.0136)."""
+"""Normalised length of the f_L maximum (assets/README.md §4: 1.00047 at 1.0136)."""
 FL_PEAK_VALUE = 1.00047
 """Maximum of f_L with the rounded coefficients (not renormalised)."""
 
@@ -55,11 +55,11 @@ FL_PEAK_VALUE = 1.00047
 # value away from l = 0.15 by more than exp(-1e29).
 _WIDTH_SQ_FLOOR = 1e-30
 
-# --- Passive force-length: Thelen 2003 form (default-model.md §4) --------------------------
+# --- Passive force-length: Thelen 2003 form (assets/README.md §4) --------------------------
 KPE = 4.0
-"""Passive exponential shape factor kPE (Thelen 2003; default-model.md §4)."""
+"""Passive exponential shape factor kPE (Thelen 2003; assets/README.md §4)."""
 E0 = 0.6
-"""Passive fibre strain at F0, e0 (Thelen 2003; default-model.md §4): f_PE(1 + e0) = 1."""
+"""Passive fibre strain at F0, e0 (Thelen 2003; assets/README.md §4): f_PE(1 + e0) = 1."""
 _PE_DENOM = float(np.expm1(KPE))
 
 # --- Force-velocity: De Groote et al. 2016, suppl. Eq. S4, d1 and d4 re-solved --------------
@@ -118,7 +118,7 @@ PASSIVE_STRETCH_WIDTH = 1e-3
 
 
 def passive_force_length(l_norm: Any, xp: Any = NP) -> Any:
-    """Passive fibre force f_PE(l) (Thelen 2003 form, kPE = 4, e0 = 0.6; default-model.md §4).
+    """Passive fibre force f_PE(l) (Thelen 2003 form, kPE = 4, e0 = 0.6; assets/README.md §4).
 
     ``(exp(kPE (l - 1)/e0) - 1)/(exp(kPE) - 1)`` for l > 1 and 0 for l <= 1 (written with
     ``max(l - 1, 0)`` so that it needs no branch). f_PE(1.6) = 1.

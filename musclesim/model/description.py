@@ -8,6 +8,7 @@ objects are built from it by :mod:`musclesim.model.model`.
 
 from __future__ import annotations
 
+import collections
 import csv
 import math
 import re
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ModelFileError, closest
+from . import schema
 
 # --- muscle table -----------------------------------------------------------------------------
 #: column -> (attribute, unit conversion, rule).
@@ -170,10 +172,7 @@ def _number(file: Path, row: int | None, field: str, raw: Any, rule: str = "any"
 
 
 def _read_csv(file: Path, required: tuple[str, ...] | list[str], optional: set[str]):
-    if not file.is_file():
-        raise ModelFileError(str(file), "file not found")
-    with file.open(newline="", encoding="utf-8") as fh:
-        lines = [ln for ln in fh]
+    lines = read_text(file, "table").splitlines(keepends=True)
     reader = csv.reader(lines)
     try:
         header = [h.strip() for h in next(reader)]
@@ -236,9 +235,18 @@ def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...
     """Read the path-point table and check every muscle and link name against the model."""
     rows = _read_csv(file, list(PATH_COLUMNS), set())
     by_muscle: dict[str, list[PathPoint]] = {m: [] for m in muscles}
+    uses = collections.Counter(rec["muscle"] for _, rec in rows)
     for lineno, rec in rows:
         m = rec["muscle"]
         if m not in by_muscle:
+            if muscle_file is not None and uses[m] >= 2:
+                # a whole path (two or more rows) names it: the muscle table lacks the muscle
+                # (a half-written table, say), rather than this row misspelling it
+                raise ModelFileError(str(muscle_file), f"no row for muscle '{m}', which "
+                                     f"{file.name} row {lineno} uses; the table has "
+                                     f"{len(muscles)} muscle(s): {', '.join(muscles)} (is it "
+                                     "complete?)", field="name",
+                                     valid=f"a row per muscle of {file.name}")
             raise ModelFileError(str(file), f"muscle '{m}' is not in the muscle table "
                                  f"{closest(m, muscles)}".strip(), row=lineno, field="muscle",
                                  valid=", ".join(muscles))
@@ -269,6 +277,13 @@ def read_path_points(file: Path, muscles: tuple[str, ...], links: tuple[str, ...
         if orders != list(range(1, len(pts) + 1)):
             raise ModelFileError(str(file), f"muscle '{m}' has point orders {orders}",
                                  row=pts[0].row, field="order", valid="1, 2, ..., N without gaps")
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            if a.link == b.link and math.dist(a.xyz, b.xyz) < 1e-6:
+                raise ModelFileError(str(file), f"muscle '{m}': points {a.order} (row {a.row}) "
+                                     f"and {b.order} coincide in link '{a.link}' "
+                                     f"({math.dist(a.xyz, b.xyz):.2g} m apart): the path "
+                                     "direction there is undefined", row=b.row, field="x_m",
+                                     valid="consecutive points at least 1 um apart")
         out.append(tuple(pts))
     return tuple(out)
 
@@ -278,7 +293,9 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, J
 
     ``ranges``: every revolute joint's ``<limit lower upper>`` (rad), which Pinocchio also reads
     (``lowerPositionLimit``/``upperPositionLimit``); a revolute joint without one, a limit that
-    is not a number, or lower >= upper raises ModelFileError naming the joint and the field.
+    is not a number, lower >= upper, or an end beyond ±2π (degrees written for radians) raises
+    ModelFileError naming the joint and the field. Every link that moves has a physically valid
+    ``<inertial>`` (:func:`_check_inertials`).
 
     yourdfpy is used here because it reports malformed XML and broken trees with readable
     messages before Pinocchio builds the model; the replay also takes its visual geometry.
@@ -299,6 +316,7 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, J
                              field=tag.group(1) if tag else _xml_element_at(file, line, col),
                              valid="well-formed URDF XML") from None
     ranges = _joint_ranges(file, tree)  # before yourdfpy, which fails on limits unnamed
+    _check_inertials(file, tree)  # before Pinocchio, whose parser goes on after its errors
     try:
         robot = yourdfpy.URDF.load(str(file), load_meshes=False, build_scene_graph=False,
                                    build_collision_scene_graph=False)
@@ -342,6 +360,13 @@ def _joint_ranges(file: Path, tree) -> dict[str, JointRange]:
                                      valid="an angle in rad")
             ends.append(_number(file, row, f"joint {name}: limit.{key}", raw))
         lo, up = ends
+        for key, v in zip(("lower", "upper"), ends, strict=True):
+            if abs(v) > 2 * math.pi:
+                raise ModelFileError(str(file), f"joint '{name}': limit {key} = {v:g} rad is "
+                                     f"beyond 2 pi; it looks like degrees ({v:g} deg = "
+                                     f"{math.radians(v):.4f} rad)", row=row,
+                                     field=f"joint {name}: limit.{key}",
+                                     valid="an angle in rad, |angle| <= 2 pi = 6.2832")
         if lo >= up:
             raise ModelFileError(str(file), f"joint '{name}': limit lower = {lo:g} rad is not "
                                  f"below upper = {up:g} rad", row=row,
@@ -349,6 +374,72 @@ def _joint_ranges(file: Path, tree) -> dict[str, JointRange]:
                                  valid="lower < upper (rad)")
         out[name] = JointRange(name, lo, up, row)
     return out
+
+
+def _check_inertials(file: Path, tree) -> None:
+    """Every link moved by a non-fixed joint has an ``<inertial>`` with ``<mass value>`` > 0 and
+    an ``<inertia>`` that is positive definite and whose principal moments satisfy the triangle
+    inequality (I1 + I2 >= I3: the moments of a real body); a link that does not move (the
+    ground, a link welded to it) may leave ``<inertial>`` out, and if it gives one it is checked
+    the same way. Pinocchio's URDF parser only prints some of these errors and goes on: a
+    missing mass would load a massless segment."""
+    import numpy as np
+
+    root = tree.getroot()
+    moving = {j.find("child").get("link") for j in root.iter("joint")
+              if j.get("type") != "fixed" and j.find("child") is not None}
+    valid = ('<inertial> with <mass value="kg > 0"/> and <inertia ixx iyy izz [ixy ixz iyz]/> '
+             "positive definite, I1 + I2 >= I3")
+    for link in root.iter("link"):
+        name = link.get("name", "?")
+        inertial = link.find("inertial")
+        if inertial is None:
+            if name in moving:
+                raise ModelFileError(str(file), f"link '{name}' has no <inertial>: it would "
+                                     "move without mass", row=link.sourceline,
+                                     field=f"link {name}: inertial", valid=valid)
+            continue
+        mass = inertial.find("mass")
+        if mass is None or mass.get("value") is None:
+            raise ModelFileError(str(file), f"link '{name}': <inertial> has no <mass value>",
+                                 row=inertial.sourceline, field=f"link {name}: mass",
+                                 valid=valid)
+        m = _number(file, mass.sourceline, f"link {name}: mass", mass.get("value"))
+        if m <= 0:
+            raise ModelFileError(str(file), f"link '{name}': mass {m:g} kg is not positive",
+                                 row=mass.sourceline, field=f"link {name}: mass",
+                                 valid="a mass in kg > 0")
+        inertia = inertial.find("inertia")
+        if inertia is None:
+            raise ModelFileError(str(file), f"link '{name}': <inertial> has no <inertia>",
+                                 row=inertial.sourceline, field=f"link {name}: inertia",
+                                 valid=valid)
+        comp = {}
+        for key in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz"):
+            raw = inertia.get(key)
+            if raw is None and key in ("ixx", "iyy", "izz"):
+                raise ModelFileError(str(file), f"link '{name}': <inertia> has no {key}",
+                                     row=inertia.sourceline, field=f"link {name}: inertia.{key}",
+                                     valid=valid)
+            comp[key] = 0.0 if raw is None else _number(
+                file, inertia.sourceline, f"link {name}: inertia.{key}", raw)
+        tensor = np.array([[comp["ixx"], comp["ixy"], comp["ixz"]],
+                           [comp["ixy"], comp["iyy"], comp["iyz"]],
+                           [comp["ixz"], comp["iyz"], comp["izz"]]])
+        moments = np.linalg.eigvalsh(tensor)
+        scale = max(abs(moments).max(), 1e-300)
+        if moments[0] <= 1e-12 * scale:
+            raise ModelFileError(str(file), f"link '{name}': the inertia is not positive "
+                                 f"definite (principal moments "
+                                 f"{', '.join(f'{v:.4g}' for v in moments)} kg m^2)",
+                                 row=inertia.sourceline, field=f"link {name}: inertia",
+                                 valid=valid)
+        if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+            raise ModelFileError(str(file), f"link '{name}': principal moments "
+                                 f"{', '.join(f'{v:.4g}' for v in moments)} kg m^2 break the "
+                                 "triangle inequality I1 + I2 >= I3 (no real body has them)",
+                                 row=inertia.sourceline, field=f"link {name}: inertia",
+                                 valid=valid)
 
 
 def _xml_element_at(file: Path, line: int, col: int) -> str:
@@ -366,9 +457,11 @@ def _toml_line(file: Path, field: str) -> int | None:
     section, _, key = field.rpartition(".")
     current, header = "", None
     for n, raw in enumerate(file.read_text(encoding="utf-8").splitlines(), start=1):
-        s = raw.strip()
+        s = raw.split("#", 1)[0].strip()
         if s.startswith("["):
             current = s.strip("[] ")
+            if not section and current == key:  # a field naming a whole section
+                return n
             if current == section:
                 header = n
         elif current == section and re.match(rf"{re.escape(key)}\s*=", s):
@@ -376,31 +469,13 @@ def _toml_line(file: Path, field: str) -> int | None:
     return header
 
 
-def _table(file: Path, data: dict, key: str) -> dict:
-    sec = data.get(key)
-    if not isinstance(sec, dict):
-        raise ModelFileError(str(file), f"missing section [{key}]", field=key)
-    return sec
-
-
-def _get(file: Path, sec: dict, section: str, key: str, rule: str = "any") -> float:
-    if key not in sec:
-        raise ModelFileError(str(file), f"missing key '{key}' in [{section}]", field=key)
-    return _number(file, None, f"{section}.{key}", sec[key], rule)
-
-
-def _path(file: Path, sec: dict, key: str) -> Path:
-    if key not in sec:
-        raise ModelFileError(str(file), f"missing key '{key}' in [model]", field=f"model.{key}")
-    p = (file.parent / str(sec[key])).resolve()
-    if not p.is_file():
-        raise ModelFileError(str(file), f"{key} = '{sec[key]}' points at a missing file {p}",
-                             field=f"model.{key}")
-    return p
-
-
 def load_description(file: str | Path | None = None) -> ModelDescription:
-    """Read a model TOML and everything it names; raise ModelFileError on any bad input."""
+    """Read a model TOML and everything it names; raise ModelFileError on any bad input.
+
+    The TOML is checked against :data:`musclesim.model.schema.SCHEMA` (unknown sections and
+    keys, types, units and ranges); the URDF, the muscle table and the path points by their
+    readers here.
+    """
     file = Path(file) if file is not None else default_model_file()
     try:
         return _load_description(file)
@@ -413,82 +488,70 @@ def load_description(file: str | Path | None = None) -> ModelDescription:
         raise
 
 
-def _load_description(file: Path) -> ModelDescription:
+def read_text(file: Path, what: str) -> str:
+    """The text of a model file, or a ModelFileError saying it is missing or not UTF-8 text."""
+    if not file.exists():
+        raise ModelFileError(str(file), f"{what} not found")
     if not file.is_file():
-        raise ModelFileError(str(file), "model file not found")
+        raise ModelFileError(str(file), f"{what} is a folder, not a file")
     try:
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
+        return file.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(str(file), f"{what} is not UTF-8 text (byte {exc.start} is "
+                             f"0x{exc.object[exc.start]:02x})", valid="a text file") from None
+
+
+def _load_description(file: Path) -> ModelDescription:
+    text = read_text(file, "model file")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(str(file), f"not valid TOML: {exc}") from None
-    model = _table(file, data, "model")
-    urdf = _path(file, model, "urdf")
-    muscles_file = _path(file, model, "muscles")
-    points_file = _path(file, model, "path_points")
+        line = re.search(r"line (\d+)", str(exc))
+        raise ModelFileError(str(file), f"not valid TOML: {exc}",
+                             row=int(line.group(1)) if line else None,
+                             valid="TOML (https://toml.io)") from None
+    model = schema.validate(file, data, only=("model",))["model"]
+    assert model is not None
+    urdf, muscles_file, points_file = model["urdf"], model["muscles"], model["path_points"]
     links, joint_names, ranges = read_urdf(urdf)
     muscles = read_muscle_table(muscles_file)
     paths = read_path_points(points_file, tuple(m.name for m in muscles), links, muscles_file,
                              {m.name: m.row for m in muscles})
+    sec = schema.validate(file, data, joints=joint_names, links=links)
 
-    legs = _number(file, None, "model.legs", model.get("legs", 1), "pos")
-    if legs != int(legs):
-        raise ModelFileError(str(file), f"legs = {legs} is not whole", field="model.legs",
-                             valid="1 or 2")
-    gravity = _number(file, None, "model.gravity", model.get("gravity", 9.81), "pos")
+    joints: dict[str, str] = {}
+    for role, name in sec["joints"].items():
+        twin = next((r for r, n in joints.items() if n == name), None)
+        if twin is not None:
+            raise ModelFileError(str(file), f"joint '{name}' is given two roles, {twin} and "
+                                 f"{role}", field=f"joints.{role}",
+                                 valid="a different URDF joint for each role: "
+                                 + ", ".join(joint_names))
+        joints[role] = name
 
-    jsec = _table(file, data, "joints")
-    joints = {}
-    for role in ("contact", "ankle", "knee", "hip"):
-        name = jsec.get(role)
-        if name not in joint_names:
-            raise ModelFileError(str(file), f"[joints] {role} = '{name}' is not a URDF joint "
-                                 f"{closest(str(name), joint_names)}".strip(),
-                                 field=f"joints.{role}", valid=", ".join(joint_names))
-        joints[role] = str(name)
-
-    asec = _table(file, data, "activation")
-    eq = str(asec.get("equation", "eq32"))
-    if eq not in ("eq31", "eq32"):
-        raise ModelFileError(str(file), f"unknown activation equation '{eq}'",
-                             field="activation.equation", valid="eq31, eq32")
-    act = ActivationSpec(eq, _get(file, asec, "activation", "tau_rise_s", "pos"),
-                         _get(file, asec, "activation", "tau_fall_s", "pos"),
-                         _get(file, asec, "activation", "a_min", "pos"))
-    if act.a_min >= 1:
-        raise ModelFileError(str(file), f"a_min = {act.a_min} must be below 1",
-                             field="activation.a_min", valid="0 < a_min < 1")
-
-    hsec = _table(file, data, "heel_spring")
-    hlink = str(hsec.get("heel_link", ""))
-    if hlink not in links:
-        raise ModelFileError(str(file), f"heel_link '{hlink}' is not a URDF link "
-                             f"{closest(hlink, links)}".strip(), field="heel_spring.heel_link",
-                             valid=", ".join(links))
-    hp = hsec.get("heel_point_m")
-    if not isinstance(hp, list) or len(hp) != 3:
-        raise ModelFileError(str(file), "heel_point_m must be [x, y, z]",
-                             field="heel_spring.heel_point_m")
-    heel = HeelSpec(_get(file, hsec, "heel_spring", "stiffness_Nm_per_rad", "pos"),
-                    _get(file, hsec, "heel_spring", "damping_Nms_per_rad", "nonneg"), hlink,
-                    tuple(_number(file, None, "heel_spring.heel_point_m", v) for v in hp))  # type: ignore[arg-type]
-
-    ssec = _table(file, data, "standing")
+    asec = sec["activation"]
+    act = ActivationSpec(asec["equation"], asec["tau_rise_s"], asec["tau_fall_s"],
+                         asec["a_min"])
+    hsec = sec["heel_spring"]
+    heel = HeelSpec(hsec["stiffness_Nm_per_rad"], hsec["damping_Nms_per_rad"],
+                    hsec["heel_link"], hsec["heel_point_m"])
+    ssec = sec["standing"]
     d2r = math.pi / 180.0
-    standing = StandingSpec(
-        _get(file, ssec, "standing", "ankle_dorsiflexion_deg") * d2r,
-        _get(file, ssec, "standing", "knee_flexion_deg") * d2r,
-        _get(file, ssec, "standing", "hip_flexion_deg") * d2r,
-        _get(file, ssec, "standing", "uniaxial_activation", "pos"),
-    )
+    standing = StandingSpec(ssec["ankle_dorsiflexion_deg"] * d2r, ssec["knee_flexion_deg"] * d2r,
+                            ssec["hip_flexion_deg"] * d2r, ssec["uniaxial_activation"])
     _check_standing_in_range(file, standing, joints, ranges, urdf)
-    friction = None
-    if "ground" in data:
-        gsec = _table(file, data, "ground")
-        friction = _get(file, gsec, "ground", "friction_coefficient", "pos")
-    passive = _passive_moments(file, data.get("passive_joint_moments"), joint_names)
+    ground = sec["ground"]
+    friction = None if ground is None else ground["friction_coefficient"]
+    psec = sec["passive_joint_moments"]
+    passive = None
+    if psec is not None:
+        constants = {k: v for k, v in psec.items() if k not in ("enabled", "source")}
+        passive = PassiveMomentSpec(psec["enabled"], constants, psec["source"])
+    name = model["name"] if "name" in data["model"] else file.stem
     return ModelDescription(
-        file=file.resolve(), name=str(model.get("name", file.stem)), urdf=urdf,
+        file=file.resolve(), name=name, urdf=urdf,
         muscles_file=muscles_file, path_points_file=points_file, muscles=muscles, paths=paths,
-        legs=int(legs), gravity=gravity, joints=joints, activation=act, heel=heel,
+        legs=model["legs"], gravity=model["gravity"], joints=joints, activation=act, heel=heel,
         standing=standing, link_names=links, joint_names=joint_names, ranges=ranges,
         friction=friction, passive_moments=passive,
     )
@@ -507,43 +570,8 @@ def _check_standing_in_range(file: Path, standing: StandingSpec, joints: dict[st
             lo, up = math.degrees(r.lower), math.degrees(r.upper)
             if role == "knee":  # the TOML gives flexion: the range in flexion degrees
                 lo, up = 0.0 - up, 0.0 - lo
+            written = -math.degrees(q) if role == "knee" else math.degrees(q)
             raise ModelFileError(str(file), f"the standing posture {key} = "
-                                 f"{abs(math.degrees(q)):g} is outside joint '{r.joint}''s "
+                                 f"{written:g} is outside joint '{r.joint}''s "
                                  f"range in {urdf.name}",
                                  field=f"standing.{key}", valid=f"{lo:g} to {up:g} deg")
-
-
-def _passive_moments(file: Path, sec: Any, joint_names: tuple[str, ...]
-                     ) -> PassiveMomentSpec | None:
-    """The optional [passive_joint_moments] table: ``enabled`` and, per URDF joint,
-    ``<joint> = { k = [k1, k2, k3, k4], theta = [theta1, theta2] }`` (rad, N m per leg)."""
-    if sec is None:
-        return None
-    if not isinstance(sec, dict):
-        raise ModelFileError(str(file), "[passive_joint_moments] must be a table",
-                             field="passive_joint_moments")
-    enabled = sec.get("enabled", False)
-    if not isinstance(enabled, bool):
-        raise ModelFileError(str(file), f"enabled = {enabled!r} is not true/false",
-                             field="passive_joint_moments.enabled", valid="true, false")
-    constants = {}
-    for key, val in sec.items():
-        if key in ("enabled", "source"):
-            continue
-        field_ = f"passive_joint_moments.{key}"
-        if key not in joint_names:
-            hint = closest(key, joint_names)
-            raise ModelFileError(str(file), f"'{key}' is not a URDF joint {hint}".strip(),
-                                 field=field_, valid=", ".join(joint_names))
-        if not (isinstance(val, dict) and isinstance(val.get("k"), list) and len(val["k"]) == 4
-                and isinstance(val.get("theta"), list) and len(val["theta"]) == 2):
-            raise ModelFileError(str(file), f"{key} must be {{ k = [k1, k2, k3, k4], theta = "
-                                 "[theta1, theta2] }", field=field_)
-        k = tuple(_number(file, None, f"{field_}.k", v) for v in val["k"])
-        th = tuple(_number(file, None, f"{field_}.theta", v) for v in val["theta"])
-        if th[0] >= th[1]:
-            raise ModelFileError(str(file), f"{key}: theta1 = {th[0]:g} is not below theta2 = "
-                                 f"{th[1]:g}", field=f"{field_}.theta",
-                                 valid="theta1 < theta2 (rad)")
-        constants[key] = (k, th)
-    return PassiveMomentSpec(enabled, constants, str(sec.get("source", "")))

@@ -4,7 +4,7 @@ Posture from the model file, zero velocities; uniaxial muscles at a(0) = a_stand
 forces from Eq. 30 at dF_T/dt = 0 (isometric equilibrium); the biarticular forces from the joint
 equations at zero acceleration, legs · Σᵢ r_ij Fᵢ = g_j(q) for the ankle, knee and hip (a linear
 solve), and their activations from isometric equilibrium. The contact-joint equation is closed by
-the heel spring: q_contact = −g_contact(q)/k (default-model.md §7), iterated to a fixed point
+the heel spring: q_contact = −g_contact(q)/k (assets/README.md §7), iterated to a fixed point
 because g depends slightly on q_contact.
 """
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ModelFileError
 from .activation import ActivationDynamics
 from .contact import HeelSpring
 from .description import JointRange, ModelDescription, load_description
@@ -89,6 +90,30 @@ class Model:
         pm = d.passive_moments
         self.passive_moments = (PassiveLimitMoments(pm, self.joint_names, self.legs)
                                 if pm is not None and pm.enabled else None)
+        self._check_paths()
+
+    def _check_paths(self) -> None:
+        """No two consecutive path points coincide in the reference posture (q = 0) or the
+        standing posture: the path's direction, hence the moment arm (r = -dl/dq), would be
+        undefined there (points in one link are checked when the table is read)."""
+        d = self.description
+        q_stand = np.zeros(self.nq)
+        idx = self.joint_index
+        q_stand[idx["ankle"]] = d.standing.ankle_dorsiflexion
+        q_stand[idx["knee"]] = -d.standing.knee_flexion
+        q_stand[idx["hip"]] = d.standing.hip_flexion
+        for label, q in (("the reference posture q = 0", np.zeros(self.nq)),
+                         ("the standing posture", q_stand)):
+            for pts, world in zip(d.paths, self.paths.world_points(q), strict=True):
+                gaps = np.linalg.norm(np.diff(world, axis=0), axis=1)
+                k = int(np.argmin(gaps))
+                if gaps[k] < 1e-6:
+                    a, b = pts[k], pts[k + 1]
+                    raise ModelFileError(
+                        str(d.path_points_file), f"muscle '{a.muscle}': points {a.order} "
+                        f"('{a.link}', row {a.row}) and {b.order} ('{b.link}') coincide in "
+                        f"{label} ({gaps[k]:.2g} m apart): its moment arms are undefined there",
+                        row=b.row, field="x_m", valid="consecutive points at least 1 um apart")
 
     # --- layout ----------------------------------------------------------------------------
     def unpack(self, x: np.ndarray) -> State:
@@ -156,7 +181,7 @@ class Model:
     def muscle_torques(self, q, F, moment_arms=None) -> np.ndarray:
         """τ_m = legs · rᵀ max(F_T, 0) (the paper's D M(θ) Pᵀ with D = I), N m.
 
-        A slack tendon transmits no force (default-model.md §4): a negative tendon-force state
+        A slack tendon transmits no force (assets/README.md §4): a negative tendon-force state
         (an integration overshoot past slack) pushes nothing, as in Eq. 30's chain.
         """
         r = self.moment_arms(q) if moment_arms is None else moment_arms
@@ -275,7 +300,7 @@ class Model:
                      self.muscles)
 
     def standing_state(self) -> np.ndarray:
-        """The paper's static standing initial state (default-model.md §7)."""
+        """The paper's static standing initial state (assets/README.md §7)."""
         from .equilibrium import standing_state
 
         return standing_state(self).x

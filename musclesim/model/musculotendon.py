@@ -1,6 +1,6 @@
 """Musculotendon contraction dynamics with tendon force as the state (Eq. 30).
 
-Model (default-model.md §4): constant-width pennation ``w = lM0 sin(alpha0)``, linear tendon
+Model (assets/README.md §4): constant-width pennation ``w = lM0 sin(alpha0)``, linear tendon
 ``F_T = kT (l_T - lTs)`` with ``kT = F0 / (strain lTs)``, fibre force
 ``F_M / F0 = a f_L(l) f_V(v) + f_PE(l)`` and ``F_T = F_M cos(alpha)``. All functions are
 vectorised over the n muscles: inputs of shape (n,) (numpy) or (n, 1) (casadi symbols);
@@ -24,10 +24,10 @@ from musclesim.model.backend import NP
 FIBRE_PROJECTION_FLOOR = 0.1
 """Floor of the fibre projection lM cos(alpha) = l_MT - l_T, as a fraction of lM0.
 
-*Our choice* (default-model.md §4 asks for a guard and leaves its value open). Eq. 30 needs
+*Our choice* (assets/README.md §4 asks for a guard and leaves its value open). Eq. 30 needs
 l_MT - l_T > 0; below the floor the projection is held at 0.1 lM0. No oracle state comes near
 it (the smallest projection in the standing state and the Eq. 30 spot checks is 0.66 lM0).
-Over the countermovement-jump box of default-model.md §4 the zero-force projection at each
+Over the countermovement-jump box of assets/README.md §4 the zero-force projection at each
 muscle's shortest length is >= 0.22 lM0 (RF at 90 deg hip flexion with a straight knee),
 except for GAS at full plantarflexion with 110 deg knee flexion (0.018 lM0: l/lM0 = 0.293
 against sin(alpha0) = 0.292), a corner that does not occur in jumping and where the guard
@@ -116,7 +116,7 @@ class MuscleParameters:
 
     @property
     def width(self) -> np.ndarray:
-        """Constant fibre width w = lM0 sin(alpha0) [m] (default-model.md §4)."""
+        """Constant fibre width w = lM0 sin(alpha0) [m] (assets/README.md §4)."""
         return self.lM0 * np.sin(self.alpha0)
 
     @property
@@ -165,7 +165,7 @@ def _projection_floor(p: MuscleParameters) -> np.ndarray:
 def fibre_state(
     F_T: Any, l_MT: Any, p: MuscleParameters, xp: Any = NP
 ) -> tuple[Any, Any, Any, Any]:
-    """Tendon length, fibre length and pennation from tendon force (default-model.md §4).
+    """Tendon length, fibre length and pennation from tendon force (assets/README.md §4).
 
     ``l_T = lTs + max(F_T, 0)/kT`` (linear tendon, slack at F_T <= 0); fibre projection
     ``x = max(l_MT - l_T, 0.1 lM0)`` (the fibre-projection guard, *our choice*, see
@@ -208,7 +208,7 @@ def tendon_force_rate(
 ) -> Any:
     """Rate of tendon force dF_T/dt [N/s], Eq. 30 (Pandy, Anderson & Hull 1992).
 
-    The chain of default-model.md §4: l_T = lTs + F_T/kT -> lM, cos(alpha) ->
+    The chain of assets/README.md §4: l_T = lTs + F_T/kT -> lM, cos(alpha) ->
     required f_V = (F_T/(F0 cos alpha) - f_PE)/(a f_L) -> v = f_V^-1 -> vM = v vmax lM0 ->
     dF_T/dt = kT (v_MT - vM / cos alpha). (vM / cos alpha is the rate of lM cos alpha under
     constant width.)
@@ -267,7 +267,7 @@ def tendon_force_rate_dF(
     dlM = cos(alpha) dx, dcos(alpha) = sin^2(alpha)/lM dx, dl = dlM/lM0.
     Where F_T < 0 (and where F_T = 0 with the slack-tendon rule clipping the rate) it is 0; at
     F_T = 0 with a positive rate it is the derivative from the right. Used by semi-implicit
-    integrators and for the stiffness of the tendon state (default-model.md §6: -5767 1/s for
+    integrators and for the stiffness of the tendon state (assets/README.md §6: -5767 1/s for
     GMAX at the standing state).
     """
     F_T = np.asarray(F_T, dtype=float)
@@ -333,7 +333,7 @@ def isometric_tendon_force(
 
     Solves F_T = F0 (a f_L(l) + f_PE(l)) cos(alpha), with l and alpha from
     :func:`fibre_state`, on 0 <= F_T <= kT (l_MT - lTs), where the residual changes sign
-    (for the default parameters the root is unique there, default-model.md §4). Safeguarded
+    (for the default parameters the root is unique there, assets/README.md §4). Safeguarded
     Newton iteration, vectorised over the muscles: a Newton step that leaves the current
     bracket is replaced by bisection. Converges to |dF| <= rtol (F_T + 1 N).
 
@@ -384,7 +384,7 @@ def isometric_activation(F_T: np.ndarray, l_MT: np.ndarray, p: MuscleParameters)
     """Activation that holds tendon force F_T isometrically: (F_T/(F0 cos a) - f_PE)/f_L [-].
 
     Eq. 30 with dF_T/dt = 0 and v_MT = 0 (f_V = 1); used for the biarticular muscles of the
-    standing initial state (default-model.md §7). May be negative or above 1 if F_T is not
+    standing initial state (assets/README.md §7). May be negative or above 1 if F_T is not
     reachable with 0 <= a <= 1.
     """
     F_T = np.asarray(F_T, dtype=float)

@@ -3,7 +3,7 @@
 A path is a polyline through origin, via and insertion points, each fixed in a link frame.
 l_MT = Σ_k |p_{k+1} − p_k|; its Jacobian is Σ_k e_kᵀ (J_{k+1} − J_k) with e_k the unit vector
 along segment k and J the linear frame Jacobians from Pinocchio (not finite differences).
-Moment arms r = −∂l_MT/∂q (default-model.md §1), so that a tension F contributes r·F to the
+Moment arms r = −∂l_MT/∂q (assets/README.md §1), so that a tension F contributes r·F to the
 generalised force, and the lengthening speed is v_MT = ∂l_MT/∂q · q̇ = −r · q̇.
 
 The point-to-point structure leaves room for wrapping surfaces: a wrapping segment only has to

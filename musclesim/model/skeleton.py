@@ -5,13 +5,17 @@ dynamics from ABA. Because the coordinates are relative joint angles, the genera
 ankle/knee/hip are the joint torques themselves, so the paper's matrix D is the identity.
 
 The paper writes Eq. 29 in segment angles θ1..θ4 (Fig. 2). :func:`segment_angles` and
-:func:`anatomical_angles` convert (default-model.md §1): θ1 = θ1(0) + q0, θ2 = 90° + q0 + q1,
+:func:`anatomical_angles` convert (assets/README.md §1): θ1 = θ1(0) + q0, θ2 = 90° + q0 + q1,
 θ3 = θ2 + q2, θ4 = θ3 + q3. The paper's A(θ), B(θ), C(θ) follow from M, C, g by the linear map
 q = T θ + const (see :meth:`Skeleton.segment_space_dynamics`).
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +35,27 @@ class BodyPoint:
     frame_id: int
 
 
+class _Said:
+    text = ""
+
+
+@contextmanager
+def _captured_stderr():
+    """Collect what C++ code writes to file descriptor 2 (urdfdom's console messages)."""
+    said = _Said()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            said.text = tmp.read().decode("utf-8", "replace")
+
+
 class Skeleton:
     """Pinocchio model of a planar serial chain built from a URDF.
 
@@ -40,9 +65,14 @@ class Skeleton:
 
     def __init__(self, urdf: str, *, gravity: float = 9.81) -> None:
         try:
-            model = pin.buildModelFromUrdf(str(urdf))
+            with _captured_stderr() as said:
+                model = pin.buildModelFromUrdf(str(urdf))
         except Exception as exc:  # Pinocchio raises RuntimeError/ValueError on bad URDFs
             raise ModelFileError(str(urdf), f"Pinocchio cannot build the model: {exc}") from None
+        if "error" in said.text.lower():  # urdfdom prints some errors and goes on
+            raise ModelFileError(str(urdf), "Pinocchio's URDF parser reports: "
+                                 + " ".join(said.text.split()), valid="a URDF urdfdom reads "
+                                 "without errors")
         model.gravity.linear = np.array([0.0, 0.0, -gravity])
         for jid in range(1, model.njoints):
             if model.joints[jid].nq != 1 or model.parents[jid] != jid - 1:
@@ -154,7 +184,7 @@ class Skeleton:
         return np.array([self._data.oMf[p.frame_id].translation for p in points])
 
 
-# --- angle conventions (default-model.md §1) ---------------------------------------------------
+# --- angle conventions (assets/README.md §1) ---------------------------------------------------
 THETA1_0 = np.arctan2(0.04468, 0.13220)  # foot line MTP->ankle slope of the default model (rad)
 
 
@@ -180,7 +210,7 @@ def anatomical_angles(q: np.ndarray, theta1_0: float = THETA1_0) -> np.ndarray:
     """Fig. 3 caption angles (ankle, knee, hip), rad; π = full extension (ankle: plantarflexed).
 
     hip = π + θ3 − θ4, knee = π − θ2 + θ3, ankle = π + θ1 − θ2 (our reading; the caption prints
-    π − θ1 + θ2, which equals 2π minus this: default-model.md §1).
+    π − θ1 + θ2, which equals 2π minus this: assets/README.md §1).
     """
     th = segment_angles(q, theta1_0)
     ankle = np.pi + th[..., 0] - th[..., 1]

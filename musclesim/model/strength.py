@@ -1,6 +1,6 @@
 """Isometric torque–angle curves (paper Fig. 3) and strength calibration (Fig. 4 procedure).
 
-Definitions (default-model.md §5; Pandy, Anderson & Hull 1992, 'Musculotendon Properties'):
+Definitions (assets/README.md §5; Pandy, Anderson & Hull 1992, 'Musculotendon Properties'):
 
 * **Curves.** Per leg (no bilateral factor). For one joint (ankle, knee or hip) the joint's
   extensor group is fully active (a = 1) and every other muscle is at a = 0; each tendon force
@@ -11,12 +11,12 @@ Definitions (default-model.md §5; Pandy, Anderson & Hull 1992, 'Musculotendon P
   a = 0 at the same angle, and *active* = total − passive (the Fig. 3 caption: "due to active
   muscle only"). Muscles outside the group do not enter the torque, whatever their activation.
 * **Extensor torque.** The generalised force of a muscle on joint j is r_ij F_i with
-  r = −∂l_MT/∂q (Eq. 29's muscle term, default-model.md §1). The extensor torque is that force
+  r = −∂l_MT/∂q (Eq. 29's muscle term, assets/README.md §1). The extensor torque is that force
   times the sign of extension in q: ankle −1 (plantarflexion is −q_ankle), knee +1 (extension
   is +q_knee), hip −1 (extension is −q_hip). An extensor of j is a muscle whose moment arm at
   the reference pose has that sign; for the default model this gives SOL + GAS + OPF (ankle),
-  VAS + RF (knee), GMAX + HAMS (hip), the groups of default-model.md §5.
-* **Angles.** Curves are tabulated in the clinical angles of default-model.md §5/§8c: ankle
+  VAS + RF (knee), GMAX + HAMS (hip), the groups of assets/README.md §5.
+* **Angles.** Curves are tabulated in the clinical angles of assets/README.md §5/§8c: ankle
   dorsiflexion (= q_ankle), knee flexion (= −q_knee) and hip flexion (= q_hip), in degrees.
 * **Peak.** The peak active torque is searched over ankle −40..40°, knee 0..120°, hip
   −10..110° (§5): a 1° grid locates the best bracket, a bounded scalar search (Brent) refines it.
@@ -43,7 +43,7 @@ from .musculotendon import MuscleParameters, isometric_tendon_force
 JOINTS: tuple[str, ...] = ("ankle", "knee", "hip")
 
 EXTENSION_SIGN: dict[str, float] = {"ankle": -1.0, "knee": 1.0, "hip": -1.0}
-"""Sign of extension in the joint coordinate q (default-model.md §1): plantarflexion is
+"""Sign of extension in the joint coordinate q (assets/README.md §1): plantarflexion is
 −q_ankle, knee extension +q_knee, hip extension −q_hip."""
 
 CLINICAL_SIGN: dict[str, float] = {"ankle": 1.0, "knee": -1.0, "hip": 1.0}
@@ -54,14 +54,14 @@ DEFAULT_GROUPS: dict[str, tuple[str, ...]] = {
     "knee": ("VAS", "RF"),
     "hip": ("GMAX", "HAMS"),
 }
-"""Extensor groups of the default model (default-model.md §5)."""
+"""Extensor groups of the default model (assets/README.md §5)."""
 
 SEARCH_RANGE_DEG: dict[str, tuple[float, float]] = {
     "ankle": (-40.0, 40.0),
     "knee": (0.0, 120.0),
     "hip": (-10.0, 110.0),
 }
-"""Peak search ranges in clinical degrees (default-model.md §5)."""
+"""Peak search ranges in clinical degrees (assets/README.md §5)."""
 
 DEFAULT_TARGETS: dict[str, float] = {"ankle": 390.0, "knee": 300.0, "hip": 330.0}
 """Peak isometric extensor torques of the paper's model (Fig. 3), N m, taken per leg (§5)."""
@@ -161,7 +161,7 @@ def extensor_groups(model, tol: float = 1e-9) -> dict[str, tuple[str, ...]]:
     """Extensor group of each joint from the moment-arm signs at the reference pose q = 0.
 
     Muscle i is an extensor of joint j if EXTENSION_SIGN[j] · r_ij > tol (r = −∂l_MT/∂q), i.e.
-    if its tension produces an extensor torque at j (default-model.md §1 sign conventions).
+    if its tension produces an extensor torque at j (assets/README.md §1 sign conventions).
     """
     r = model.moment_arms(np.zeros(model.nq))
     out = {}
@@ -204,7 +204,7 @@ def isometric_extensor_torque(model, joint: str, q: np.ndarray, muscles: Sequenc
 def torque_angle_curve(model, joint: str, angles_deg: Sequence[float] | np.ndarray, *,
                        muscles: Sequence[str] | None = None,
                        reference_q: np.ndarray | None = None) -> TorqueAngleCurve:
-    """Isometric torque–angle curve of a joint's extensors (Fig. 3; default-model.md §5, §8c).
+    """Isometric torque–angle curve of a joint's extensors (Fig. 3; assets/README.md §5, §8c).
 
     Parameters
     ----------
@@ -212,7 +212,7 @@ def torque_angle_curve(model, joint: str, angles_deg: Sequence[float] | np.ndarr
     joint : "ankle", "knee" or "hip"
     angles_deg : clinical angles (ankle dorsiflexion, knee flexion, hip flexion), deg
     muscles : the extensor group; default from :func:`extensor_groups`
-    reference_q : pose of the other joints (default q = 0, default-model.md §5)
+    reference_q : pose of the other joints (default q = 0, assets/README.md §5)
     """
     _check_joint(joint)
     group = tuple(extensor_groups(model)[joint] if muscles is None else muscles)
@@ -280,7 +280,7 @@ def calibrate_strength(model, targets: Mapping[str, float] | None = None,
     model : Model (its path geometry and muscle parameters other than F0 are used)
     targets : peak active torque per joint, N m per leg; default 390/300/330 (§5)
     procedure : "per_joint" (each group to its own target: the recommended set of
-        default-model.md §3/§5) or "paper" (the knee factor applied to all extensors)
+        assets/README.md §3/§5) or "paper" (the knee factor applied to all extensors)
     groups : extensor groups; default from :func:`extensor_groups`
     F0_nominal : starting F0 (N); default the muscle table's ``max_isometric_force_nominal_N``
         column (``model.description.muscles[i].F0_nominal``)

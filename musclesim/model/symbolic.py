@@ -140,7 +140,7 @@ class SymbolicModel:
         self.fibre_lengths = ca.Function("l_norm", [x], [l_norm], ["x"], ["l_norm"], CSE)
         self.com_acceleration = ca.Function("acom", [x], [acom])
         # Diagonal of ∂ẋ/∂x on the stiff states: activations, tendon forces (each muscle's
-        # stiff term is scalar, default-model.md §6) and the contact hinge's velocity (heel
+        # stiff term is scalar, assets/README.md §6) and the contact hinge's velocity (heel
         # damper). Zeros elsewhere. Used by the semi-implicit Rosenbrock-W scheme.
         stiff = list(range(s["activation"].start, s["tendon_force"].stop))
         stiff.append(s["qdot"].start + c)

@@ -11,13 +11,15 @@ Two files per checkpoint path ``P``:
 Resuming restarts the NLP from the same initial guess with the cache loaded: the optimiser is
 deterministic, so it requests the same points, gets the cached (bit-identical) values without
 integrating, and continues past the interruption exactly as the uninterrupted run would have. A
-torn last line of the cache (process killed mid-write) is ignored.
+torn last line of the cache (process killed mid-write) is cut off; a checkpoint file that does
+not read is moved aside (``P.corrupt``) and its stage restarts with the cache.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from pathlib import Path
 from typing import Any
@@ -27,6 +29,7 @@ import numpy as np
 from musclesim.errors import MusclesimError
 
 VERSION = 1
+log = logging.getLogger("musclesim.ocp.checkpoint")
 
 
 def zkey(zhat: np.ndarray) -> str:
@@ -77,7 +80,13 @@ class Checkpoint:
             raise MusclesimError(
                 f"{self.path}: no checkpoint to resume from; run once with resume=False"
             )
-        data = json.loads(self.path.read_text(encoding="utf-8"))
+        try:
+            data = json.loads(self.path.read_text(encoding="utf-8"))
+            if not isinstance(data, dict) or "z0hat" not in data:
+                raise ValueError("not a checkpoint")
+        except (ValueError, UnicodeDecodeError) as exc:  # JSONDecodeError is a ValueError
+            self._set_aside(exc)
+            return
         if data.get("version") != VERSION:
             raise MusclesimError(f"{self.path}: checkpoint version {data.get('version')} "
                                  f"is not {VERSION}")
@@ -90,15 +99,40 @@ class Checkpoint:
                 )
         self.header["z0hat"] = data["z0hat"]
         self.iterations = list(data.get("iterations", []))
-        if self.cache_path.exists():
-            with open(self.cache_path, encoding="utf-8") as fh:
-                for line in fh:
-                    try:
-                        rec = json.loads(line)
-                    except json.JSONDecodeError:
-                        break  # torn last line of a killed run
-                    target = self.evaluations if rec.pop("type") == "eval" else self.gradients
-                    target[rec.pop("key")] = rec
+        self._load_cache()
+
+    def _set_aside(self, exc: Exception) -> None:
+        """A checkpoint that does not read (empty, truncated, not JSON) is renamed to
+        ``P.corrupt`` and named in a warning; the run starts this stage again from its initial
+        guess with the evaluation cache, so the evaluations it had done are replayed."""
+        aside = self.path.with_name(self.path.name + ".corrupt")
+        os.replace(self.path, aside)
+        log.warning("%s: the checkpoint does not read (%s); moved aside to %s, this stage "
+                    "restarts from its initial guess (cached evaluations are replayed)",
+                    self.path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+                    aside.name)
+        self.iterations = []
+        self._load_cache()
+        self.write()
+
+    def _load_cache(self) -> None:
+        """Read the evaluation cache; a torn last line (a killed run) is cut off the file, so
+        that the lines this run appends start on a line of their own."""
+        if not self.cache_path.exists():
+            return
+        raw = self.cache_path.read_bytes()
+        whole = raw[: raw.rfind(b"\n") + 1]
+        if len(whole) != len(raw):
+            with open(self.cache_path, "r+b") as fh:
+                fh.truncate(len(whole))
+        for line in whole.decode("utf-8", "replace").splitlines():
+            try:
+                rec = json.loads(line)
+                kind, key = rec.pop("type"), rec.pop("key")
+            except (json.JSONDecodeError, KeyError, AttributeError, TypeError):
+                continue  # a damaged line: that point is evaluated again
+            target = self.evaluations if kind == "eval" else self.gradients
+            target[key] = rec
 
     # ----------------------------------------------------------------- records
     def write(self) -> None:

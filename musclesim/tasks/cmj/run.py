@@ -21,7 +21,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ...errors import MusclesimError
+from ...errors import UsageError
 from . import report as cmj_report
 
 log = logging.getLogger("musclesim.tasks.cmj.run")
@@ -39,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="one coarse stage (few nodes, short integration): a check in < 1 min")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run from the checkpoints in DIR/checkpoints")
+    p.add_argument("--fresh", action="store_true",
+                   help="discard the checkpoints of an unfinished run in DIR and start afresh "
+                        "(without --resume or --fresh such a folder is refused)")
     p.add_argument("--bang-bang", action="store_true",
                    help="also solve the bang-bang comparator (Eq. 31, switching times) and "
                         "tabulate both")
@@ -73,27 +76,77 @@ def _executor(starts: int, workers: int | None) -> Executor | None:
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
 
 
-def check_arguments(args: argparse.Namespace, *, echo=print) -> None:
-    """Reject bad options before any work, each naming the flag and what is valid: ``--nodes``
-    (>= 2), ``--starts`` (>= 1), ``--workers`` (>= 1), ``--out`` (a folder that can be made);
-    say so when ``--resume`` finds no checkpoint to resume from."""
+def check_arguments(args: argparse.Namespace) -> None:
+    """Reject bad options before any work and before anything is written, each naming the flag
+    and what is valid: ``--nodes`` (>= 2), ``--starts`` (>= 1), ``--workers`` (>= 1), ``--out``
+    (a folder that can be made; not one holding an unfinished run unless ``--resume`` or
+    ``--fresh`` says what to do with it). Raises :class:`~musclesim.errors.UsageError`."""
     if args.nodes < 2:
-        raise MusclesimError(f"--nodes must be at least 2 (a node at t = 0 and one at t_f), "
-                             f"got {args.nodes}")
+        raise UsageError(f"--nodes must be at least 2 (a node at t = 0 and one at t_f), "
+                         f"got {args.nodes}")
     if args.starts < 1:
-        raise MusclesimError(f"--starts must be at least 1, got {args.starts}")
+        raise UsageError(f"--starts must be at least 1, got {args.starts}")
     if args.workers is not None and args.workers < 1:
-        raise MusclesimError(f"--workers must be at least 1, got {args.workers}")
+        raise UsageError(f"--workers must be at least 1, got {args.workers}")
+    if getattr(args, "fresh", False) and args.resume:
+        raise UsageError("--resume and --fresh exclude each other: --resume continues the "
+                         "run in --out, --fresh discards it")
     out = Path(args.out)
+    check_writable_folder(out, "--out")
+    unfinished = unfinished_run(out)
+    if unfinished and not (args.resume or getattr(args, "fresh", False)):
+        raise UsageError(f"--out {out} holds the checkpoints of an unfinished run "
+                         f"({unfinished}): rerun with --resume to continue it, or with --fresh "
+                         "to discard it")
+
+
+def check_writable_folder(out: Path, flag: str) -> None:
+    """``out`` is a folder, or can be made as one (nothing is created here)."""
     if out.exists() and not out.is_dir():
-        raise MusclesimError(f"--out {out}: is a file, not a folder")
+        raise UsageError(f"{flag} {out}: is a file, not a folder")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{flag} {out}: {parent} is a file, so this folder cannot be made")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {out}: cannot write in {parent}; give a folder you can "
+                         "write to")
+
+
+def unfinished_run(out: Path) -> str:
+    """A description of the checkpoints in ``out``/checkpoints that no ``summary.json``
+    written after them finishes ('' if there are none): such a run can be continued."""
+    cks = sorted((out / "checkpoints").glob("cmj*.json"))
+    if not cks:
+        return ""
+    newest = max(p.stat().st_mtime for p in cks)
+    summary = out / "summary.json"
+    if summary.is_file() and summary.stat().st_mtime >= newest:
+        return ""
+    when = time.strftime("%Y-%m-%d %H:%M", time.localtime(newest))
+    return (f"{len(cks)} checkpoint file(s) in {out / 'checkpoints'}, the last written {when}, "
+            "no summary.json after them")
+
+
+def prepare_out(args: argparse.Namespace, *, echo=print) -> None:
+    """Make ``--out`` once the inputs are valid; with ``--fresh`` discard its checkpoints; say
+    so when ``--resume`` finds none."""
+    out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise MusclesimError(f"--out {out}: cannot create this folder ({exc.strerror or exc}); "
-                             "give a folder you can write to") from None
-    if args.resume and not any((out / "checkpoints").glob("cmj*.json")):
-        echo(f"--resume: no checkpoints in {out / 'checkpoints'}; starting afresh")
+        raise UsageError(f"--out {out}: cannot create this folder ({exc.strerror or exc}); "
+                         "give a folder you can write to") from None
+    ck = out / "checkpoints"
+    if getattr(args, "fresh", False) and ck.is_dir():
+        gone = [p for p in ck.iterdir() if p.name.startswith("cmj")]
+        for p in gone:
+            p.unlink()
+        if gone:
+            echo(f"--fresh: discarded {len(gone)} checkpoint file(s) in {ck}")
+    if args.resume and not any(ck.glob("cmj*.json")):
+        echo(f"--resume: no checkpoints in {ck}; starting afresh")
 
 
 def solve(model, *, out: str | Path, nodes: int = 21, quick: bool = False, starts: int = 1,
@@ -212,14 +265,16 @@ def audit_status(paths: dict[str, Path], *, allow_invalid: bool = False,
 
 def run(args: argparse.Namespace, *, echo=print) -> int:
     """Solve, write, and ``echo`` the table and the output paths; return the exit status."""
-    check_arguments(args, echo=echo)
+    from ...model.model import load_model
+
+    check_arguments(args)
+    model = load_model(getattr(args, "model", None))
+    prepare_out(args, echo=echo)
     extras = (", quick" if args.quick else "") + (
         ", with the bang-bang comparator" if args.bang_bang else "")
     echo(f"solving the countermovement jump ({args.nodes} nodes per muscle{extras}, "
          f"{args.starts} start(s)); outputs in {args.out}")
-    from ...model.model import load_model
-
-    solved = solve(load_model(getattr(args, "model", None)), out=args.out, nodes=args.nodes,
+    solved = solve(model, out=args.out, nodes=args.nodes,
                    quick=args.quick, starts=args.starts, seed=args.seed, workers=args.workers,
                    gradient=args.gradient, bang_bang=args.bang_bang, resume=args.resume)
     paths = write(args.out, solved, allow_invalid=args.allow_invalid)

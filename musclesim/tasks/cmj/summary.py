@@ -53,7 +53,7 @@ ORDER_TOLERANCE_S = 0.005
 UNIAXIAL_EXTENSORS_PROXIMAL_TO_DISTAL = ("GMAX", "VAS", "SOL")
 JOINTS = ("ankle", "knee", "hip")
 
-#: Published values (Pandy, Anderson & Hull 1992, Results; shared/reference/README.md).
+#: Published values (Pandy, Anderson & Hull 1992, Results and Figs. 5-8).
 PAPER = {
     "source": "Pandy, Anderson & Hull (1992), Results and Figs. 5-8",
     "parameter_optimization_eq32": {
