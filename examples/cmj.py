@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # a bad input (--nodes 1, an --out holding an unfinished run, a broken model) exits 2 with
     # one line, a failed solve 1, a failed audit 3, Ctrl-C 130 (checkpoints kept for --resume)
-    return guarded("cmj", lambda: run(args), resumable=True)
+    return guarded("cmj", lambda: run(args),
+                   resumable=lambda: cmj_run.has_checkpoints(args.out))
 
 
 def run(args: argparse.Namespace) -> int:

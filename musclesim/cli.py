@@ -130,6 +130,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _has_checkpoints(args: argparse.Namespace) -> bool:
+    """Whether an interrupted ``cmj`` left checkpoints to resume from (multi-start workers keep
+    none)."""
+    if args.command != "cmj":
+        return False
+    from .tasks.cmj.run import has_checkpoints
+
+    return has_checkpoints(args.out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``musclesim`` with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
     args = build_parser().parse_args(argv)
@@ -138,7 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # one line and the same status as every entry point: 2 bad input, 1 a failed run, 3 a
     # failed audit, 130 Ctrl-C (errors.guarded)
     return guarded(f"musclesim {args.command}", lambda: args.run(args),
-                   resumable=args.command == "cmj")
+                   resumable=lambda: _has_checkpoints(args))
 
 
 if __name__ == "__main__":

@@ -74,11 +74,12 @@ def exit_status(exc: BaseException) -> int:
     return EXIT_FAILED
 
 
-def guarded(prog: str, run, *, resumable: bool = False) -> int:
+def guarded(prog: str, run, *, resumable=False) -> int:
     """Call ``run()`` (returning an exit status) the way every musclesim command does: a
     :class:`MusclesimError` becomes one line ``<prog>: error: <message>`` on stderr and the
     status of :func:`exit_status`; Ctrl-C one line ``<prog>: interrupted`` (with
-    ``resumable``: "; rerun with --resume to continue", the checkpoints being on disk) and 130.
+    ``resumable`` true, or a callable that finds checkpoints on disk: "; rerun with --resume
+    to continue") and 130.
     Anything else is a bug and keeps its traceback."""
     import sys
 
@@ -88,6 +89,7 @@ def guarded(prog: str, run, *, resumable: bool = False) -> int:
         print(f"{prog}: error: {exc}", file=sys.stderr, flush=True)
         return exit_status(exc)
     except KeyboardInterrupt:
-        hint = "; rerun with --resume to continue" if resumable else ""
+        can = resumable() if callable(resumable) else resumable
+        hint = "; rerun with --resume to continue" if can else ""
         print(f"\n{prog}: interrupted{hint}", file=sys.stderr, flush=True)
         return EXIT_INTERRUPTED

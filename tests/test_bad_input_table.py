@@ -318,15 +318,25 @@ def test_export_osim_to_a_folder_or_an_unwritable_path(tmp_path, capsys):
 
 
 def test_ctrl_c_in_the_jump_prints_one_line_and_exits_130(tmp_path, monkeypatch, capsys):
+    """With checkpoints on disk the line says how to continue; without (multi-start workers
+    keep none) it does not promise a resume."""
     from musclesim.tasks.cmj import run as cmj_run
+
+    def interrupted_after_a_checkpoint(*a, out, **k):
+        ck = Path(out) / "checkpoints" / "cmj.nodal.json"
+        ck.parent.mkdir(parents=True, exist_ok=True)
+        ck.write_text("{}")
+        raise KeyboardInterrupt
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cmj_run, "solve", interrupted)
+    monkeypatch.setattr(cmj_run, "solve", interrupted_after_a_checkpoint)
     assert _example("cmj").main(["--out", str(tmp_path / "o")]) == EXIT_INTERRUPTED
-    err = capsys.readouterr().err.strip()
-    assert err == "cmj: interrupted; rerun with --resume to continue"
+    assert capsys.readouterr().err.strip() == "cmj: interrupted; rerun with --resume to continue"
+    monkeypatch.setattr(cmj_run, "solve", interrupted)
+    assert cli.main(["cmj", "--out", str(tmp_path / "p")]) == EXIT_INTERRUPTED
+    assert capsys.readouterr().err.strip() == "musclesim cmj: interrupted"
 
 
 # --- checkpoints: Ctrl-C keeps the work, a corrupt file is set aside --------------------------

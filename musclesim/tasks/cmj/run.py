@@ -114,6 +114,11 @@ def check_writable_folder(out: Path, flag: str) -> None:
                          "write to")
 
 
+def has_checkpoints(out: str | Path) -> bool:
+    """Whether ``out``/checkpoints holds a jump checkpoint (``--resume`` can continue)."""
+    return any((Path(out) / "checkpoints").glob("cmj*.json"))
+
+
 def unfinished_run(out: Path) -> str:
     """A description of the checkpoints in ``out``/checkpoints that no ``summary.json``
     written after them finishes ('' if there are none): such a run can be continued."""
