@@ -2,7 +2,8 @@
 
 Two files per checkpoint path ``P``:
 
-* ``P`` (JSON, rewritten atomically every iteration: written to ``P.tmp`` then ``os.replace``d):
+* ``P`` (JSON, rewritten atomically — written to ``P.tmp`` then ``os.replace``d — after an
+  iteration at most every :data:`WRITE_INTERVAL_S` and when the run ends or is interrupted):
   format version, problem fingerprint, method settings, the scaled initial guess, and the history
   of iterations (z, J, constraint values, max violation, elapsed time).
 * ``P.evals.jsonl`` (JSON lines, append-only, flushed and fsync'ed line by line): every shooting
@@ -20,7 +21,9 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +32,11 @@ import numpy as np
 from musclesim.errors import MusclesimError
 
 VERSION = 1
+#: Least time between two rewrites of the JSON file (s). Every iteration rewrote it once, with
+#: indentation (Python's pure-Python encoder): 5.5 s of a 27 s jump solve, growing with the
+#: square of the iteration count. What a kill loses between two writes is replayed from the
+#: evaluation cache, which is appended and fsync'ed at every evaluation.
+WRITE_INTERVAL_S = 0.5
 log = logging.getLogger("musclesim.ocp.checkpoint")
 
 
@@ -57,6 +65,7 @@ class Checkpoint:
         self.evaluations: dict[str, dict[str, Any]] = {}
         self.gradients: dict[str, dict[str, Any]] = {}
         self._fh = None
+        self._written, self._pending = -math.inf, False
 
     # ----------------------------------------------------------------- lifecycle
     def start(self, *, resume: bool) -> None:
@@ -71,6 +80,10 @@ class Checkpoint:
         self._fh = open(self.cache_path, "a", encoding="utf-8")
 
     def close(self) -> None:
+        """Write what is pending and close the cache (at the end of a run, also when it stops
+        on an exception or Ctrl-C)."""
+        if self._pending:
+            self.write()
         if self._fh is not None:
             self._fh.close()
             self._fh = None
@@ -138,7 +151,8 @@ class Checkpoint:
     def write(self) -> None:
         """Rewrite the JSON file atomically."""
         doc = dict(self.header, version=VERSION, iterations=self.iterations)
-        _atomic_write(self.path, json.dumps(doc, indent=1))
+        _atomic_write(self.path, json.dumps(doc))  # no indent: the C encoder
+        self._written, self._pending = time.monotonic(), False
 
     def _append(self, rec: dict[str, Any]) -> None:
         if self._fh is None:
@@ -161,4 +175,6 @@ class Checkpoint:
         if k <= len(self.iterations):
             return
         self.iterations.append(rec)
-        self.write()
+        self._pending = True
+        if time.monotonic() - self._written >= WRITE_INTERVAL_S:
+            self.write()

@@ -250,7 +250,7 @@ class StepShooting:
                                  "'trust-constr'")
         z = ca.MX.sym("z", tr.nz)
         acc = self.map.step.mapaccum("steps", self.R)
-        _, O = acc(ca.DM(self.map.y0), self.controls._f(z).T)
+        _, O = acc(ca.DM(self.map.y0), self.controls.symbolic(z).T)
         J, c_read = self._values(O[:, self.R - 1])
         parts = [c_read]
         if tr.n_path and not tr.integral_mode:

@@ -181,85 +181,152 @@ def _slug(name: str) -> str:
     return "_".join("".join(ch if ch.isalnum() else " " for ch in name).split())[:40] or "problem"
 
 
+def mx_control_map(tr: ShootingLayout):
+    """(z, C): C = [t_k; h_k; stage controls] ((nc, N + 1)) as a casadi MX of the variables z,
+    for any parameterisation; :class:`ControlMap` uses it for switching and pulse times, the
+    tests as the oracle of :func:`nodal_affine_map`."""
+    import casadi as ca
+
+    m = tr.problem.m
+    fractions = np.asarray(tr.scheme.stage_fractions, float)
+    S = fractions.size
+    z = ca.MX.sym("z", tr.nz)
+    T = z[tr.nz - 1] if tr.time_parameter else ca.MX(float(tr.tf(np.zeros(tr.nz))))
+    npar = tr.params.n_params
+    prm = tr.params
+    if isinstance(prm, NodalControls):
+        N = tr.steps_per_arc
+        A = ca.reshape(z[:npar], prm.nodes, m)  # column j: control j's nodal values
+        Ws = ca.DM(prm.stage_weights(N, tuple(fractions)))  # (N S, w)
+        U = ca.reshape((Ws @ A).T, S * m, N)  # column k: stages of step k
+        Ue = ca.repmat((ca.DM(prm.weights(np.array([1.0]))) @ A).T, S, 1)
+        k = ca.DM(np.arange(N + 1)[None, :])
+        tk = T * k / N
+        hk = ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1))
+        return z, ca.vertcat(tk, hk, ca.horzcat(U, Ue))
+    if isinstance(prm, SwitchingControls):
+        N = tr.steps_per_arc
+        levels = prm.arc_levels()
+        edges = ca.vertcat(0, z[:npar], 1)
+        cols_t, cols_h, cols_u = [], [], []
+        i = ca.DM(np.arange(N)[None, :])
+        for a in range(tr.arcs):
+            h = (edges[a + 1] - edges[a]) / N
+            cols_t.append(T * (edges[a] + h * i))
+            cols_h.append(ca.repmat(T * h, 1, N))
+            cols_u.append(ca.DM(np.tile(levels[a], S)[:, None]) @ ca.DM.ones(1, N))
+        cols_t.append(T)
+        cols_h.append(ca.MX(1, 1))
+        cols_u.append(ca.DM(np.tile(levels[-1], S)[:, None]))
+        return z, ca.vertcat(ca.horzcat(*cols_t), ca.horzcat(*cols_h), ca.horzcat(*cols_u))
+    if isinstance(prm, PulseControls):
+        N = tr.steps_per_arc
+        k = ca.DM(np.arange(N)[None, :])
+        rows = []
+        for j in range(m):
+            s1, s2 = z[2 * j] * N, z[2 * j + 1] * N  # in steps
+            inside = ca.fmax(0, ca.fmin(k + 1, s2) - ca.fmax(k, s1))  # fraction of step k
+            on, off = (prm.lower[j], prm.upper[j]) if prm.first_upper[j] else \
+                (prm.upper[j], prm.lower[j])
+            rows.append(off + (on - off) * inside)
+        Ustep = ca.vertcat(*rows)  # (m, N): each step's average
+        U = ca.repmat(Ustep, S, 1)
+        Ue = U[:, N - 1]
+        kk = ca.DM(np.arange(N + 1)[None, :])
+        return z, ca.vertcat(T * kk / N, ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1)),
+                             ca.horzcat(U, Ue))
+    raise MusclesimError(f"no control map for {type(prm).__name__}")  # pragma: no cover
+
+
+def nodal_affine_map(tr: ShootingLayout):
+    """(M, b) with vec(C^T) = M z + b for nodal controls (vec column-major over the (N + 1, nc)
+    array C^T; M sparse CSC): the same map as :func:`mx_control_map`, from the weights directly.
+
+    Rows of C: t_k = T k / N, h_k = T / N (0 at k = N), then stage s of control j at step k,
+    u = sum_p W[k S + s, p] a_j[p] (the end value W(1) a_j at k = N); a_j = z[j w : (j + 1) w],
+    T = z[-1] with a free final time (else a constant in b). Building it by casadi's MX
+    Jacobian took 0.6 s per stage of the jump (4200 steps).
+    """
+    import scipy.sparse as sp
+
+    prm = tr.params
+    m, w, nz = tr.problem.m, int(prm.nodes), tr.nz
+    fractions = np.asarray(tr.scheme.stage_fractions, float)
+    S = fractions.size
+    N = tr.steps_per_arc
+    R = N + 1
+    k = np.arange(R)
+    b = np.zeros(R * (2 + S * m))
+    rows, cols, vals = [], [], []
+    scale_t = np.r_[k / N]  # t_k per unit T
+    scale_h = np.r_[np.full(N, 1.0 / N), 0.0]
+    if tr.time_parameter:
+        for r, sc in ((0, scale_t), (1, scale_h)):
+            nzk = np.flatnonzero(sc)
+            rows.append(nzk + r * R)
+            cols.append(np.full(nzk.size, nz - 1))
+            vals.append(sc[nzk])
+    else:
+        T = float(tr.tf(np.zeros(nz)))
+        b[:R] = T * scale_t
+        b[R: 2 * R] = T * scale_h
+    W = np.vstack([prm.stage_weights(N, tuple(fractions)), prm.weights(np.array([1.0]))])
+    step, p = np.nonzero(W)  # W row i = k S + s for k < N; the last row: t = T
+    kk = np.where(step < N * S, step // S, N)
+    ss = np.where(step < N * S, step % S, -1)
+    for j in range(m):
+        for s in range(S):
+            sel = (ss == s) | (ss == -1)
+            r = 2 + s * m + j
+            rows.append(kk[sel] + r * R)
+            cols.append(j * w + p[sel])
+            vals.append(W[step[sel], p[sel]])
+    M = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(R * (2 + S * m), nz))
+    M.sum_duplicates()
+    M.eliminate_zeros()
+    return M, b
+
+
 class ControlMap:
     """z -> C ((N + 1, nc): the step inputs of every grid step, module docstring), its adjoint
     and the sparse columns of its Jacobian.
 
-    Built once as a casadi MX expression of z for every parameterisation. Nodal controls with
-    any final time are affine in z (u = W a, t_k = k T / N, h = T / N), so their map is kept as
-    a sparse matrix and every call is a product; the others (switching and pulse times) are
-    evaluated by casadi.
+    Nodal controls with any final time are affine in z (u = W a, t_k = k T / N, h = T / N):
+    their map is a sparse matrix built directly from the weights (:func:`nodal_affine_map`)
+    and every call is a product. The others (switching and pulse times) are a casadi MX
+    expression of z (:func:`mx_control_map`), evaluated and differentiated by casadi.
     """
 
     def __init__(self, tr: ShootingLayout) -> None:
         import casadi as ca
 
         self.tr = tr
-        m = tr.problem.m
         fractions = np.asarray(tr.scheme.stage_fractions, float)
-        S = fractions.size
-        self.nc = 2 + S * m
-        z = ca.MX.sym("z", tr.nz)
-        T = z[tr.nz - 1] if tr.time_parameter else ca.MX(float(tr.tf(np.zeros(tr.nz))))
-        npar = tr.params.n_params
-        prm = tr.params
-        if isinstance(prm, NodalControls):
-            N = tr.steps_per_arc
-            A = ca.reshape(z[:npar], prm.nodes, m)  # column j: control j's nodal values
-            Ws = ca.DM(prm.stage_weights(N, tuple(fractions)))  # (N S, w)
-            U = ca.reshape((Ws @ A).T, S * m, N)  # column k: stages of step k
-            Ue = ca.repmat((ca.DM(prm.weights(np.array([1.0]))) @ A).T, S, 1)
-            k = ca.DM(np.arange(N + 1)[None, :])
-            tk = T * k / N
-            hk = ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1))
-            C = ca.vertcat(tk, hk, ca.horzcat(U, Ue))
-        elif isinstance(prm, SwitchingControls):
-            N = tr.steps_per_arc
-            levels = prm.arc_levels()
-            edges = ca.vertcat(0, z[:npar], 1)
-            cols_t, cols_h, cols_u = [], [], []
-            i = ca.DM(np.arange(N)[None, :])
-            for a in range(tr.arcs):
-                h = (edges[a + 1] - edges[a]) / N
-                cols_t.append(T * (edges[a] + h * i))
-                cols_h.append(ca.repmat(T * h, 1, N))
-                cols_u.append(ca.DM(np.tile(levels[a], S)[:, None]) @ ca.DM.ones(1, N))
-            cols_t.append(T)
-            cols_h.append(ca.MX(1, 1))
-            cols_u.append(ca.DM(np.tile(levels[-1], S)[:, None]))
-            C = ca.vertcat(ca.horzcat(*cols_t), ca.horzcat(*cols_h), ca.horzcat(*cols_u))
-        elif isinstance(prm, PulseControls):
-            N = tr.steps_per_arc
-            k = ca.DM(np.arange(N)[None, :])
-            rows = []
-            for j in range(m):
-                s1, s2 = z[2 * j] * N, z[2 * j + 1] * N  # in steps
-                inside = ca.fmax(0, ca.fmin(k + 1, s2) - ca.fmax(k, s1))  # fraction of step k
-                on, off = (prm.lower[j], prm.upper[j]) if prm.first_upper[j] else \
-                    (prm.upper[j], prm.lower[j])
-                rows.append(off + (on - off) * inside)
-            Ustep = ca.vertcat(*rows)  # (m, N): each step's average
-            U = ca.repmat(Ustep, S, 1)
-            Ue = U[:, N - 1]
-            kk = ca.DM(np.arange(N + 1)[None, :])
-            C = ca.vertcat(T * kk / N, ca.horzcat(ca.repmat(T / N, 1, N), ca.MX(1, 1)),
-                           ca.horzcat(U, Ue))
-        else:  # pragma: no cover - the transcription builds only these
-            raise MusclesimError(f"no control map for {type(prm).__name__}")
+        self.nc = 2 + fractions.size * tr.problem.m
+        self.affine = isinstance(tr.params, NodalControls)
+        if self.affine:
+            self.rows = tr.steps_per_arc + 1
+            self._M, self._b = nodal_affine_map(tr)
+            self._Mr = self._M.tocsr()
+            return
+        z, C = mx_control_map(tr)
         self.rows = int(C.shape[1])  # N + 1
         Ct = C.T  # (N + 1, nc)
         self._f = ca.Function("control_map", [z], [Ct])
-        jac = ca.Function("control_map_jac", [z], [ca.jacobian(ca.vec(Ct), z)])
-        self.affine = isinstance(prm, NodalControls)
-        if self.affine:
-            import scipy.sparse as sp
+        self._jac = ca.Function("control_map_jac", [z], [ca.jacobian(ca.vec(Ct), z)])
 
-            self._M = sp.csc_matrix(jac(np.zeros(tr.nz)).tocsc())
-            self._M.eliminate_zeros()  # the weight matrices are dense DMs: keep true nonzeros
-            self._b = np.asarray(self._f(np.zeros(tr.nz)), float).T.ravel()  # vec: col-major
-            self._Mr = self._M.tocsr()
-        else:
-            self._jac = jac
+    def symbolic(self, z):
+        """C (N + 1, nc) as a casadi expression of the MX symbol z."""
+        import casadi as ca
+
+        if self.affine:
+            M = self._M.tocsc()
+            sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(),
+                                   M.indices.tolist())
+            vec = ca.DM(sparsity, M.data.tolist()) @ z + ca.DM(self._b)
+            return ca.reshape(vec, self.rows, self.nc)  # vec is column-major
+        return self._f(z)
 
     def values(self, z: np.ndarray) -> np.ndarray:
         """C (N + 1, nc) at z."""
