@@ -216,9 +216,11 @@ def bench_cmj_solve(model, skip: bool) -> None:
         print("   musclesim.tasks.cmj.solve_cmj does not exist yet: not measured")
         RESULTS["cmj_solve"] = {"available": False}
         return
-    t0 = time.perf_counter()
-    res = C.solve_cmj(model, verbose=False)
-    wall = time.perf_counter() - t0
+    from profile_solve import profiled_solve
+    from profile_solve import table as profile_table
+
+    res, profile = profiled_solve(model)  # solve_cmj with a stopwatch on each part
+    wall = profile["wall_s"]
     sol = res.solution
     stages = getattr(res, "stages", [])
     nit = sum(int(s.get("iterations", 0)) for s in stages) or int(sol.nit)
@@ -227,7 +229,7 @@ def bench_cmj_solve(model, skip: bool) -> None:
     rec = {"wall_s": wall, "success": bool(sol.success), "J_m": -float(sol.J),
            "tf_s": float(sol.tf), "iterations": nit, "function_evaluations": nfev,
            "gradient_evaluations": ngev, "max_violation": float(sol.max_violation),
-           "stages": stages}
+           "stages": stages, "profile": profile}
     table("CMJ solve", ["wall s", "success", "COM height reached m", "t_f s", "iterations",
                         "evaluations", "gradients", "max violation"],
           [[f"{wall:.1f}", rec["success"], f"{rec['J_m']:.4f}", f"{rec['tf_s']:.4f}", nit,
@@ -236,6 +238,8 @@ def bench_cmj_solve(model, skip: bool) -> None:
         print(f"   stage {s.get('stage')}: {s.get('nodes')} nodes, {s.get('steps')} steps, "
               f"{s.get('iterations')} it, {s.get('wall_time_s', 0):.1f} s, "
               f"J = {s.get('J_m', float('nan')):.4f} m")
+    print("   where the time goes (benchmarks/profile_solve.py):")
+    print("\n".join("   " + line for line in profile_table(profile).splitlines()))
     RESULTS["cmj_solve"] = rec
 
 

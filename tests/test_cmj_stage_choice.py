@@ -12,10 +12,22 @@ from musclesim.tasks.cmj import strategy
 from musclesim.tasks.cmj.problem import PATH_EPSILON
 
 
-def _sol(height: float, path_integral: float, tf: float = 0.6):
-    """A stand-in Solution: J = -height, the summed path row = integral - epsilon."""
+def _sol(height: float, path_integral: float, tf: float = 0.6, terminal: float = 0.0):
+    """A stand-in Solution: J = -height, the summed path row = integral - epsilon, the largest
+    violation of any row (path or ``terminal``) as max_violation."""
     return SimpleNamespace(J=-height, tf=tf, z=np.r_[np.zeros(8 * 3), 1.0],
-                           constraints={"path": np.array([path_integral - PATH_EPSILON])})
+                           constraints={"path": np.array([path_integral - PATH_EPSILON])},
+                           max_violation=max(path_integral - PATH_EPSILON, terminal, 0.0))
+
+
+def test_a_terminal_violation_makes_a_stage_infeasible():
+    """Seen: SLSQP stopped a quick stage at |F_h(t_f)| = 0.047 BW with the path integral met;
+    it counted as feasible and the run failed its audit."""
+    assert strategy.feasible(_sol(1.37, 0.0))
+    bad = _sol(1.38, 0.0, terminal=0.027)
+    assert not strategy.feasible(bad)
+    assert strategy.better(_sol(1.30, 0.0), bad)
+    assert strategy.better(_sol(1.2, 0.0, terminal=0.001), bad)
 
 
 def test_better_prefers_feasible_then_height_then_violation():

@@ -21,10 +21,12 @@ to the last bits (the tests check 1e-12).
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -78,20 +80,26 @@ def _source(fn: Any, name: str) -> str:
     return cg.dump()
 
 
-def _run_parallel(cmds: list[list[str]], cc: str) -> None:
-    """Run the compile commands, as many at once as the machine has cores."""
+def _run_parallel(cmds: list[list[str]], cc: str, scratch: Path) -> None:
+    """Run the compile commands, as many at once as the machine has cores (each registered so
+    that an exiting process can stop it, :func:`_stop_compilers`)."""
     jobs = max(1, os.cpu_count() or 1)
     pending, running = list(cmds), []
-    while pending or running:
-        while pending and len(running) < jobs:
-            running.append(subprocess.Popen(pending.pop(0), stdout=subprocess.PIPE,
-                                            stderr=subprocess.PIPE, text=True))
-        proc = running.pop(0)
-        _, err = proc.communicate()
-        if proc.returncode != 0:
-            for other in running:
-                other.kill()
-            raise RuntimeError(f"{cc} failed: {err.strip()[:2000]}")
+    try:
+        while pending or running:
+            while pending and len(running) < jobs:
+                running.append(_spawn(pending.pop(0), scratch))
+            proc = running.pop(0)
+            _, err = proc.communicate()
+            with _RUNNING_LOCK:
+                _RUNNING.pop(proc, None)
+            if proc.returncode != 0:
+                raise RuntimeError(f"{cc} failed: {err.strip()[:2000]}")
+    finally:
+        for other in running:
+            _kill(other)
+            with _RUNNING_LOCK:
+                _RUNNING.pop(other, None)
 
 
 def library_path(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
@@ -110,20 +118,25 @@ def library_path(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
 
 
 _BACKGROUND: dict[Path, threading.Thread] = {}
+#: compiler processes running now and their scratch folders (killed and removed at exit)
+_RUNNING: dict[subprocess.Popen, Path] = {}
+_RUNNING_LOCK = threading.Lock()
 
 
-def build_in_background(src: Sequence[tuple[str, tuple[str, ...]]], name: str, *,
-                        key_extra: str = "") -> Path:
+def build_in_background(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
+                        flags: tuple[str, ...] = DEFAULT_FLAGS, key_extra: str = "") -> Path:
     """Start :func:`build_library` on a daemon thread (once per library) and return the path
     the library will have; a later caller finds it with ``path.exists()``. A process that
-    exits first leaves no partial library (the build renames a finished file into place)."""
-    path = library_path(src, name, key_extra=key_extra)
+    exits first kills the compiler and removes its scratch folder (:func:`_stop_compilers`):
+    no partial library and no orphan compiler is left (the build renames a finished file into
+    place)."""
+    path = library_path(src, name, flags=flags, key_extra=key_extra)
     if path.exists() or (path in _BACKGROUND and _BACKGROUND[path].is_alive()):
         return path
 
     def work() -> None:
         try:
-            build_library(src, name, key_extra=key_extra)
+            build_library(src, name, flags=flags, key_extra=key_extra)
         except Exception as exc:  # noqa: BLE001 - the fast build stays in use
             log.warning("background build of %s failed: %s", name, exc)
 
@@ -131,6 +144,52 @@ def build_in_background(src: Sequence[tuple[str, tuple[str, ...]]], name: str, *
     _BACKGROUND[path] = thread
     thread.start()
     return path
+
+
+def background_builds() -> bool:
+    """Whether a first use compiles a fast unoptimised library and builds the optimised one in
+    the background (default); ``MUSCLESIM_BACKGROUND_BUILD=0`` waits for the optimised build
+    instead (benchmarks that time a cold start)."""
+    return os.environ.get("MUSCLESIM_BACKGROUND_BUILD", "1") != "0"
+
+
+def wait_for_background_builds(timeout: float | None = None) -> None:
+    """Join the background builds started so far (tests, benchmarks)."""
+    for thread in list(_BACKGROUND.values()):
+        thread.join(timeout)
+
+
+@atexit.register
+def _stop_compilers() -> None:
+    """At exit, kill compilers still running for background builds and remove their scratch
+    folders (their daemon threads die with the process, their cleanup would never run)."""
+    with _RUNNING_LOCK:
+        running = list(_RUNNING.items())
+    for proc, scratch in running:
+        if proc.poll() is None:
+            _kill(proc)
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _spawn(cmd: list[str], scratch: Path) -> subprocess.Popen:
+    """Start a compiler in its own process group (registered in _RUNNING), so that killing it
+    also stops the cc1/as/ld it runs."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    with _RUNNING_LOCK:
+        _RUNNING[proc] = scratch
+    return proc
+
+
+def _kill(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        proc.kill()
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        pass
 
 
 def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
@@ -160,12 +219,17 @@ def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *
         return lib
     t0 = time.perf_counter()
 
-    def run(cmd: list[str]) -> None:
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise RuntimeError(f"{cc} failed: {res.stderr.strip()[:2000]}")
-
     with tempfile.TemporaryDirectory(dir=d) as tmp:
+        def run(cmd: list[str]) -> None:
+            proc = _spawn(cmd, Path(tmp))
+            try:
+                _, err = proc.communicate()
+            finally:
+                with _RUNNING_LOCK:
+                    _RUNNING.pop(proc, None)
+            if proc.returncode != 0:
+                raise RuntimeError(f"{cc} failed: {err.strip()[:2000]}")
+
         out = Path(tmp) / "lib.so"
         files = []
         for k, (s_, _) in enumerate(parts):
@@ -177,7 +241,7 @@ def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *
             objs = [c_file.with_suffix(".o") for c_file in files]
             cmds = [[cc, "-c", "-fPIC", *f_, "-o", str(o), str(c_file)]
                     for (_, f_), c_file, o in zip(parts, files, objs, strict=True)]
-            _run_parallel(cmds, cc)
+            _run_parallel(cmds, cc, Path(tmp))
             run([cc, *link_flags, "-o", str(out), *map(str, objs), "-lm"])
         os.replace(out, lib)
     log.info("compiled %s (%d kB of C) in %.2f s -> %s", name,

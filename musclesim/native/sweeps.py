@@ -25,17 +25,28 @@ from __future__ import annotations
 
 import ctypes
 import logging
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .compiled import build_library, cpu_key
+from .compiled import background_builds, build_in_background, build_library, cpu_key, library_path
 
 log = logging.getLogger("musclesim.native.sweeps")
 
-FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-fPIC", "-shared")
-"""Measured on the jump step (4200 steps, forward / reverse with two seeds, compile time):
--O1 14.1 / 50.6 ms, 11 s; -O2 12.6 / 50.2 ms, 18 s; -O3 -march=native 11.8 / 39.6 ms, 19 s."""
+FLAGS: tuple[str, ...] = ("-O3", "-march=native", "-ffp-contract=off", "-fPIC", "-shared")
+"""The optimised build. Measured on the jump step (4200 steps, forward / reverse with two seeds,
+compile time): -O1 14.1 / 50.6 ms, 11 s; -O2 12.6 / 50.2 ms, 18 s; -O3 -march=native 11.8 /
+39.6 ms, 19 s (an earlier day); -O3 -march=native 11.2 / 42.9 ms and with -ffp-contract=off
+11.5 / 44.5 ms, 18 s; -O0 31.8 / 177 ms, 1.7 s (same run, AVX-512 EPYC). Without
+-ffp-contract=off gcc fuses a*b + c into FMA instructions where the CPU has them: states then
+differ from the -O0 build (and between machines) by 2e-7, adjoints by 3e-2; with it the two
+builds are bit-identical (tests/test_sweeps_builds.py), so swapping one for the other mid-solve
+changes nothing."""
+
+FAST_FLAGS: tuple[str, ...] = ("-O0", "-fPIC", "-shared")
+"""The first build on a machine: 1.7 s to compile, then used until the optimised build, compiled
+in the background, is ready (:class:`StepSweeps`)."""
 
 
 _DRIVER = r"""
@@ -131,15 +142,35 @@ class StepSweeps:
             sz_arg_f=step.sz_arg(), sz_res_f=step.sz_res(), sz_iw_f=step.sz_iw(),
             sz_w_f=step.sz_w(), sz_arg_r=rev.sz_arg(), sz_res_r=rev.sz_res(),
             sz_iw_r=rev.sz_iw(), sz_w_r=rev.sz_w())
-        lib_path = build_library(src, f"sweeps_{names[0]}", flags=flags,
-                                 key_extra=ca.__version__ + cpu_key())
-        self._lib = ctypes.CDLL(str(lib_path))
+        name, key = f"sweeps_{names[0]}", ca.__version__ + cpu_key()
+        #: path of the optimised library while it is being built in the background
+        self.upgrade: Path | None = None
+        if (flags == FAST_FLAGS or not background_builds()
+                or library_path(src, name, flags=flags, key_extra=key).exists()):
+            lib_path = build_library(src, name, flags=flags, key_extra=key)
+        else:  # first use on this machine: a fast build now, the optimised one meanwhile
+            lib_path = build_library(src, name, flags=FAST_FLAGS, key_extra=key)
+            self.upgrade = build_in_background(src, name, flags=flags, key_extra=key)
+            log.info("%s: using the unoptimised build while the optimised one compiles in "
+                     "the background (once per machine)", name)
+        self._load(lib_path)
+
+    def _load(self, lib_path: Path) -> None:
+        lib = ctypes.CDLL(str(lib_path))
         dp = ctypes.POINTER(ctypes.c_double)
-        self._lib.ms_forward.argtypes = [ctypes.c_int, dp, dp, dp, dp, ctypes.c_int]
-        self._lib.ms_forward.restype = ctypes.c_int
-        self._lib.ms_reverse.argtypes = [ctypes.c_int, dp, dp, dp, dp, dp]
-        self._lib.ms_reverse.restype = ctypes.c_int
-        self.library = lib_path
+        lib.ms_forward.argtypes = [ctypes.c_int, dp, dp, dp, dp, ctypes.c_int]
+        lib.ms_forward.restype = ctypes.c_int
+        lib.ms_reverse.argtypes = [ctypes.c_int, dp, dp, dp, dp, dp]
+        lib.ms_reverse.restype = ctypes.c_int
+        self._lib, self.library = lib, lib_path
+
+    def _swap_when_ready(self) -> None:
+        """Load the optimised build once the background compile has put it in place (a stat
+        per sweep); both builds compute bit-identical results (see :data:`FLAGS`)."""
+        if self.upgrade is not None and self.upgrade.exists():
+            self._load(self.upgrade)
+            log.info("swapped in the optimised build %s", self.upgrade.name)
+            self.upgrade = None
 
     @staticmethod
     def _ptr(a: np.ndarray):
@@ -153,6 +184,7 @@ class StepSweeps:
         > 0 to ≤ 0; a non-finite state or signal also stops the loop (after that step). Rows
         beyond the steps done are left uninitialised (np.empty).
         """
+        self._swap_when_ready()
         C = np.ascontiguousarray(C, float)
         n = C.shape[0]
         if C.shape != (n, self.nc):
@@ -171,6 +203,7 @@ class StepSweeps:
         ``seeds``: (n, no, nadj) adjoint seeds on the signals o_k; ``lam``: adjoint of y_n
         (ny, nadj), zero by default. Y and C are the forward sweep's arrays (at least n rows).
         """
+        self._swap_when_ready()
         seeds = np.asarray(seeds, float)
         n = seeds.shape[0]
         if seeds.shape != (n, self.no, self.nadj):

@@ -82,9 +82,18 @@ def penalty(sol) -> float:
     return float(sol.constraints["path"][0]) + PATH_EPSILON
 
 
+def violation(sol) -> float:
+    """How far a jump solution is outside its constraints: the path integral's excess over ε
+    and the largest violation of every other row (the terminal ones: F_v(t_f), |F_h(t_f)|)."""
+    return max(penalty(sol) - PATH_EPSILON, float(getattr(sol, "max_violation", 0.0)))
+
+
 def feasible(sol) -> bool:
-    """Whether a jump solution meets the path constraints (within :data:`VIOLATION_TOL`)."""
-    return bool(np.isfinite(sol.J)) and penalty(sol) <= PATH_EPSILON + VIOLATION_TOL
+    """Whether a jump solution meets its path and terminal constraints (within
+    :data:`VIOLATION_TOL`). The path integral alone let a quick stage that SLSQP left with
+    |F_h(t_f)| = 0.047 BW (a "positive directional derivative" stop) count as feasible: it was
+    neither restarted nor rejected."""
+    return bool(np.isfinite(sol.J)) and violation(sol) <= VIOLATION_TOL
 
 
 def _gradient(name: str):
@@ -99,7 +108,7 @@ def _stage(cmj: CMJ, name: str, z0: np.ndarray, *, nodes: int, steps: int, iters
            verbose: bool, parameterization: str = "linear", first_level="lower",
            checkpoint: str | None = None, resume: bool = False, gradient: str = "exact"):
     """One SLSQP solve of the jump on the horizon z0[-1] (+ one restart when it ends outside
-    the path constraints); returns (solution, record)."""
+    its constraints, :func:`feasible`); returns (solution, record)."""
     T = float(z0[-1])
     problem = cmj.with_horizon(T).problem
     engine = None if gradient == "exact" else "compiled"
@@ -169,13 +178,13 @@ def _resampled_stage(cmj, name, sol, factor, *, nodes, **kw):
 def better(a, b) -> bool:
     """Whether jump solution ``a`` is to be kept over ``b``: a feasible one over an infeasible
     one whatever their heights; of two feasible ones the higher (lower J); of two infeasible
-    ones the less violated (smaller path integral)."""
+    ones the less violated (:func:`violation`)."""
     fa, fb = feasible(a), feasible(b)
     if fa != fb:
         return fa
     if fa:
         return bool(a.J < b.J - 1e-9)
-    return bool(np.isfinite(a.J) and (not np.isfinite(b.J) or penalty(a) < penalty(b)))
+    return bool(np.isfinite(a.J) and (not np.isfinite(b.J) or violation(a) < violation(b)))
 
 
 def solve_staged(cmj: CMJ, z0: np.ndarray | None = None, *, nodes: int = 21,
