@@ -12,7 +12,7 @@ $(BIN)/musclesim: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[opensim]' || echo "opensim could not be installed: the OpenSim tests will skip"
 	@touch $@
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test test-slow test-all lint bench clean
 venv: $(BIN)/musclesim
 
 # the quick single-shooting jump, then the real optimum by collocation (from standing still)
@@ -24,8 +24,16 @@ demo: venv
 	OMP_NUM_THREADS=1 $(BIN)/python examples/cmj_collocation.py --out results/cmj_best \
 		--single-shooting results/cmj
 
+# the default suite (tests marked slow deselected: pyproject.toml); test-slow: only those;
+# test-all: both (.ci/run runs test, then test-slow)
 test: venv
 	$(BIN)/python -m pytest -q
+
+test-slow: venv
+	$(BIN)/python -m pytest -q -m slow
+
+test-all: venv
+	$(BIN)/python -m pytest -q -m "slow or not slow"
 
 lint: venv
 	$(BIN)/ruff check .

@@ -76,6 +76,9 @@ def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/cmj_collocation", metavar="DIR")
     parser.add_argument("--starts", type=int, default=1, help=f"generic starts (1-{len(STARTS)})")
+    parser.add_argument("--first-start", type=int, default=1,
+                        help="the first of the generic starts to run (default 1), e.g. "
+                             "--first-start 3 --starts 3 runs starts 3, 4 and 5")
     parser.add_argument("--meshes", default=None,
                         help="collocation mesh intervals in turn, e.g. 50,100 (default: "
                              f"{','.join(map(str, CC.NODAL_MESHES))} with --nodes 21, "
@@ -110,6 +113,11 @@ def _main(argv: list[str] | None) -> int:
         print(f"cmj_collocation: --starts must be 1..{len(STARTS)}, got {args.starts}",
               file=sys.stderr)
         return 2
+    if not 1 <= args.first_start <= len(STARTS) + 1 - args.starts:
+        print(f"cmj_collocation: --first-start must be 1..{len(STARTS) + 1 - args.starts} "
+              f"with --starts {args.starts} ({len(STARTS)} starts in all), got "
+              f"{args.first_start}", file=sys.stderr)
+        return 2
     if nodes is not None and any(N % (nodes - 1) for N in meshes):
         print(f"cmj_collocation: every mesh ({args.meshes}) must be a multiple of nodes - 1 = "
               f"{nodes - 1} (each node a mesh point)", file=sys.stderr)
@@ -130,7 +138,7 @@ def _main(argv: list[str] | None) -> int:
         logging.basicConfig(level=logging.INFO, format="%(message)s")
     model = ms.load_model()
     records, results = [], []
-    for kind, tf, level in STARTS[: args.starts]:
+    for kind, tf, level in STARTS[args.first_start - 1: args.first_start - 1 + args.starts]:
         label = f"{kind}, t_f {tf} s, u {level}"
         t0 = time.perf_counter()
         print(f"collocation from a generic guess ({label}), meshes {meshes} ...", flush=True)

@@ -1,7 +1,7 @@
 """The full default jump solve (3 stages, 169 variables) and the bang-bang comparator.
 
-Affordable in the default run since the native sweeps (about 20 s warm, 45 s with compilation).
-Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
+Marked slow (``make test-slow``, ``make test-all``; ``.ci/run`` runs them after ``make test``):
+about 65 s warm, the bang-bang comparator 50 of them. Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
 jump within 5 mm, F_v ≥ 0 before lift-off), the constraints themselves, and the stage logic
 (the kept solution is the best feasible stage), and the physical-validity audit of both.
 """
@@ -15,8 +15,9 @@ from musclesim.audit import audit
 from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks.cmj import VIOLATION_TOL, solve_bang_bang_event, solve_cmj, verify_with_radau
 
-pytestmark = pytest.mark.skipif(not compilation_enabled(),
-                                reason="the full solve takes minutes in the casadi VM")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not compilation_enabled(),
+                                 reason="the full solve takes minutes in the casadi VM")]
 
 
 @pytest.fixture(scope="module")
