@@ -1,9 +1,10 @@
 """The full default jump solve (3 stages, 169 variables) and the bang-bang comparator.
 
 Marked slow (``make test-slow``, ``make test-all``; ``.ci/run`` runs them after ``make test``):
-about 65 s warm, the bang-bang comparator 50 of them. Oracles: an independent integrator (scipy Radau, rtol 1e-9) on the optimal excitations (same
-jump within 5 mm, F_v ≥ 0 before lift-off), the constraints themselves, and the stage logic
-(the kept solution is the best feasible stage), and the physical-validity audit of both.
+about 65 s warm, the bang-bang comparator 50 of them. Oracles: an independent integrator (scipy
+Radau, rtol 1e-9) on the optimal excitations (same jump within 5 mm, F_v ≥ 0 before lift-off),
+the constraints themselves, the stage logic (the kept solution is the best feasible stage),
+and the physical-validity audit of both.
 """
 
 from __future__ import annotations

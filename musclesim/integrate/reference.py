@@ -17,7 +17,7 @@ import numpy as np
 from ..trajectory import Trajectory
 
 
-def _exact_rhs(model, excitation: Callable[[float], np.ndarray]):
+def exact_rhs(model, excitation: Callable[[float], np.ndarray]):
     """(f(t, x), ∂f/∂x(t, x), per-state magnitude) of the exact model (its casadi twin) under
     ``excitation``: what every Radau check here integrates. The magnitudes are 1 (rad, rad/s,
     activation) and F0 for the tendon forces (absolute tolerances are rtol times them)."""
@@ -51,7 +51,7 @@ def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndar
     """
     from scipy.integrate import solve_ivp
 
-    f, jac, scale = _exact_rhs(model, excitation)
+    f, jac, scale = exact_rhs(model, excitation)
     grf = model.symbolic.grf
 
     def liftoff(t: float, x: np.ndarray) -> float:
@@ -110,7 +110,7 @@ def interval_defects(model, t_nodes: np.ndarray, x_nodes: np.ndarray,
     from scipy.integrate import solve_ivp
 
     S = model.symbolic
-    f, jac, scale = _exact_rhs(model, lambda t: controls(np.array([t]))[0])
+    f, jac, scale = exact_rhs(model, lambda t: controls(np.array([t]))[0])
     t_nodes = np.asarray(t_nodes, float)
     x_nodes = np.asarray(x_nodes, float)
     atol = rtol * scale

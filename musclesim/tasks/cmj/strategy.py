@@ -424,23 +424,16 @@ def verify_with_radau(result: CMJResult, *, rtol: float = 1e-9, atol: float = 1e
     lift-off time and on to Radau's own first F_v = 0 crossing. Returns both jump heights
     (Eq. 33 at lift-off, relative to standing), F_v there and the smallest F_v before.
     """
-    import casadi as ca
     from scipy.integrate import solve_ivp
+
+    from ...integrate.reference import exact_rhs
 
     model, sol = result.model, result.solution
     S = model.symbolic
-    x = ca.SX.sym("x", model.nx)
-    u = ca.SX.sym("u", model.nu)
-    jac = ca.Function("rhs_jacobian", [x, u], [ca.jacobian(S.rhs(x, u), x)])
+    f, J, _ = exact_rhs(model, sol.controls)  # the exact model, as every Radau check
     tf = float(sol.tf)
     bw = model.body_weight
     g = model.description.gravity
-
-    def f(t, y):
-        return np.asarray(S.rhs(y, sol.controls(t))).ravel()
-
-    def J(t, y):
-        return np.asarray(jac(y, sol.controls(t)))
 
     def fv(t, y):
         return float(S.grf(y)[1]) / bw
