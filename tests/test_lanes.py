@@ -185,3 +185,16 @@ def test_unsupported_ops_raise():
         lanes.emit_lanes(g, "k")
     with pytest.raises(ValueError, match="power of two"):
         lanes.emit_lanes(ca.Function("s", [x], [x]), "k", lanes=6)
+
+
+def test_lane_count_follows_the_cpu_vector_width():
+    """8 lanes of AVX-512, 4 of AVX2 (8 there ran 1.7x slower: each lane vector takes two
+    256-bit registers), 2 without AVX (SSE2, NEON); read from /proc/cpuinfo's flags line."""
+    from musclesim.native.lanes import machine_lanes
+
+    assert machine_lanes("flags\t: fpu sse2 avx avx2 fma avx512f avx512bw") == 8
+    assert machine_lanes("flags\t: fpu sse2 avx avx2 fma bmi2") == 4
+    assert machine_lanes("flags\t: fpu sse2 avx") == 4
+    assert machine_lanes("Features\t: fp asimd evtstrm aes") == 2
+    assert machine_lanes("flags\t: avx512fake avx2") == 4  # whole words only
+    assert machine_lanes() in (2, 4, 8)

@@ -93,6 +93,7 @@ import math
 import os
 import platform
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -100,6 +101,29 @@ import numpy as np
 from .compiled import build_library, compilation_enabled, cpu_key
 
 log = logging.getLogger("musclesim.native.lanes")
+
+def machine_lanes(cpu_flags: str | None = None) -> int:
+    """Doubles in the CPU's widest SIMD vector, the lane count the kernels are fastest with:
+    8 with AVX-512 (``avx512f``), 4 with AVX2/AVX (256-bit), 2 otherwise (SSE2, NEON).
+    ``cpu_flags``: the ``flags`` line of /proc/cpuinfo (default: this machine's).
+
+    Measured on the jump's lane forward differences (169 perturbations, 4200 steps, one
+    thread, AMD EPYC with AVX-512): 8 lanes of AVX-512 code 41 ms; AVX2 code (-march=znver2)
+    on the same core 103 ms with 8 lanes (each lane vector two 256-bit registers: twice the
+    register pressure) and 60 ms with 4. So an AVX2 machine runs 4 lanes, not 8."""
+    if cpu_flags is None:
+        try:
+            lines = Path("/proc/cpuinfo").read_text().splitlines()
+            cpu_flags = next((ln for ln in lines if ln.startswith(("flags", "Features"))), "")
+        except OSError:
+            cpu_flags = ""
+    words = set(cpu_flags.replace(":", " ").split())
+    if "avx512f" in words:
+        return 8
+    if "avx2" in words or "avx" in words:
+        return 4
+    return 2
+
 
 # gcc's -march=native on AVX-512 Xeons prefers 256-bit vectors; 512 measured 1.25x faster.
 _WIDE: tuple[str, ...] = (("-mprefer-vector-width=512",)

@@ -101,7 +101,11 @@ def _gradient(name: str):
 
     if name not in ("exact", "fd"):
         raise ValueError(f"gradient must be 'exact' or 'fd', got '{name}'")
-    return Adjoint() if name == "exact" else ForwardDifferences(lanes=8)
+    if name == "exact":
+        return Adjoint()
+    from ...native.lanes import machine_lanes
+
+    return ForwardDifferences(lanes=machine_lanes())  # 8 with AVX-512, 4 with AVX2
 
 
 def _stage(cmj: CMJ, name: str, z0: np.ndarray, *, nodes: int, steps: int, iters: int,
