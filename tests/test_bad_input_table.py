@@ -447,3 +447,30 @@ def test_leondes_wu_names_a_local_optimum():
 def test_guarded_keeps_the_traceback_of_a_bug():
     with pytest.raises(ZeroDivisionError):
         guarded("x", lambda: 1 // 0)
+
+
+@pytest.mark.parametrize("old,new,field,words", [
+    ('<axis xyz="0 1 0"/>', '<axis xyz="1 0 0"/>', "joint knee: axis",
+     ("axis xyz = '1 0 0'", "turns every joint about +y")),
+    ('<axis xyz="0 1 0"/>', "", "joint knee: axis", ("no <axis> (URDF's default x)",)),
+])
+def test_urdf_joint_not_about_y(assets, old, new, field, words):
+    """The planar model's joints turn about +y; another axis used to surface only when the
+    casadi twin was built, without a row."""
+    urdf = assets / "urdf" / "jumper.urdf"
+    text = urdf.read_text()
+    i = text.index('<joint name="knee"')
+    j = text.index(old, i)
+    row = text[:j].count("\n") + 1 if new else text[:i].count("\n") + 1
+    urdf.write_text(text[:j] + new + text[j + len(old):])
+    check(load_error(assets), urdf, row, field, *words)
+
+
+def test_urdf_joint_origin_rotated(assets):
+    urdf = assets / "urdf" / "jumper.urdf"
+    text = urdf.read_text()
+    i = text.index('<joint name="knee"')
+    j = text.index('rpy="0 0 0"', i)
+    urdf.write_text(text[:j] + 'rpy="0 0.1 0"' + text[j + len('rpy="0 0 0"'):])
+    check(load_error(assets), urdf, text[:j].count("\n") + 1, "joint knee: origin.rpy",
+          "rotates the joint frame")

@@ -317,6 +317,7 @@ def read_urdf(file: Path) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, J
                              valid="well-formed URDF XML") from None
     ranges = _joint_ranges(file, tree)  # before yourdfpy, which fails on limits unnamed
     _check_inertials(file, tree)  # before Pinocchio, whose parser goes on after its errors
+    _check_planar_joints(file, tree)
     try:
         robot = yourdfpy.URDF.load(str(file), load_meshes=False, build_scene_graph=False,
                                    build_collision_scene_graph=False)
@@ -440,6 +441,43 @@ def _check_inertials(file: Path, tree) -> None:
                                  "triangle inequality I1 + I2 >= I3 (no real body has them)",
                                  row=inertia.sourceline, field=f"link {name}: inertia",
                                  valid=valid)
+
+
+def _check_planar_joints(file: Path, tree) -> None:
+    """Every revolute or continuous joint turns about +y (``<axis xyz="0 1 0"/>``) with an
+    unrotated origin (``rpy="0 0 0"``): the planar model's convention (x anterior, z up, y the
+    joint axes), which its casadi twin and the segment angles assume. A missing ``<axis>``
+    means x in URDF, so it is refused too. Refused here with the line, rather than when the
+    twin is first built (an error without a row)."""
+    for el in tree.getroot().iter("joint"):
+        name, kind = el.get("name", "?"), el.get("type")
+        if kind not in ("revolute", "continuous"):
+            continue
+        axis = el.find("axis")
+        raw = "1 0 0" if axis is None else (axis.get("xyz") or "1 0 0")
+        row = el.sourceline if axis is None else axis.sourceline
+        try:
+            xyz = [float(v) for v in raw.split()]
+        except ValueError:
+            xyz = []
+        if len(xyz) != 3 or not math.isclose(math.hypot(*xyz), 1.0, rel_tol=1e-9) or any(
+                abs(v - w) > 1e-9 for v, w in zip(xyz, (0.0, 1.0, 0.0), strict=True)):
+            given = "no <axis> (URDF's default x)" if axis is None else f"axis xyz = '{raw}'"
+            raise ModelFileError(str(file), f"joint '{name}' has {given}: the planar model "
+                                 "turns every joint about +y", row=row,
+                                 field=f"joint {name}: axis", valid='<axis xyz="0 1 0"/>')
+        origin = el.find("origin")
+        rpy = "0 0 0" if origin is None else (origin.get("rpy") or "0 0 0")
+        try:
+            angles = [float(v) for v in rpy.split()]
+        except ValueError:
+            angles = [math.nan]
+        if len(angles) != 3 or any(not abs(a) <= 1e-12 for a in angles):
+            raise ModelFileError(str(file), f"joint '{name}': origin rpy = '{rpy}' rotates the "
+                                 "joint frame; the planar model needs the link frames parallel "
+                                 "at q = 0 (turn the link by its joint angle instead)",
+                                 row=origin.sourceline if origin is not None else el.sourceline,
+                                 field=f"joint {name}: origin.rpy", valid='rpy="0 0 0"')
 
 
 def _xml_element_at(file: Path, line: int, col: int) -> str:
