@@ -17,6 +17,8 @@ biomechanist would and returns named checks, each with its value, its limit and 
 * ``fore_aft_at_liftoff``: |F_h| ≤ :data:`LIFTOFF_FH_BW` in the lift-off state (F_v = 0 there);
 * ``heel_penetration``: depth of the heel point below the floor, against the depth at the
   contact hinge's lower range end;
+* ``heel_landing`` (status ``info``): the fastest landing of the heel after it left the floor
+  and the force peaks in the 20 ms after it (a heel tap buys an impulse with an impact);
 * ``fibre_length/<muscle>``: normalised fibre length lM/lM0 inside :data:`FIBRE_LENGTH_RANGE`;
 * ``fibre_velocity/<muscle>``: |vM| ≤ vmax (normalised |ṽ| ≤ 1);
 * ``guard/fibre_velocity_clip``, ``guard/fibre_projection``: the numerical guards of Eq. 30
@@ -54,6 +56,12 @@ LIFTOFF_FH_BW = 0.01
 #: Limit of the friction excess (m/s): a fore-aft velocity change below 0.2 % of a take-off
 #: speed of 2.5 m/s, under what a force plate resolves. *Our choice*.
 FRICTION_EXCESS_MS = 0.005
+#: The heel counts as off the floor above this height (m): the heel spring acts below zero
+#: (standing deflects it 0.5 mm below); seen: a 0.77 mm hop of the heel landed with a 3.2 BW
+#: spike. *Our choice*: 0.1 mm, above round-off of the crossing.
+HEEL_UP_M = 1e-4
+#: How long after a heel landing its force peak is looked for (s).
+HEEL_LANDING_WINDOW_S = 0.02
 #: Tolerances of the comparisons: round-off of the interpolated lift-off state only.
 ANGLE_TOL = 1e-9  # rad
 FORCE_TOL_BW = 1e-6
@@ -229,6 +237,7 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
     G = np.array([model.ground_reaction(x) for x in X]) / model.body_weight  # F_h, F_v in BW
     checks += _ground_checks(model, t, dt, G)
     checks += _heel_check(model, t, dt, Q)
+    checks += _heel_landing_check(model, t, Q, G)
     checks += _muscle_checks(model, t, dt, X, Q)
     checks += [_radau_check(radau)] if intervals is None else _interval_checks(intervals)
     L = np.array([model.fibre_lengths(x) for x in X])
@@ -270,6 +279,31 @@ def _heel_check(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray) -> list[Che
                   "fail" if depth.max() > allowed + 1e-9 else "pass",
                   where_s=float(t[k]), duration_s=float(dt[depth > allowed].sum()),
                   note=f"depth at the {model.joint_names[c]} range's lower end")]
+
+
+def _heel_landing_check(model, t: np.ndarray, Q: np.ndarray, G: np.ndarray) -> list[Check]:
+    """``heel_landing`` (status ``info``): the fastest landing of the heel after it has left
+    the floor — its downward speed where the heel point's height crosses zero (finite
+    difference over the crossing samples) — and the peak vertical and fore-aft ground forces in
+    the :data:`HEEL_LANDING_WINDOW_S` after it. A countermovement jump keeps the heel down or
+    puts it down softly; an optimum that taps it down for an impulse shows here (the stiff
+    heel spring of Eq. 29 turns a landing into a spike of a few milliseconds)."""
+    heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
+    h = heel[:, 2]
+    up = h > HEEL_UP_M
+    landings = [k for k in range(1, t.size) if up[k - 1] and not up[k]]
+    if not landings:
+        return [Check("heel_landing", 0.0, None, "m/s", "info",
+                      note="the heel does not land again before lift-off")]
+    speeds = [(h[k - 1] - h[k]) / max(t[k] - t[k - 1], 1e-12) for k in landings]
+    i = int(np.argmax(speeds))
+    k = landings[i]
+    window = (t >= t[k - 1]) & (t <= t[k] + HEEL_LANDING_WINDOW_S)
+    fv, fh = float(G[window, 1].max()), float(np.abs(G[window, 0]).max())
+    return [Check("heel_landing", float(speeds[i]), None, "m/s", "info", where_s=float(t[k]),
+                  note=f"{len(landings)} landing(s) of the heel; the fastest then peaks at "
+                       f"F_v {fv:.2f} BW, |F_h| {fh:.2f} BW within "
+                       f"{1e3 * HEEL_LANDING_WINDOW_S:.0f} ms")]
 
 
 def _muscle_checks(model, t: np.ndarray, dt: np.ndarray, X: np.ndarray,

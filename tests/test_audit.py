@@ -85,6 +85,28 @@ def test_heel_penetration_known_depth(model):
     assert bad.status == "fail" and bad.value == pytest.approx(r * math.sin(0.06), rel=1e-9)
 
 
+def test_heel_landing_known_speed_and_time(model):
+    """The heel rises (q_mtp to 0.02 rad) and comes down at q_mtp' = -0.5 rad/s: it lands at
+    r q' = 0.0909 m/s (heel height r sin q, r = 0.182 m) where r sin q crosses 0.1 mm; standing
+    still it does not land at all."""
+    x0 = model.standing_state()
+    heel = np.asarray(model.description.heel.point)
+    r = float(np.hypot(heel[0], heel[2]))
+    t = np.linspace(0.0, 0.2, 2001)
+    q = np.where(t < 0.1, 0.2 * t, 0.02 - 0.5 * (t - 0.1))
+    qd = np.where(t < 0.1, 0.2, -0.5)
+    report = audit(model, held(model, x0, n=t.size, duration=0.2,
+                               **{"q/mtp": np.maximum(q, -0.003), "qdot/mtp": qd}))
+    c = report["heel_landing"]
+    t_land = 0.1 + (0.02 - math.asin(1e-4 / r)) / 0.5  # first sample below 0.1 mm
+    assert c.status == "info" and not c.failed
+    assert c.value == pytest.approx(r * 0.5, rel=1e-4)
+    assert c.where_s == pytest.approx(t_land, abs=1e-4)
+    assert "1 landing(s)" in c.note
+    still = audit(model, held(model, x0))["heel_landing"]
+    assert still.value == 0.0 and "does not land" in still.note
+
+
 def test_muscle_guards_entered_where_and_for_how_long(model):
     x0 = model.standing_state()
     p = model.muscles
