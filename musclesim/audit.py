@@ -236,8 +236,9 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
                        ANGLE_TOL) for i, j in enumerate(model.joint_names)]
     G = np.array([model.ground_reaction(x) for x in X]) / model.body_weight  # F_h, F_v in BW
     checks += _ground_checks(model, t, dt, G)
-    checks += _heel_check(model, t, dt, Q)
-    checks += _heel_landing_check(model, t, Q, G)
+    heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
+    checks += _heel_check(model, t, dt, heel[:, 2])
+    checks += _heel_landing_check(t, heel[:, 2], G)
     checks += _muscle_checks(model, t, dt, X, Q)
     checks += [_radau_check(radau)] if intervals is None else _interval_checks(intervals)
     L = np.array([model.fibre_lengths(x) for x in X])
@@ -264,14 +265,14 @@ def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[
     return out + friction_checks(t, fh, fv, mu, model.description.gravity)
 
 
-def _heel_check(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray) -> list[Check]:
-    """How deep the heel goes below the floor, against the contact hinge's range."""
+def _heel_check(model, t: np.ndarray, dt: np.ndarray, h: np.ndarray) -> list[Check]:
+    """How deep the heel (height ``h`` per sample) goes below the floor, against the contact
+    hinge's range."""
     c = model.contact_index
     lo_c = model.limits.lower[c]
     if not np.isfinite(lo_c):
         return []
-    heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
-    depth = -heel[:, 2]
+    depth = -h
     heel_r = float(np.hypot(*np.asarray(model.description.heel.point)[[0, 2]]))
     allowed = heel_r * math.sin(-lo_c) if lo_c < 0 else 0.0
     k = int(np.argmax(depth))
@@ -281,15 +282,13 @@ def _heel_check(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray) -> list[Che
                   note=f"depth at the {model.joint_names[c]} range's lower end")]
 
 
-def _heel_landing_check(model, t: np.ndarray, Q: np.ndarray, G: np.ndarray) -> list[Check]:
+def _heel_landing_check(t: np.ndarray, h: np.ndarray, G: np.ndarray) -> list[Check]:
     """``heel_landing`` (status ``info``): the fastest landing of the heel after it has left
     the floor — its downward speed where the heel point's height crosses zero (finite
     difference over the crossing samples) — and the peak vertical and fore-aft ground forces in
     the :data:`HEEL_LANDING_WINDOW_S` after it. A countermovement jump keeps the heel down or
     puts it down softly; an optimum that taps it down for an impulse shows here (the stiff
     heel spring of Eq. 29 turns a landing into a spike of a few milliseconds)."""
-    heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
-    h = heel[:, 2]
     up = h > HEEL_UP_M
     landings = [k for k in range(1, t.size) if up[k - 1] and not up[k]]
     if not landings:

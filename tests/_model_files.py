@@ -30,6 +30,18 @@ def line_of(path: Path, needle: str) -> int:
     raise AssertionError(f"{needle!r} not in {path}")
 
 
+def check(err: ModelFileError, file: Path, row: int | None, field: str, *words: str) -> None:
+    """``err`` names ``file``, ``row`` (None: no row) and ``field``, and holds ``words``."""
+    msg = str(err)
+    assert err.file == str(file) and str(file) in msg, msg
+    assert err.row == row, msg
+    if row is not None:
+        assert f"row {row}" in msg, msg
+    assert err.field == field and f"field '{field}'" in msg, msg
+    for w in words:
+        assert w in msg, f"{w!r} not in {msg!r}"
+
+
 def load_error(assets: Path) -> ModelFileError:
     """The ModelFileError that loading ``assets/jumper.toml`` raises."""
     with pytest.raises(ModelFileError) as info:

@@ -6,22 +6,10 @@ Rows are file lines (1 = the CSV header); for the TOML, the line of the key.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-from _model_files import edit, line_of, load_error
+from _model_files import check, edit, line_of, load_error
 
 import musclesim as ms
-from musclesim.errors import ModelFileError
-
-
-def check(err: ModelFileError, file: Path, row: int, field: str, *words: str) -> None:
-    msg = str(err)
-    assert err.file == str(file) and str(file) in msg, msg
-    assert err.row == row and f"row {row}" in msg, msg
-    assert err.field == field and f"field '{field}'" in msg, msg
-    for w in words:
-        assert w in msg, f"{w!r} not in {msg!r}"
 
 
 def test_shipped_copy_loads(assets):

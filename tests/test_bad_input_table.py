@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _model_files import edit, line_of, load_error
+from _model_files import check, edit, line_of, load_error
 
 import musclesim as ms
 from musclesim import cli
@@ -41,76 +41,54 @@ def _example(name: str):
 lw = _example("leondes_wu")
 
 
-def check(err: ModelFileError, file: Path, row: int | None, field: str, *words: str) -> None:
-    msg = str(err)
-    assert err.file == str(file), msg
-    assert err.row == row, msg
-    if row is not None:
-        assert f"row {row}" in msg, msg
-    assert err.field == field and f"field '{field}'" in msg, msg
-    for w in words:
-        assert w in msg, f"{w!r} not in {msg!r}"
-
-
 # --- the model TOML: unknown sections and keys, ranges ------------------------------------------
-def test_misspelt_section_is_an_error_not_a_model_without_friction(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, "[ground]", "[groud]")
-    check(load_error(assets), toml, line_of(toml, "[groud]"), "groud",
-          "unknown section [groud]", "did you mean 'ground'?")
+#: One edit of the shipped jumper.toml each: (old text, new text, the line the error must
+#: name (its text), field, words the message must hold).
+TOML_CASES = {
+    "misspelt section: an error, not a model without friction":
+        ("[ground]", "[groud]", "[groud]", "groud",
+         ("unknown section [groud]", "did you mean 'ground'?")),
+    "misspelt key beside the right one":
+        ("friction_coefficient = 0.8", "friction_coefficient = 0.8\nfriction_coeficient = 0.5",
+         "friction_coeficient", "ground.friction_coeficient",
+         ("unknown key", "did you mean 'friction_coefficient'?")),
+    "misspelt optional key":
+        ("gravity = 9.81", "gravty = 9.81", "gravty", "model.gravty",
+         ("unknown key 'gravty' in [model]", "did you mean 'gravity'?")),
+    "typo in an option key suggests the option, not a joint":
+        ("enabled = false", "enabeld = false", "enabeld", "passive_joint_moments.enabeld",
+         ("did you mean 'enabled'?",)),
+    "two roles on one joint":
+        ('knee = "knee"', 'knee = "hip"', 'hip = "hip"', "joints.hip",
+         ("joint 'hip' is given two roles, knee and hip",)),
+    "the standing posture error echoes the value as written":
+        ("hip_flexion_deg = 15.0", "hip_flexion_deg = -10", "hip_flexion_deg",
+         "standing.hip_flexion_deg", ("hip_flexion_deg = -10 is outside", "0 to 120 deg")),
+    # values outside their range: the value with its unit, and the range
+    "tau_rise_s in ms": ("tau_rise_s = 0.02", "tau_rise_s = 20", "tau_rise_s =",
+                         "activation.tau_rise_s", ("20 s", "(0, 10] s")),
+    "a_min = 1": ("a_min = 0.02", "a_min = 1.0", "a_min =", "activation.a_min",
+                  ("1 is outside", "(0, 1)")),
+    "negative gravity": ("gravity = 9.81", "gravity = -9.81", "gravity =", "model.gravity",
+                         ("-9.81 m/s^2", "(0, 100] m/s^2")),
+    "fractional legs": ("legs = 2 ", "legs = 2.5 ", "legs =", "model.legs",
+                        ("2.5 is not a whole number", "[1, 2]")),
+    "a number in quotes": ("friction_coefficient = 0.8", 'friction_coefficient = "0.8"',
+                           "friction_coefficient =", "ground.friction_coefficient",
+                           ("'0.8' is not a number",)),
+    "unknown equation": ('equation = "eq32"', 'equation = "eq33"', "equation =",
+                         "activation.equation", ('"eq31", "eq32"',)),
+    "bool in quotes": ("enabled = false", 'enabled = "no"', "enabled =",
+                       "passive_joint_moments.enabled", ("true, false",)),
+}
 
 
-def test_misspelt_key_beside_the_right_one(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, "friction_coefficient = 0.8",
-         "friction_coefficient = 0.8\nfriction_coeficient = 0.5")
-    check(load_error(assets), toml, line_of(toml, "friction_coeficient"),
-          "ground.friction_coeficient", "unknown key", "did you mean 'friction_coefficient'?")
-
-
-def test_misspelt_optional_key(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, "gravity = 9.81", "gravty = 9.81")
-    check(load_error(assets), toml, line_of(toml, "gravty"), "model.gravty",
-          "unknown key 'gravty' in [model]", "did you mean 'gravity'?")
-
-
-@pytest.mark.parametrize("old,new,field,words", [
-    ("tau_rise_s = 0.02", "tau_rise_s = 20", "activation.tau_rise_s", ("20 s", "(0, 10] s")),
-    ("a_min = 0.02", "a_min = 1.0", "activation.a_min", ("1 is outside", "(0, 1)")),
-    ("gravity = 9.81", "gravity = -9.81", "model.gravity", ("-9.81 m/s^2", "(0, 100] m/s^2")),
-    ("legs = 2 ", "legs = 2.5 ", "model.legs", ("2.5 is not a whole number", "[1, 2]")),
-    ("friction_coefficient = 0.8", 'friction_coefficient = "0.8"', "ground.friction_coefficient",
-     ("'0.8' is not a number",)),
-    ('equation = "eq32"', 'equation = "eq33"', "activation.equation", ('"eq31", "eq32"',)),
-    ("enabled = false", 'enabled = "no"', "passive_joint_moments.enabled", ("true, false",)),
-])
-def test_value_outside_its_range_names_value_unit_and_range(assets, old, new, field, words):
+@pytest.mark.parametrize("case", TOML_CASES)
+def test_model_file_mistake_is_named(assets, case):
+    old, new, needle, field, words = TOML_CASES[case]
     toml = assets / "jumper.toml"
     edit(toml, old, new)
-    check(load_error(assets), toml, line_of(toml, new.split("=")[0].strip() + " ="), field,
-          *words)
-
-
-def test_typo_in_an_option_key_suggests_the_option_not_a_joint(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, "enabled = false", "enabeld = false")
-    check(load_error(assets), toml, line_of(toml, "enabeld"), "passive_joint_moments.enabeld",
-          "did you mean 'enabled'?")
-
-
-def test_two_roles_on_one_joint(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, 'knee = "knee"', 'knee = "hip"')
-    check(load_error(assets), toml, line_of(toml, 'hip = "hip"'), "joints.hip",
-          "joint 'hip' is given two roles, knee and hip")
-
-
-def test_standing_posture_error_echoes_the_value_as_written(assets):
-    toml = assets / "jumper.toml"
-    edit(toml, "hip_flexion_deg = 15.0", "hip_flexion_deg = -10")
-    check(load_error(assets), toml, line_of(toml, "hip_flexion_deg"), "standing.hip_flexion_deg",
-          "hip_flexion_deg = -10 is outside", "0 to 120 deg")
+    check(load_error(assets), toml, line_of(toml, needle), field, *words)
 
 
 def test_binary_model_file(tmp_path):

@@ -460,8 +460,8 @@ def _check_planar_joints(file: Path, tree) -> None:
             xyz = [float(v) for v in raw.split()]
         except ValueError:
             xyz = []
-        if len(xyz) != 3 or not math.isclose(math.hypot(*xyz), 1.0, rel_tol=1e-9) or any(
-                abs(v - w) > 1e-9 for v, w in zip(xyz, (0.0, 1.0, 0.0), strict=True)):
+        if len(xyz) != 3 or any(abs(v - w) > 1e-9
+                                for v, w in zip(xyz, (0.0, 1.0, 0.0), strict=True)):
             given = "no <axis> (URDF's default x)" if axis is None else f"axis xyz = '{raw}'"
             raise ModelFileError(str(file), f"joint '{name}' has {given}: the planar model "
                                  "turns every joint about +y", row=row,

@@ -96,14 +96,11 @@ class Model:
         """No two consecutive path points coincide in the reference posture (q = 0) or the
         standing posture: the path's direction, hence the moment arm (r = -dl/dq), would be
         undefined there (points in one link are checked when the table is read)."""
+        from .equilibrium import standing_posture
+
         d = self.description
-        q_stand = np.zeros(self.nq)
-        idx = self.joint_index
-        q_stand[idx["ankle"]] = d.standing.ankle_dorsiflexion
-        q_stand[idx["knee"]] = -d.standing.knee_flexion
-        q_stand[idx["hip"]] = d.standing.hip_flexion
         for label, q in (("the reference posture q = 0", np.zeros(self.nq)),
-                         ("the standing posture", q_stand)):
+                         ("the standing posture", standing_posture(self))):
             for pts, world in zip(d.paths, self.paths.world_points(q), strict=True):
                 gaps = np.linalg.norm(np.diff(world, axis=0), axis=1)
                 k = int(np.argmin(gaps))

@@ -221,14 +221,7 @@ def build_library(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *
 
     with tempfile.TemporaryDirectory(dir=d) as tmp:
         def run(cmd: list[str]) -> None:
-            proc = _spawn(cmd, Path(tmp))
-            try:
-                _, err = proc.communicate()
-            finally:
-                with _RUNNING_LOCK:
-                    _RUNNING.pop(proc, None)
-            if proc.returncode != 0:
-                raise RuntimeError(f"{cc} failed: {err.strip()[:2000]}")
+            _run_parallel([cmd], cc, Path(tmp))
 
         out = Path(tmp) / "lib.so"
         files = []

@@ -258,7 +258,7 @@ def nodal_affine_map(tr: ShootingLayout):
     k = np.arange(R)
     b = np.zeros(R * (2 + S * m))
     rows, cols, vals = [], [], []
-    scale_t = np.r_[k / N]  # t_k per unit T
+    scale_t = k / N  # t_k per unit T
     scale_h = np.r_[np.full(N, 1.0 / N), 0.0]
     if tr.time_parameter:
         for r, sc in ((0, scale_t), (1, scale_h)):

@@ -114,15 +114,20 @@ def check_writable_folder(out: Path, flag: str) -> None:
                          "write to")
 
 
+def checkpoint_files(out: str | Path) -> list[Path]:
+    """The jump checkpoints in ``out``/checkpoints (what ``--resume`` continues from)."""
+    return sorted((Path(out) / "checkpoints").glob("cmj*.json"))
+
+
 def has_checkpoints(out: str | Path) -> bool:
     """Whether ``out``/checkpoints holds a jump checkpoint (``--resume`` can continue)."""
-    return any((Path(out) / "checkpoints").glob("cmj*.json"))
+    return bool(checkpoint_files(out))
 
 
 def unfinished_run(out: Path) -> str:
     """A description of the checkpoints in ``out``/checkpoints that no ``summary.json``
     written after them finishes ('' if there are none): such a run can be continued."""
-    cks = sorted((out / "checkpoints").glob("cmj*.json"))
+    cks = checkpoint_files(out)
     if not cks:
         return ""
     newest = max(p.stat().st_mtime for p in cks)
@@ -150,7 +155,7 @@ def prepare_out(args: argparse.Namespace, *, echo=print) -> None:
             p.unlink()
         if gone:
             echo(f"--fresh: discarded {len(gone)} checkpoint file(s) in {ck}")
-    if args.resume and not any(ck.glob("cmj*.json")):
+    if args.resume and not has_checkpoints(out):
         echo(f"--resume: no checkpoints in {ck}; starting afresh")
 
 
