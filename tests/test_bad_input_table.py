@@ -44,19 +44,25 @@ lw = _example("leondes_wu")
 # --- the model TOML: unknown sections and keys, ranges ------------------------------------------
 #: One edit of the shipped jumper.toml each: (old text, new text, the line the error must
 #: name (its text), field, words the message must hold).
+#: The [ground] friction and [passive_joint_moments] switch, with the line after them ([seat]
+#: has keys of the same names).
+GROUND_MU = "friction_coefficient = 0.8\n\n[passive_joint_moments]"
+PASSIVE_OFF = 'enabled = false\nsource = "Anderson'
+
 TOML_CASES = {
     "misspelt section: an error, not a model without friction":
         ("[ground]", "[groud]", "[groud]", "groud",
          ("unknown section [groud]", "did you mean 'ground'?")),
     "misspelt key beside the right one":
-        ("friction_coefficient = 0.8", "friction_coefficient = 0.8\nfriction_coeficient = 0.5",
+        (GROUND_MU, GROUND_MU.replace("0.8", "0.8\nfriction_coeficient = 0.5"),
          "friction_coeficient", "ground.friction_coeficient",
          ("unknown key", "did you mean 'friction_coefficient'?")),
     "misspelt optional key":
         ("gravity = 9.81", "gravty = 9.81", "gravty", "model.gravty",
          ("unknown key 'gravty' in [model]", "did you mean 'gravity'?")),
     "typo in an option key suggests the option, not a joint":
-        ("enabled = false", "enabeld = false", "enabeld", "passive_joint_moments.enabeld",
+        (PASSIVE_OFF, PASSIVE_OFF.replace("enabled", "enabeld"), "enabeld",
+         "passive_joint_moments.enabeld",
          ("did you mean 'enabled'?",)),
     "two roles on one joint":
         ('knee = "knee"', 'knee = "hip"', 'hip = "hip"', "joints.hip",
@@ -73,12 +79,12 @@ TOML_CASES = {
                          ("-9.81 m/s^2", "(0, 100] m/s^2")),
     "fractional legs": ("legs = 2 ", "legs = 2.5 ", "legs =", "model.legs",
                         ("2.5 is not a whole number", "[1, 2]")),
-    "a number in quotes": ("friction_coefficient = 0.8", 'friction_coefficient = "0.8"',
-                           "friction_coefficient =", "ground.friction_coefficient",
+    "a number in quotes": (GROUND_MU, GROUND_MU.replace("0.8", '"0.8"'),
+                           'friction_coefficient = "0.8"', "ground.friction_coefficient",
                            ("'0.8' is not a number",)),
     "unknown equation": ('equation = "eq32"', 'equation = "eq33"', "equation =",
                          "activation.equation", ('"eq31", "eq32"',)),
-    "bool in quotes": ("enabled = false", 'enabled = "no"', "enabled =",
+    "bool in quotes": (PASSIVE_OFF, PASSIVE_OFF.replace("false", '"no"'), 'enabled = "no"',
                        "passive_joint_moments.enabled", ("true, false",)),
 }
 

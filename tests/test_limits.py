@@ -83,10 +83,11 @@ def test_standing_posture_outside_its_range_is_named(assets):
 
 def test_bad_friction_and_passive_tables_are_named(assets):
     toml = assets / "jumper.toml"
-    edit(toml, "friction_coefficient = 0.8", "friction_coefficient = -0.1")
+    ground = "friction_coefficient = 0.8\n\n[passive"  # [seat] has a key of the same name
+    edit(toml, ground, ground.replace("0.8", "-0.1"))
     err = load_error(assets)
     assert err.field == "ground.friction_coefficient" and "-0.1 is outside" in str(err)
-    edit(toml, "friction_coefficient = -0.1", "friction_coefficient = 0.8")
+    edit(toml, ground.replace("0.8", "-0.1"), ground)
     edit(toml, "knee = { k = [", "kne = { k = [")
     err = load_error(assets)
     assert err.field == "passive_joint_moments.kne" and "did you mean 'knee'" in str(err)
@@ -94,7 +95,8 @@ def test_bad_friction_and_passive_tables_are_named(assets):
 
 def test_passive_moments_follow_their_law_in_both_twins(assets):
     """Anderson & Pandy (1999): tau = k1 exp(k2 (q - th2)) + k3 exp(k4 (q - th1)) per leg."""
-    edit(assets / "jumper.toml", "enabled = false", "enabled = true")
+    edit(assets / "jumper.toml", 'enabled = false\nsource = "Anderson',
+         'enabled = true\nsource = "Anderson')
     model = ms.load_model(assets / "jumper.toml")
     q = np.array([0.02, 0.6, -2.2, 1.95])
     tau = model.passive_torque(q)

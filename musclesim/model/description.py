@@ -114,6 +114,26 @@ class PassiveMomentSpec:
 
 
 @dataclass(frozen=True)
+class SeatSpec:
+    """``[seat]``: the chair seat of :mod:`musclesim.model.seat` and the seated posture (rad;
+    knee and hip flexion; the ankle is solved by
+    :func:`musclesim.model.equilibrium.seated_state`)."""
+
+    enabled: bool
+    height: float
+    front_edge: float
+    stiffness: float
+    damping: float
+    friction: float
+    slip_velocity: float
+    link: str
+    points: tuple[tuple[float, float, float], ...]
+    knee_flexion: float
+    hip_flexion: float
+    source: str = ""
+
+
+@dataclass(frozen=True)
 class ModelDescription:
     """Validated contents of a model file and the files it names."""
 
@@ -135,6 +155,7 @@ class ModelDescription:
     ranges: dict[str, JointRange] = field(default_factory=dict)  # by URDF joint name
     friction: float | None = None  # foot-ground Coulomb coefficient; None: not modelled
     passive_moments: PassiveMomentSpec | None = None
+    seat: SeatSpec | None = None  # [seat]; None: the file has none
 
     @property
     def muscle_names(self) -> tuple[str, ...]:
@@ -493,6 +514,7 @@ def _toml_line(file: Path, field: str) -> int | None:
     """Line number (1-based) of ``section.key`` in a TOML file, or of ``[section]`` if the key
     is absent; None if neither is found. Used to give TOML errors a row."""
     section, _, key = field.rpartition(".")
+    key = key.split("[", 1)[0]  # an element of a list, e.g. points_m[0]: the list's line
     current, header = "", None
     for n, raw in enumerate(file.read_text(encoding="utf-8").splitlines(), start=1):
         s = raw.split("#", 1)[0].strip()
@@ -585,14 +607,41 @@ def _load_description(file: Path) -> ModelDescription:
     if psec is not None:
         constants = {k: v for k, v in psec.items() if k not in ("enabled", "source")}
         passive = PassiveMomentSpec(psec["enabled"], constants, psec["source"])
+    seat = _seat(file, sec["seat"], joints, ranges, urdf)
     name = model["name"] if "name" in data["model"] else file.stem
     return ModelDescription(
         file=file.resolve(), name=name, urdf=urdf,
         muscles_file=muscles_file, path_points_file=points_file, muscles=muscles, paths=paths,
         legs=model["legs"], gravity=model["gravity"], joints=joints, activation=act, heel=heel,
         standing=standing, link_names=links, joint_names=joint_names, ranges=ranges,
-        friction=friction, passive_moments=passive,
+        friction=friction, passive_moments=passive, seat=seat,
     )
+
+
+def _seat(file: Path, sec: dict | None, joints: dict[str, str], ranges: dict[str, JointRange],
+          urdf: Path) -> SeatSpec | None:
+    """``[seat]`` as a :class:`SeatSpec`; its seated knee and hip flexion inside the URDF's
+    ranges."""
+    if sec is None:
+        return None
+    d2r = math.pi / 180.0
+    for role, key, q in (("knee", "seated_knee_flexion_deg", -sec["seated_knee_flexion_deg"]),
+                         ("hip", "seated_hip_flexion_deg", sec["seated_hip_flexion_deg"])):
+        r = ranges.get(joints[role])
+        if r is not None and not r.contains(q * d2r):
+            lo, up = math.degrees(r.lower), math.degrees(r.upper)
+            if role == "knee":
+                lo, up = -up, -lo
+            raise ModelFileError(str(file), f"the seated posture {key} = {sec[key]:g} is outside "
+                                 f"joint '{r.joint}''s range in {urdf.name}",
+                                 field=f"seat.{key}", valid=f"{lo:g} to {up:g} deg")
+    return SeatSpec(enabled=sec["enabled"], height=sec["height_m"],
+                    front_edge=sec["front_edge_m"], stiffness=sec["stiffness_N_per_m"],
+                    damping=sec["damping_Ns_per_m"], friction=sec["friction_coefficient"],
+                    slip_velocity=sec["slip_velocity_m_per_s"], link=sec["link"],
+                    points=tuple(sec["points_m"]),
+                    knee_flexion=sec["seated_knee_flexion_deg"] * d2r,
+                    hip_flexion=sec["seated_hip_flexion_deg"] * d2r, source=sec["source"])
 
 
 def _check_standing_in_range(file: Path, standing: StandingSpec, joints: dict[str, str],

@@ -163,3 +163,78 @@ def static_state(model, q: np.ndarray, a_floor: float | None = None) -> Standing
     return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
                          heel_torque=float(-k * q[c]),
                          residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))
+
+
+def seated_posture(model, ankle: float = 0.0) -> np.ndarray:
+    """Joint angles of the seated posture of ``[seat]`` (knee and hip flexion) with the ankle
+    at ``ankle`` (rad, dorsiflexion) and the contact hinge at 0."""
+    st = model.description.seat
+    q = np.zeros(model.nq)
+    q[model.joint_index["ankle"]] = ankle
+    q[model.joint_index["knee"]] = -st.knee_flexion
+    q[model.joint_index["hip"]] = st.hip_flexion
+    return q
+
+
+def seated_state(model, a_floor: float | None = None) -> StandingState:
+    """The static seated state: the knee and hip of ``[seat]``, feet flat, thighs on the seat,
+    held by the least total squared activation (assets/README.md §11).
+
+    Unknowns: the activations a (every muscle isometric, Eq. 30 at dF_T/dt = 0), the ankle angle
+    (it sets how deep the thighs sink into the seat, hence how much weight the seat takes) and
+    the contact hinge q_c (the heel spring's deflection). Conditions: all joint equations at
+    rest, legs · rᵀ F(a) + heel + seat + passive = g(q), with a in [a_floor, 1] (default: the
+    standing procedure's uniaxial activation) and the ankle inside its range; minimised Σ aᵢ²
+    (SLSQP). Raises EquilibriumError when the model has no seat or no admissible state exists
+    (e.g. a seat too high for the feet to reach the floor or too low to be sat on)."""
+    from scipy.optimize import minimize
+
+    if model.seat is None:
+        raise EquilibriumError("seated_state needs a model with its seat enabled "
+                               "(Model.with_seat())")
+    c, ia = model.contact_index, model.joint_index["ankle"]
+    lo, up = model.limits.lower[ia], model.limits.upper[ia]
+    p = model.muscles
+    nm = model.n_muscles
+    a_min = model.description.standing.uniaxial_activation if a_floor is None else a_floor
+    a_min = max(float(a_min), model.activation.a_min)
+    zero = np.zeros(model.nq)
+
+    def posture(z):
+        q = seated_posture(model, z[nm])
+        q[c] = z[nm + 1]
+        return q
+
+    def residual(z):
+        q = posture(z)
+        F = isometric_tendon_force(model.musculotendon_lengths(q), z[:nm], p)
+        tau = (model.muscle_torques(q, F) + model.heel_torque(q, zero)
+               + model.seat_forces(q, zero)[1] + model.passive_torque(q))
+        return tau - model.gravity(q)
+
+    scale = max(1.0, float(np.max(np.abs(model.gravity(seated_posture(model))))))
+    best = None
+    for ankle0 in np.linspace(lo, up, 7)[1:-1]:  # a few starts: the seat's depth is nonlinear
+        z0 = np.concatenate([np.full(nm, 0.1), [ankle0, -1e-3]])
+        res = minimize(lambda z: float(z[:nm] @ z[:nm]), z0, method="SLSQP",
+                       jac=lambda z: np.concatenate([2 * z[:nm], [0.0, 0.0]]),
+                       bounds=[(a_min, 1.0)] * nm + [(lo, up), (-0.05, 0.0)],
+                       constraints=[{"type": "eq", "fun": lambda z: residual(z) / scale}],
+                       options={"ftol": 1e-12, "maxiter": 500})
+        ok = res.success and np.max(np.abs(residual(res.x))) < 1e-6 * scale
+        if ok and (best is None or res.fun < best.fun):
+            best = res
+    if best is None:
+        raise EquilibriumError(
+            f"no static seated state: no activations in [{a_min}, 1] and ankle angle in its "
+            f"range hold knee flexion {np.degrees(model.description.seat.knee_flexion):g} deg "
+            f"and hip flexion {np.degrees(model.description.seat.hip_flexion):g} deg on a "
+            f"seat {model.seat.height:g} m high; change the seat height or the seated posture "
+            f"in [seat]")
+    q = posture(best.x)
+    a = best.x[:nm]
+    F = isometric_tendon_force(model.musculotendon_lengths(q), a, p)
+    x = model.pack(q, np.zeros(model.nq), a, F)
+    return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
+                         heel_torque=float(model.heel_torque(q, zero)[c]),
+                         residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))

@@ -21,6 +21,7 @@ from .description import JointRange, ModelDescription, load_description
 from .limits import PassiveLimitMoments, ValidityLimits
 from .musculotendon import MuscleParameters, fibre_guard_active, fibre_state, tendon_force_rate
 from .paths import MusclePaths
+from .seat import Seat
 from .skeleton import Skeleton, segment_angles
 
 
@@ -63,6 +64,14 @@ class Model:
                                              tau_fall=act.tau_fall, a_min=act.a_min)
         self.heel = HeelSpring(stiffness=d.heel.stiffness, damping=d.heel.damping)
         self.heel_point = self.skeleton.add_point(d.heel.link, d.heel.point)
+        st = d.seat
+        #: the chair seat ([seat] enabled; :mod:`musclesim.model.seat`), or None
+        self.seat = (Seat(height=st.height, front_edge=st.front_edge, stiffness=st.stiffness,
+                          damping=st.damping, friction=st.friction,
+                          slip_velocity=st.slip_velocity)
+                     if st is not None and st.enabled else None)
+        self.seat_points = ([self.skeleton.add_point(st.link, p) for p in st.points]
+                            if self.seat is not None else [])
         self.legs = d.legs
         self.joint_names = self.skeleton.joint_names
         self.nq = self.skeleton.nq
@@ -175,6 +184,18 @@ class Model:
         tau[c] = self.heel.torque(np.asarray(q)[c], np.asarray(qd)[c])
         return tau
 
+    def seat_forces(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """The seat's forces on its contact points, (k, 2) as (F_x, F_z) in N, and their
+        generalised force Σ_k J_kᵀ F_k (nq,), N m (zeros and an empty array without a seat)."""
+        if self.seat is None:
+            return np.zeros((0, 2)), np.zeros(self.nq)
+        pos, jac = self.skeleton.points_and_jacobians(q, self.seat_points)
+        J = jac[:, [0, 2], :]
+        vel = J @ np.asarray(qd, float)
+        fx, fz = self.seat.force(pos[:, 0], pos[:, 2], vel[:, 0], vel[:, 1])
+        F = np.column_stack([fx, fz])
+        return F, np.einsum("kin,ki->n", J, F)
+
     def muscle_torques(self, q, F, moment_arms=None) -> np.ndarray:
         """τ_m = legs · rᵀ max(F_T, 0) (the paper's D M(θ) Pᵀ with D = I), N m.
 
@@ -190,6 +211,8 @@ class Model:
         v_mt = -kin.moment_arms @ s.qd
         tau = (self.muscle_torques(s.q, s.F, kin.moment_arms) + self.heel_torque(s.q, s.qd)
                + self.passive_torque(s.q))
+        if self.seat is not None:
+            tau = tau + self.seat_forces(s.q, s.qd)[1]
         qdd = self.skeleton.forward_dynamics(s.q, s.qd, tau)
         dF = tendon_force_rate(s.F, kin.length, v_mt, s.a, self.muscles)
         da = None if u is None else self.activation.rate(s.a, np.asarray(u, float))
@@ -273,11 +296,19 @@ class Model:
         """Ground reaction (fore-aft F_h, vertical F_v), N, from the COM acceleration (Eq. 35).
 
         F_v = Σ mᵢ(ÿ_ci + g), F_h = Σ mᵢ ẍ_ci: the whole force the ground exerts, toe hinge and
-        heel spring together.
+        heel spring together, less the seat's force where there is a seat
+        (:meth:`seat_reaction`).
         """
         _, _, acc = self.center_of_mass(x, acceleration=True)
-        return np.array([self.total_mass * acc[0],
-                         self.total_mass * (acc[1] + self.description.gravity)])
+        F = np.array([self.total_mass * acc[0],
+                      self.total_mass * (acc[1] + self.description.gravity)])
+        return F - self.seat_reaction(x) if self.seat is not None else F
+
+    def seat_reaction(self, x: np.ndarray) -> np.ndarray:
+        """The seat's total force on the body (F_x, F_z), N (zeros without a seat)."""
+        s = self.unpack(x)
+        return self.seat_forces(s.q, s.qd)[0].sum(axis=0) if self.seat is not None \
+            else np.zeros(2)
 
     def path_points_world(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """World coordinates (k, 3) of each muscle's path points, by muscle name."""
@@ -295,6 +326,23 @@ class Model:
         d = self.description
         return Model(replace(d, activation=replace(d.activation, equation=equation)),
                      self.muscles)
+
+    def with_seat(self, enabled: bool = True) -> Model:
+        """A copy with the model file's ``[seat]`` switched on (or off); a ModelFileError
+        naming the file when it has no ``[seat]``."""
+        from dataclasses import replace
+
+        d = self.description
+        if d.seat is None:
+            raise ModelFileError(str(d.file), "this model file has no [seat] section",
+                                 field="seat", valid="a [seat] section (assets/README.md §11)")
+        return Model(replace(d, seat=replace(d.seat, enabled=bool(enabled))), self.muscles)
+
+    def seated_state(self) -> np.ndarray:
+        """The static seated initial state (:func:`musclesim.model.equilibrium.seated_state`)."""
+        from .equilibrium import seated_state
+
+        return seated_state(self).x
 
     def standing_state(self) -> np.ndarray:
         """The paper's static standing initial state (assets/README.md §7)."""

@@ -25,10 +25,10 @@ from ..errors import ModelFileError, closest
 REQUIRED: Any = type("Required", (), {"__repr__": lambda self: "required"})()
 
 #: Kinds of value: a finite number, a whole number, text, true/false, a file path relative to the
-#: model file, three numbers, one of ``choices``, a URDF joint name, a URDF link name, and the
-#: inline table of a passive limit moment.
+#: model file, three numbers, one of ``choices``, a URDF joint name, a URDF link name, the
+#: inline table of a passive limit moment, and a list of points (three numbers each).
 KINDS = ("number", "integer", "text", "bool", "file", "vector3", "choice", "joint", "link",
-         "limit_moment")
+         "limit_moment", "points")
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,25 @@ SCHEMA: tuple[Section, ...] = (
         joint_entries=Key("<joint>", "limit_moment", "{ k = [k1, k2, k3, k4], theta = "
                           "[theta1, theta2] }: tau = k1 exp(k2 (q - theta2)) + k3 exp(k4 (q - "
                           "theta1)), q in rad", "N m", default="none")),
+    Section("seat", "a chair seat under points of the thighs, for rising from a chair "
+            "(assets/README.md §11); world x forward from the toe hinge, z up", (
+        Key("enabled", "bool", "add the seat's forces to Eq. 29 (Model.with_seat() switches "
+            "it on)", default=False),
+        Key("source", "text", "where the numbers come from", default=""),
+        _num("height_m", "seat surface above the floor", "m", 0, 3, open_low=True),
+        _num("front_edge_m", "x of the seat's front edge; points ahead of it are off the seat",
+             "m", -3, 3),
+        Key("link", "link", "URDF link that carries the contact points"),
+        Key("points_m", "points", "contact points in that link's frame, [[x, y, z], ...]", "m"),
+        _num("stiffness_N_per_m", "spring stiffness per point", "N/m", 0, None, open_low=True),
+        _num("damping_Ns_per_m", "damper per point", "N s/m", 0, None),
+        _num("friction_coefficient", "Coulomb coefficient of the seat", "", 0, 5,
+             open_low=True),
+        _num("slip_velocity_m_per_s", "velocity scale of the regularised Coulomb law", "m/s",
+             0, 1, open_low=True),
+        _num("seated_knee_flexion_deg", "knee flexion of the seated state", "deg", -30, 180),
+        _num("seated_hip_flexion_deg", "hip flexion of the seated state", "deg", -90, 180),
+    ), required=False),
 )
 
 SECTIONS = {s.name: s for s in SCHEMA}
@@ -214,6 +233,12 @@ def _value(file: Path, field: str, raw: Any, key: Key, *, joints: tuple[str, ...
             raise _fail(file, f"{field}.theta", f"theta1 = {th[0]:g} rad is not below theta2 = "
                         f"{th[1]:g} rad", "theta1 < theta2 (rad)")
         return (k, th)
+    if kind == "points":
+        if not (isinstance(raw, list) and raw and all(isinstance(p, list) for p in raw)):
+            raise _fail(file, field, f"{raw!r} is not a list of points", "[[x, y, z], ...] in m")
+        point = Key(key.name, "vector3", "", key.unit)
+        return tuple(_value(file, f"{field}[{i}]", p, point, joints=joints, links=links,
+                            base=base) for i, p in enumerate(raw))
     raise AssertionError(kind)
 
 

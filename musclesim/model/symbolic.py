@@ -32,7 +32,8 @@ def _rot(phi, x, z):
 
 
 class SymbolicModel:
-    """casadi Functions of the model: ``rhs(x, u)``, ``grf(x)``, ``com(x)``, ``path(q)``."""
+    """casadi Functions of the model: ``rhs(x, u)``, ``grf(x)``, ``com(x)``, ``path(q)``,
+    ``seat_reaction(x)``."""
 
     def __init__(self, model, smoothing: float | None = None) -> None:
         """``smoothing``: None for the exact model; a factor > 0 for the smoothed one (every
@@ -119,6 +120,17 @@ class SymbolicModel:
         tau[c] += model.heel.torque(q[c], qd[c], xp)
         if model.passive_moments is not None:  # [passive_joint_moments] enabled
             tau += ca.vertcat(*model.passive_moments.torque(q, xp=xp))
+        seat_total = ca.SX.zeros(2)
+        if model.seat is not None:  # [seat] enabled: J_kᵀ F_k of every contact point
+            for bp in model.seat_points:
+                xs, zs = pts[bp.frame_id]
+                Jp = ca.jacobian(ca.vertcat(xs, zs), q)
+                vp = Jp @ qd
+                fx, fz = model.seat.force(xs, zs, vp[0], vp[1], xp)
+                Fk = ca.vertcat(fx, fz)
+                tau += Jp.T @ Fk
+                seat_total += Fk
+        self.seat_reaction = ca.Function("seat", [x], [seat_total], ["x"], ["seat"], CSE)
         qdd = ca.solve(M, tau - h)
         dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=xp)
         da = model.activation.rate(a, u, xp=xp)
@@ -126,14 +138,15 @@ class SymbolicModel:
         Jc = ca.jacobian(com, q)
         vcom = Jc @ qd
         acom = Jc @ qdd + ca.jtimes(vcom, q, qd)
-        grf = ca.vertcat(mtot * acom[0], mtot * (acom[1] + g))
+        grf = ca.vertcat(mtot * acom[0], mtot * (acom[1] + g)) - seat_total
         self.rhs = ca.Function("rhs", [x, u], [xdot], ["x", "u"], ["xdot"], CSE)
         self.accelerations = ca.Function("qdd", [x], [qdd])
         self.grf = ca.Function("grf", [x], [grf], ["x"], ["grf"], CSE)
         qdd_in = ca.SX.sym("qdd", model.nq)
         acom_in = Jc @ qdd_in + ca.jtimes(vcom, q, qd)
         self.grf_from_accelerations = ca.Function(
-            "grf_qdd", [x, qdd_in], [ca.vertcat(mtot * acom_in[0], mtot * (acom_in[1] + g))],
+            "grf_qdd", [x, qdd_in],
+            [ca.vertcat(mtot * acom_in[0], mtot * (acom_in[1] + g)) - seat_total],
             ["x", "qdd"], ["grf"])
         self.com = ca.Function("com", [x], [com, vcom], ["x"], ["pos", "vel"])
         l_norm = fibre_state(F, l_mt, model.muscles, xp)[3]
