@@ -14,6 +14,11 @@ biomechanist would and returns named checks, each with its value, its limit and 
   milliseconds needed more friction than μ for long enough to matter (where the peak excess
   was and how long it lasted are reported too);
 * ``vertical_force_nonnegative``: F_v ≥ 0 before lift-off (the ground cannot pull);
+* ``toe_force_nonnegative``: the toe hinge's share, F_v less the heel spring's force
+  (:meth:`musclesim.model.model.Model.heel_force`), ≥ 0 before lift-off within
+  :data:`TOE_TOL_BW`: the toe is a pin that would hold a pull, a foot cannot (seen: the
+  shipped jumps of before pulled the toe down with 0.47 BW for ~0.1 s to start the
+  countermovement);
 * ``fore_aft_at_liftoff``: |F_h| ≤ :data:`LIFTOFF_FH_BW` in the lift-off state (F_v = 0 there);
 * ``heel_penetration``: depth of the heel point below the floor, against the depth at the
   contact hinge's lower range end;
@@ -65,6 +70,9 @@ HEEL_LANDING_WINDOW_S = 0.02
 #: Tolerances of the comparisons: round-off of the interpolated lift-off state only.
 ANGLE_TOL = 1e-9  # rad
 FORCE_TOL_BW = 1e-6
+#: The toe's pull tolerated (BW): the integral path constraint (Eqs. 12-15) admits a small
+#: violation, ∫ max(g, 0)² dt ≤ ε; 0.01 BW is what the lift-off fore-aft check allows. *Ours*.
+TOE_TOL_BW = 0.01
 RADAU_TOL_M = 0.005
 #: Limits of the interval-wise verification (per mesh interval, exact model from the node's
 #: state): 1 mm of COM height and 0.005 rad (0.3 deg) of any joint angle. *Our choice*: a
@@ -235,14 +243,16 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
     checks = [_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i], "rad",
                        ANGLE_TOL) for i, j in enumerate(model.joint_names)]
     G = np.array([model.ground_reaction(x) for x in X]) / model.body_weight  # F_h, F_v in BW
+    H = np.array([model.heel_force(x) for x in X]) / model.body_weight  # heel's share, BW
     checks += _ground_checks(model, t, dt, G)
+    checks += [_toe_check(t, dt, G[:, 1] - H)]
     heel = np.array([model.skeleton.point_positions(q, [model.heel_point])[0] for q in Q])
     checks += _heel_check(model, t, dt, heel[:, 2])
     checks += _heel_landing_check(t, heel[:, 2], G)
     checks += _muscle_checks(model, t, dt, X, Q)
     checks += [_radau_check(radau)] if intervals is None else _interval_checks(intervals)
     L = np.array([model.fibre_lengths(x) for x in X])
-    return Audit(checks, _constraint_rows(model, t, dt, Q, G, L))
+    return Audit(checks, _constraint_rows(model, t, dt, Q, G, L, H))
 
 
 def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[Check]:
@@ -263,6 +273,18 @@ def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray) -> list[
                      where_s=float(t[-1]),
                      note="|F_h| at lift-off, where F_v = 0 and friction allows none"))
     return out + friction_checks(t, fh, fv, mu, model.description.gravity)
+
+
+def _toe_check(t: np.ndarray, dt: np.ndarray, toe: np.ndarray) -> Check:
+    """The toe hinge's vertical force (F_v less the heel's, BW) >= 0 before lift-off: the
+    foot pushes the floor, it cannot pull it (the centre of pressure between heel and toe)."""
+    contact = slice(0, t.size - 1)
+    k = int(np.argmin(toe[contact]))
+    low = float(toe[contact].min())
+    return Check("toe_force_nonnegative", low, 0.0, "BW",
+                 "fail" if low < -TOE_TOL_BW else "pass", where_s=float(t[k]),
+                 duration_s=float(dt[contact][toe[contact] < -TOE_TOL_BW].sum()),
+                 note="min of F_v less the heel spring's force before lift-off")
 
 
 def _heel_check(model, t: np.ndarray, dt: np.ndarray, h: np.ndarray) -> list[Check]:
@@ -361,13 +383,13 @@ def _interval_checks(iv: dict) -> list[Check]:
 
 
 def _constraint_rows(model, t: np.ndarray, dt: np.ndarray, Q: np.ndarray, G: np.ndarray,
-                     L: np.ndarray) -> dict[str, dict[str, float]]:
+                     L: np.ndarray, H: np.ndarray) -> dict[str, dict[str, float]]:
     """Each validity row's integral (the path constraint's, left rectangle rule over the
     contact phase) and maximum before lift-off."""
     lim, bw = model.limits, model.body_weight
-    G_rows = np.array([lim.rows(q, g * bw, bw, l_norm=ln)
-                       for q, g, ln in zip(Q, G, L, strict=True)])
+    G_rows = np.array([lim.rows(q, g * bw, bw, l_norm=ln, heel=h * bw)
+                       for q, g, ln, h in zip(Q, G, L, H, strict=True)])
     w = np.where(np.arange(t.size) < t.size - 1, dt, 0.0)  # the contact phase, as integrated
     return {n: {"integral": float(900.0 * np.sum(np.maximum(G_rows[:, i], 0.0) ** 2 * w)),
                 "max_g": float(G_rows[:-1, i].max())}
-            for i, n in enumerate(lim.row_names(model.muscle_names))}
+            for i, n in enumerate(lim.row_names(model.muscle_names, toe=True))}

@@ -192,7 +192,7 @@ def test_pre_range_optimum_is_flagged_on_hip_and_friction(model):
 
     def integrand(x):
         rows = model.limits.rows(x[:model.nq], model.ground_reaction(x), model.body_weight,
-                                 l_norm=model.fibre_lengths(x))
+                                 l_norm=model.fibre_lengths(x), heel=model.heel_force(x))
         return 900.0 * sum(max(r, 0.0) ** 2 for r in rows)
 
     g = np.array([integrand(Y[i, :model.nx]) for i in range(k)])

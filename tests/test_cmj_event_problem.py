@@ -112,7 +112,8 @@ def test_grid_signals_are_the_models_at_the_grid_states(model):
         H = pos[1] + max(vel[1], 0.0) ** 2 / (2 * g)
         assert O[k, rows["cost"]][0] == pytest.approx(-H, rel=1e-12), k
         ref = C.PATH_SCALE * np.asarray(model.limits.rows(x[:nq], grf, bw,
-                                                          l_norm=model.fibre_lengths(x)), float)
+                                                          l_norm=model.fibre_lengths(x),
+                                                          heel=model.heel_force(x)), float)
         np.testing.assert_allclose(O[k, rows["path"]], ref, rtol=1e-9, atol=1e-10)
     tr = ms.simulate(model, model.standing_state(), np.full(model.nu, 0.05), 0.2, dt=1e-3,
                      stop_at_liftoff=False)

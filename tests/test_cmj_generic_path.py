@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from musclesim.model import limits
 from musclesim.ocp import evaluate_gradient
 from musclesim.tasks import cmj as C
 
@@ -29,7 +30,7 @@ REFERENCE = json.loads((Path(__file__).parent / "data" / "liftoff_reference.json
 
 
 @pytest.mark.parametrize("case", REFERENCE["cases"], ids=[c["name"] for c in REFERENCE["cases"]])
-def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
+def test_generic_path_equals_the_old_liftoff_stack(model, case, monkeypatch) -> None:
     z = np.asarray(case["z"], float)
     if case["kind"] == "linear":
         m = model
@@ -38,8 +39,10 @@ def test_generic_path_equals_the_old_liftoff_stack(model, case) -> None:
         m = model.with_activation("eq31")
         meth = C.method(m, steps=REFERENCE["steps"], parameterization="pulse",
                         first_level="lower", verbose=False)
-    # the problem as it was then: no fibre-length rows, no |F_h(t_f)| terminal constraint
-    cmj = C.build_problem(m, fibre_lengths=False, liftoff_fore_aft=False)
+    # the problem as it was then: no fibre-length rows, no |F_h(t_f)| terminal constraint, no
+    # toe row
+    monkeypatch.setattr(limits, "FRICTION_MARGIN", 0.02)  # and its 2 % friction margin
+    cmj = C.build_problem(m, fibre_lengths=False, liftoff_fore_aft=False, toe=False)
     r = evaluate_gradient(cmj.with_horizon(float(z[-1])).problem, meth, z)
     assert r["ok"]
     J, gJ = -r["J"], -r["dJ"]  # the problem minimises -J

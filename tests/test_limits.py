@@ -10,7 +10,7 @@ import pytest
 from _model_files import edit, line_of, load_error
 
 import musclesim as ms
-from musclesim.model.limits import FRICTION_MARGIN, RANGE_MARGIN
+from musclesim.model.limits import FRICTION_MARGIN, RANGE_MARGIN, TOE_SLACK_BW
 
 #: The sourced ranges of the shipped URDF (degrees, q convention; comments in the URDF).
 RANGES_DEG = {"mtp": (-3.0, 80.0), "ankle": (-50.0, 40.0), "knee": (-140.0, 0.0),
@@ -51,6 +51,14 @@ def test_rows_have_known_values():
     assert shrunk["knee: q <= upper"] == pytest.approx(0.05 + RANGE_MARGIN)
     assert shrunk["friction: F_h <= mu F_v"] == pytest.approx(
         0.375 - 0.8 * (1 - FRICTION_MARGIN) * 0.5)
+    # the toe carries F_v less the heel's force: a heel force of 500 N over F_v = 400 N is a
+    # toe pulling 100 N, i.e. a violated row of 100/800 BW
+    names = lim.row_names(toe=True)
+    grf = np.array([300.0, 400.0])
+    plain = dict(zip(names, lim.rows(q, grf, 800.0, heel=500.0, margin=False), strict=True))
+    assert plain["toe: F_v - heel force >= 0"] == pytest.approx(0.125)
+    slack = dict(zip(names, lim.rows(q, grf, 800.0, heel=500.0), strict=True))
+    assert slack["toe: F_v - heel force >= 0"] == pytest.approx(0.125 - TOE_SLACK_BW)
 
 
 def test_lower_not_below_upper_is_named(assets):

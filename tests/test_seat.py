@@ -11,7 +11,7 @@ from _model_files import check, edit, line_of, load_error
 
 import musclesim as ms
 from musclesim.errors import EquilibriumError, ModelFileError
-from musclesim.model.equilibrium import seated_posture, seated_state
+from musclesim.model.equilibrium import SEATED_COP_SHARE, seated_posture, seated_state
 from musclesim.model.seat import Seat
 
 
@@ -127,9 +127,9 @@ def test_seated_state_is_static_and_sits(model, seated):
     q = seated.q
     st = model.description.seat
     assert q[model.joint_index["knee"]] == pytest.approx(-st.knee_flexion)
-    assert q[model.joint_index["hip"]] == pytest.approx(st.hip_flexion)
-    lo, up = model.joint_ranges["ankle"].lower, model.joint_ranges["ankle"].upper
-    assert lo < q[model.joint_index["ankle"]] < up
+    for role in ("ankle", "hip"):  # solved, inside the ranges
+        r = model.joint_ranges[model.joint_names[model.joint_index[role]]]
+        assert r.lower < q[model.joint_index[role]] < r.upper
     assert seated.residual_acceleration < 1e-8
     xdot = model.rhs(0.0, seated.x, seated.activations)  # q, q' and F_T at rest
     np.testing.assert_allclose(xdot[:2 * model.nq], 0.0, atol=1e-8)
@@ -140,8 +140,10 @@ def test_seated_state_is_static_and_sits(model, seated):
     assert seat[1] > 0.5 * model.body_weight  # the seat carries most of the weight
     assert ground[1] > 0.0 and seated.heel_torque > 0.0  # feet flat on the floor
     assert seat[1] + ground[1] == pytest.approx(model.body_weight, rel=1e-9)
-    # the least-activation state: no other posture of the same knee and hip needs less
-    assert np.sum(seated.activations ** 2) < 0.5
+    # the centre of pressure in the middle half of the foot: heel and toe both push
+    heel = model.heel_force(seated.x)
+    assert min(heel, ground[1] - heel) >= SEATED_COP_SHARE * ground[1] * (1 - 1e-6)
+    assert np.all(seated.activations <= 0.5)
 
 
 def test_seat_too_high_has_no_seated_state(assets):
@@ -168,9 +170,9 @@ def test_with_seat_on_a_file_without_one(assets):
 
 @pytest.mark.parametrize("old,new,field,words", [
     ("height_m = 0.40", "heigth_m = 0.40", "seat.heigth_m", ("did you mean 'height_m'?",)),
-    ("points_m = [[-0.07, 0.0, 0.38], [-0.07, 0.0, 0.18]]", "points_m = [-0.07, 0.0, 0.38]",
+    ("points_m = [[-0.07, 0.0, 0.46], [-0.07, 0.0, 0.20]]", "points_m = [-0.07, 0.0, 0.46]",
      "seat.points_m", ("not a list of points",)),
-    ("points_m = [[-0.07, 0.0, 0.38],", "points_m = [[-0.07, 0.38],", "seat.points_m[0]",
+    ("points_m = [[-0.07, 0.0, 0.46],", "points_m = [[-0.07, 0.46],", "seat.points_m[0]",
      ("not three numbers",)),
     ('link = "thigh"', 'link = "thig"', "seat.link", ("did you mean 'thigh'?",)),
     ("seated_knee_flexion_deg = 95.0", "seated_knee_flexion_deg = 150.0",
@@ -191,5 +193,6 @@ def test_seated_posture_sits_the_thigh_points_near_the_seat(model, seated):
     depth = model.seat.height - pos[:, 2]
     assert np.all((depth > 1e-3) & (depth < 0.02))
     assert np.all(pos[:, 0] < model.seat.front_edge)
-    q0 = seated_posture(model, seated.q[model.joint_index["ankle"]])
+    q0 = seated_posture(model, seated.q[model.joint_index["ankle"]],
+                        seated.q[model.joint_index["hip"]])
     assert np.allclose(q0[1:], seated.q[1:])

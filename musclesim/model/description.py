@@ -115,9 +115,8 @@ class PassiveMomentSpec:
 
 @dataclass(frozen=True)
 class SeatSpec:
-    """``[seat]``: the chair seat of :mod:`musclesim.model.seat` and the seated posture (rad;
-    knee and hip flexion; the ankle is solved by
-    :func:`musclesim.model.equilibrium.seated_state`)."""
+    """``[seat]``: the chair seat of :mod:`musclesim.model.seat` and the seated knee flexion
+    (rad; the ankle and hip are solved by :func:`musclesim.model.equilibrium.seated_state`)."""
 
     enabled: bool
     height: float
@@ -129,7 +128,6 @@ class SeatSpec:
     link: str
     points: tuple[tuple[float, float, float], ...]
     knee_flexion: float
-    hip_flexion: float
     source: str = ""
 
 
@@ -620,13 +618,11 @@ def _load_description(file: Path) -> ModelDescription:
 
 def _seat(file: Path, sec: dict | None, joints: dict[str, str], ranges: dict[str, JointRange],
           urdf: Path) -> SeatSpec | None:
-    """``[seat]`` as a :class:`SeatSpec`; its seated knee and hip flexion inside the URDF's
-    ranges."""
+    """``[seat]`` as a :class:`SeatSpec`; its seated knee flexion inside the URDF's range."""
     if sec is None:
         return None
     d2r = math.pi / 180.0
-    for role, key, q in (("knee", "seated_knee_flexion_deg", -sec["seated_knee_flexion_deg"]),
-                         ("hip", "seated_hip_flexion_deg", sec["seated_hip_flexion_deg"])):
+    for role, key, q in (("knee", "seated_knee_flexion_deg", -sec["seated_knee_flexion_deg"]),):
         r = ranges.get(joints[role])
         if r is not None and not r.contains(q * d2r):
             lo, up = math.degrees(r.lower), math.degrees(r.upper)
@@ -640,8 +636,7 @@ def _seat(file: Path, sec: dict | None, joints: dict[str, str], ranges: dict[str
                     damping=sec["damping_Ns_per_m"], friction=sec["friction_coefficient"],
                     slip_velocity=sec["slip_velocity_m_per_s"], link=sec["link"],
                     points=tuple(sec["points_m"]),
-                    knee_flexion=sec["seated_knee_flexion_deg"] * d2r,
-                    hip_flexion=sec["seated_hip_flexion_deg"] * d2r, source=sec["source"])
+                    knee_flexion=sec["seated_knee_flexion_deg"] * d2r, source=sec["source"])
 
 
 def _check_standing_in_range(file: Path, standing: StandingSpec, joints: dict[str, str],

@@ -118,7 +118,8 @@ def _subset(p, idx):
 
 def static_state(model, q: np.ndarray, a_floor: float | None = None) -> StandingState:
     """A static state at posture ``q`` (rad; the contact hinge from the heel spring as in
-    :func:`standing_state`) held by the least total squared activation: min Σ aᵢ² over
+    :func:`standing_state`, with the seat's force where the model has one) held by the least
+    total squared activation: min Σ aᵢ² over
     a ∈ [a_floor, 1] (default: the standing procedure's uniaxial activation, 0.05 in the
     shipped model, above the a_min where inverting force-velocity is ill-conditioned) with
     every muscle isometric (Eq. 30 at dF_T/dt = 0) and legs · Σᵢ r_ij Fᵢ(a)
@@ -131,13 +132,18 @@ def static_state(model, q: np.ndarray, a_floor: float | None = None) -> Standing
     q = np.array(q, float)
     c = model.contact_index
     k = model.heel.stiffness
-    for _ in range(50):
-        g = model.gravity(q) - model.passive_torque(q)
+    zero = np.zeros(model.nq)
+
+    def demand(q):  # what muscles and the heel spring hold: gravity less passive and seat
+        return model.gravity(q) - model.passive_torque(q) - model.seat_forces(q, zero)[1]
+
+    for _ in range(100):  # contraction ~ (seat's stiffness about the hinge)/k < 1
+        g = demand(q)
         q_new = -g[c] / k
         if abs(q_new - q[c]) < 1e-15:
             break
         q[c] = q_new
-    g = model.gravity(q) - model.passive_torque(q)
+    g = demand(q)
     other = [j for j in range(model.nq) if j != c]
     l_mt = model.musculotendon_lengths(q)
     r = model.moment_arms(q)
@@ -165,76 +171,95 @@ def static_state(model, q: np.ndarray, a_floor: float | None = None) -> Standing
                          residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))
 
 
-def seated_posture(model, ankle: float = 0.0) -> np.ndarray:
-    """Joint angles of the seated posture of ``[seat]`` (knee and hip flexion) with the ankle
-    at ``ankle`` (rad, dorsiflexion) and the contact hinge at 0."""
+#: The seated state's centre of pressure stays in the middle half of the heel-toe line: the
+#: less loaded of heel and toe carries at least this share of the feet's load. *Ours*.
+SEATED_COP_SHARE = 0.25
+
+
+def seated_posture(model, ankle: float = 0.0, hip: float | None = None) -> np.ndarray:
+    """Joint angles of a seated posture: the knee flexion of ``[seat]``, the ankle at ``ankle``
+    (rad, dorsiflexion), the hip at ``hip`` (rad, flexion; default 90 deg), the contact hinge
+    at 0."""
     st = model.description.seat
     q = np.zeros(model.nq)
     q[model.joint_index["ankle"]] = ankle
     q[model.joint_index["knee"]] = -st.knee_flexion
-    q[model.joint_index["hip"]] = st.hip_flexion
+    q[model.joint_index["hip"]] = 0.5 * np.pi if hip is None else hip
     return q
 
 
 def seated_state(model, a_floor: float | None = None) -> StandingState:
-    """The static seated state: the knee and hip of ``[seat]``, feet flat, thighs on the seat,
-    held by the least total squared activation (assets/README.md §11).
+    """The static seated state: the knee flexion of ``[seat]`` (where the feet are placed),
+    feet flat, thighs on the seat, held by the least total squared activation
+    (assets/README.md §11).
 
     Unknowns: the activations a (every muscle isometric, Eq. 30 at dF_T/dt = 0), the ankle angle
-    (it sets how deep the thighs sink into the seat, hence how much weight the seat takes) and
-    the contact hinge q_c (the heel spring's deflection). Conditions: all joint equations at
-    rest, legs · rᵀ F(a) + heel + seat + passive = g(q), with a in [a_floor, 1] (default: the
-    standing procedure's uniaxial activation) and the ankle inside its range; minimised Σ aᵢ²
-    (SLSQP). Raises EquilibriumError when the model has no seat or no admissible state exists
-    (e.g. a seat too high for the feet to reach the floor or too low to be sat on)."""
+    (how deep the thighs sink into the seat, hence how much weight it takes), the hip angle (the
+    trunk's lean, hence where the weight the feet carry meets them) and the heel spring's
+    deflection. Conditions: every joint equation at rest, legs · rᵀ F(a) + heel + seat +
+    passive = g(q); a in [a_floor, 1] (default: the standing procedure's uniaxial activation);
+    the ankle and hip inside their ranges; the centre of pressure in the middle half of the
+    foot (heel and toe each carry at least :data:`SEATED_COP_SHARE` of the feet's load,
+    :meth:`Model.heel_force`: the toe hinge can push, not pull). Minimised Σ aᵢ² (SLSQP, from a
+    few ankle angles). Raises EquilibriumError when the model has no seat or no admissible
+    state exists (e.g. a seat too high for the feet to reach the floor)."""
     from scipy.optimize import minimize
 
     if model.seat is None:
         raise EquilibriumError("seated_state needs a model with its seat enabled "
                                "(Model.with_seat())")
-    c, ia = model.contact_index, model.joint_index["ankle"]
-    lo, up = model.limits.lower[ia], model.limits.upper[ia]
-    p = model.muscles
-    nm = model.n_muscles
+    c, ia, ih = model.contact_index, model.joint_index["ankle"], model.joint_index["hip"]
+    lim, p, nm = model.limits, model.muscles, model.n_muscles
     a_min = model.description.standing.uniaxial_activation if a_floor is None else a_floor
     a_min = max(float(a_min), model.activation.a_min)
     zero = np.zeros(model.nq)
 
-    def posture(z):
-        q = seated_posture(model, z[nm])
-        q[c] = z[nm + 1]
+    def posture(z):  # z = [a (nm), ankle, hip, 1000 q_c]: every entry of order 1
+        q = seated_posture(model, z[nm], z[nm + 1])
+        q[c] = 1e-3 * z[nm + 2]
         return q
 
-    def residual(z):
+    def residual(z):  # N m / 10
         q = posture(z)
         F = isometric_tendon_force(model.musculotendon_lengths(q), z[:nm], p)
         tau = (model.muscle_torques(q, F) + model.heel_torque(q, zero)
                + model.seat_forces(q, zero)[1] + model.passive_torque(q))
-        return tau - model.gravity(q)
+        return (tau - model.gravity(q)) / 10.0
 
-    scale = max(1.0, float(np.max(np.abs(model.gravity(seated_posture(model))))))
+    def feet(z):  # heel and toe shares of the feet's load beyond SEATED_COP_SHARE (N / 100)
+        q = posture(z)
+        heel = model.heel_force(model.pack(q, zero, np.zeros(nm), np.zeros(nm)))
+        load = model.body_weight - model.seat_forces(q, zero)[0].sum(axis=0)[1]
+        share = SEATED_COP_SHARE * load
+        return np.array([heel - share, load - heel - share, load]) / 100.0
+
+    bounds = ([(a_min, 1.0)] * nm + [(lim.lower[ia], lim.upper[ia]),
+                                     (max(lim.lower[ih], 0.0), lim.upper[ih]), (-50.0, 0.0)])
     best = None
-    for ankle0 in np.linspace(lo, up, 7)[1:-1]:  # a few starts: the seat's depth is nonlinear
-        z0 = np.concatenate([np.full(nm, 0.1), [ankle0, -1e-3]])
+    for ankle0 in np.radians([2.0, 5.0, 8.0]):
+        z0 = np.concatenate([np.full(nm, 0.1), [ankle0, 0.5 * np.pi, -1.0]])
         res = minimize(lambda z: float(z[:nm] @ z[:nm]), z0, method="SLSQP",
-                       jac=lambda z: np.concatenate([2 * z[:nm], [0.0, 0.0]]),
-                       bounds=[(a_min, 1.0)] * nm + [(lo, up), (-0.05, 0.0)],
-                       constraints=[{"type": "eq", "fun": lambda z: residual(z) / scale}],
-                       options={"ftol": 1e-12, "maxiter": 500})
-        ok = res.success and np.max(np.abs(residual(res.x))) < 1e-6 * scale
+                       jac=lambda z: np.concatenate([2 * z[:nm], np.zeros(3)]), bounds=bounds,
+                       constraints=[{"type": "eq", "fun": residual},
+                                    {"type": "ineq", "fun": feet}],
+                       options={"ftol": 1e-12, "maxiter": 1000})
+        q = posture(res.x)
+        sits = model.seat_forces(q, zero)[0][:, 1].min() > 0.0  # both points on the seat
+        ok = res.success and np.max(np.abs(residual(res.x))) < 1e-7 and \
+            np.min(feet(res.x)) > -1e-7 and sits
         if ok and (best is None or res.fun < best.fun):
             best = res
     if best is None:
+        st = model.description.seat
         raise EquilibriumError(
-            f"no static seated state: no activations in [{a_min}, 1] and ankle angle in its "
-            f"range hold knee flexion {np.degrees(model.description.seat.knee_flexion):g} deg "
-            f"and hip flexion {np.degrees(model.description.seat.hip_flexion):g} deg on a "
-            f"seat {model.seat.height:g} m high; change the seat height or the seated posture "
-            f"in [seat]")
+            f"no static seated state: no activations in [{a_min}, 1], ankle and hip angles in "
+            f"their ranges hold knee flexion {np.degrees(st.knee_flexion):g} deg on a seat "
+            f"{model.seat.height:g} m high with both thigh points on it and the centre of "
+            f"pressure under the feet; change the seat height or the knee flexion in [seat]")
     q = posture(best.x)
     a = best.x[:nm]
     F = isometric_tendon_force(model.musculotendon_lengths(q), a, p)
-    x = model.pack(q, np.zeros(model.nq), a, F)
+    x = model.pack(q, zero, a, F)
     return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
                          heel_torque=float(model.heel_torque(q, zero)[c]),
                          residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))

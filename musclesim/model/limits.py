@@ -10,6 +10,9 @@ problem built from a model enforces it:
   of these range ends (knee upper 0, hip lower 0);
 * **friction**: ``[ground] friction_coefficient`` μ of the model TOML, |F_h| ≤ μ F_v at the toe
   contact while the foot is on the ground;
+* **the toe pushes**: the ground's vertical force less the heel spring's is what the toe hinge
+  carries, and a foot cannot pull the floor: F_v − heel force ≥ 0 (the centre of pressure
+  between heel and toe). The toe hinge itself is a pin that would hold any pull;
 * optionally, **passive limit moments** (``[passive_joint_moments]``): the smooth
   double-exponential form of Anderson & Pandy (1999), added to the joint torques of Eq. 29.
 
@@ -34,8 +37,10 @@ from .description import JointRange, PassiveMomentSpec
 #: *Our choice*: 0.5°.
 RANGE_MARGIN = math.radians(0.5)
 
-#: The friction rows use (1 − FRICTION_MARGIN) μ for the same reason (*our choice*: 2 %).
-FRICTION_MARGIN = 0.02
+#: The friction rows use (1 − FRICTION_MARGIN) μ for the same reason (*our choice*: 3 %; with
+#: 2 % and the toe row the Eq. 31 comparator's optimum spent its integral budget on friction
+#: and needed 0.82 > μ = 0.8 for 1.1 ms).
+FRICTION_MARGIN = 0.03
 
 #: Admissible normalised fibre lengths lM/lM0: where the active force–length curve (De Groote
 #: et al. 2016) has fallen to about 2 % of its peak at the short end, and where the passive
@@ -46,6 +51,12 @@ FRICTION_MARGIN = 0.02
 FIBRE_LENGTH_RANGE = (0.4, 1.6)
 #: The fibre rows shrink that range by this much (lM0), like the joint ranges' margin.
 FIBRE_MARGIN = 0.01
+#: The toe row (F_v − heel force ≥ 0) admits this pull (BW) in the optimiser's rows: at
+#: lift-off F_v = 0 (the phase end) while the smoothed twin's heel law keeps a floor of half its
+#: 1 N m width over the heel's lever, 2.8 N; without the slack the two cannot both hold and
+#: collocation of the jump stalls. *Ours*: 0.005 BW (3.8 N), half the audit's tolerance
+#: (``musclesim.audit.TOE_TOL_BW``).
+TOE_SLACK_BW = 0.005
 
 
 @dataclass(frozen=True)
@@ -67,9 +78,9 @@ class ValidityLimits:
         up = np.array([ranges[j].upper if j in ranges else np.inf for j in joint_names])
         return cls(tuple(joint_names), lo, up, friction)
 
-    def row_names(self, muscles: tuple[str, ...] = ()) -> tuple[str, ...]:
+    def row_names(self, muscles: tuple[str, ...] = (), toe: bool = False) -> tuple[str, ...]:
         """Names of the rows :meth:`rows` returns, in order (``muscles``: the names of the
-        fibre lengths given to it, if any)."""
+        fibre lengths given to it, if any; ``toe``: whether the heel force was given)."""
         names = [f"{j}: q <= upper" for j, u in zip(self.joint_names, self.upper, strict=True)
                  if np.isfinite(u)]
         names += [f"{j}: q >= lower" for j, lo in zip(self.joint_names, self.lower, strict=True)
@@ -79,17 +90,22 @@ class ValidityLimits:
         lo, up = FIBRE_LENGTH_RANGE
         names += [f"{m}: lM/lM0 <= {up:g}" for m in muscles]
         names += [f"{m}: lM/lM0 >= {lo:g}" for m in muscles]
+        names += ["toe: F_v - heel force >= 0"] if toe else []
         return tuple(names)
 
     def rows(self, q: Any, grf: Any, body_weight: float, *, margin: bool = True,
-             l_norm: Any = None) -> list:
+             l_norm: Any = None, heel: Any = None) -> list:
         """Path-constraint rows g ≤ 0 (rad, body weights for friction, lM0 for fibres) at one
         state.
 
         ``q`` the joint angles, ``grf`` = (F_h, F_v) in N (numbers or casadi expressions),
-        ``l_norm`` the normalised fibre lengths (or None: no fibre rows). With ``margin`` the
+        ``l_norm`` the normalised fibre lengths (or None: no fibre rows), ``heel`` the heel
+        spring's vertical force in N (:meth:`musclesim.model.model.Model.heel_force`; or None:
+        no toe row): the toe hinge carries F_v less the heel's force, and it can push the foot
+        but not pull it (the centre of pressure between heel and toe). With ``margin`` the
         ranges are shrunk by :data:`RANGE_MARGIN`, μ by :data:`FRICTION_MARGIN` and the fibre
-        range by :data:`FIBRE_MARGIN` (the optimiser's rows); without, the plain limits.
+        range by :data:`FIBRE_MARGIN` and the toe row admits :data:`TOE_SLACK_BW` (the
+        optimiser's rows); without, the plain limits.
         """
         d = RANGE_MARGIN if margin else 0.0
         out = [q[i] - (u - d) for i, u in enumerate(self.upper) if np.isfinite(u)]
@@ -104,6 +120,8 @@ class ValidityLimits:
             n = l_norm.shape[0] if hasattr(l_norm, "shape") else len(l_norm)
             out += [l_norm[i] - (up - dm) for i in range(n)]
             out += [(lo + dm) - l_norm[i] for i in range(n)]
+        if heel is not None:
+            out.append((heel - grf[1]) / body_weight - (TOE_SLACK_BW if margin else 0.0))
         return out
 
 

@@ -196,6 +196,16 @@ class Model:
         F = np.column_stack([fx, fz])
         return F, np.einsum("kin,ki->n", J, F)
 
+    def heel_force(self, x: np.ndarray) -> float:
+        """The heel spring's torque as the vertical force at the heel point, N: τ_heel /
+        (∂z_heel/∂q_contact). The rest of the ground's vertical force acts at the toe hinge,
+        which can push but not pull (F_v − heel force >= 0: the centre of pressure under the
+        foot, between heel and toe)."""
+        s = self.unpack(x)
+        c = self.contact_index
+        _, jac = self.skeleton.points_and_jacobians(s.q, [self.heel_point])
+        return float(self.heel_torque(s.q, s.qd)[c] / jac[0, 2, c])
+
     def muscle_torques(self, q, F, moment_arms=None) -> np.ndarray:
         """τ_m = legs · rᵀ max(F_T, 0) (the paper's D M(θ) Pᵀ with D = I), N m.
 

@@ -146,8 +146,8 @@ SCHEMA: tuple[Section, ...] = (
              open_low=True),
         _num("slip_velocity_m_per_s", "velocity scale of the regularised Coulomb law", "m/s",
              0, 1, open_low=True),
-        _num("seated_knee_flexion_deg", "knee flexion of the seated state", "deg", -30, 180),
-        _num("seated_hip_flexion_deg", "hip flexion of the seated state", "deg", -90, 180),
+        _num("seated_knee_flexion_deg", "knee flexion of the seated state (where the feet are "
+             "placed; the ankle and hip are solved)", "deg", -30, 180),
     ), required=False),
 )
 

@@ -131,6 +131,11 @@ class SymbolicModel:
                 tau += Jp.T @ Fk
                 seat_total += Fk
         self.seat_reaction = ca.Function("seat", [x], [seat_total], ["x"], ["seat"], CSE)
+        # the heel spring's torque as the vertical force at the heel point (Model.heel_force)
+        hx, hz = pts[model.heel_point.frame_id]
+        lever = ca.jacobian(hz, q)[c]
+        self.heel_force = ca.Function("heel_force", [x], [
+            model.heel.torque(q[c], qd[c], xp) / lever], ["x"], ["F"], CSE)
         qdd = ca.solve(M, tau - h)
         dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=xp)
         da = model.activation.rate(a, u, xp=xp)

@@ -11,7 +11,8 @@
 * controls 0 ≤ u ≤ 1 (Eq. 34);
 * path constraints during contact (Eqs. 12–15, one integral of their summed squares): every joint
   inside the URDF's range (the paper's no-hyperextension are two of the range ends), foot
-  friction |F_h| ≤ μ F_v and every fibre length inside 0.4–1.6 lM0
+  friction |F_h| ≤ μ F_v, every fibre length inside 0.4–1.6 lM0 and the toe pushing the floor,
+  not pulling it (F_v − heel force ≥ 0)
   (:meth:`musclesim.model.limits.ValidityLimits.rows`);
 * at lift-off |F_h| ≤ 0.01 BW (a terminal inequality, Eq. 20: F_v = 0 there, so friction
   allows no fore-aft force).
@@ -79,14 +80,15 @@ class CMJ:
 def build_problem(model: Model | None = None, *, horizon: float = 1.0,
                   path_scale: float = PATH_SCALE, x0: np.ndarray | None = None,
                   smoothing: float | None = None, fibre_lengths: bool = True,
-                  liftoff_fore_aft: bool = True) -> CMJ:
+                  liftoff_fore_aft: bool = True, toe: bool = True) -> CMJ:
     """Pose the countermovement jump (module docstring) on ``model`` (the shipped jumper by
     default); z = [nodal values muscle after muscle (Eq. 24), T] with T fixed at ``horizon``;
     ``x0``: another static initial state than standing (Eq. 2); ``smoothing``: None for the
     exact model, a factor for the smoothed twin (``Model.smoothed``) that collocation needs;
-    ``fibre_lengths`` and ``liftoff_fore_aft``: whether the fibre-length rows and the |F_h(t_f)|
-    terminal constraint are part of the problem (both are; the switches reproduce the earlier
-    problem for the regression test against its reference values)."""
+    ``fibre_lengths``, ``liftoff_fore_aft`` and ``toe``: whether the fibre-length rows, the
+    |F_h(t_f)| terminal constraint and the toe row (F_v − heel force ≥ 0) are part of the
+    problem (all are; the switches reproduce the earlier problem for the regression test
+    against its reference values)."""
     import casadi as ca
 
     model = load_model() if model is None else model
@@ -107,7 +109,8 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
     def validity(t, x, u):  # joint ranges, friction and fibre lengths, ≤ 0
         grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
         rows = model.limits.rows(x[:nq], grf, bw,
-                                 l_norm=S.fibre_lengths(x) if fibre_lengths else None)
+                                 l_norm=S.fibre_lengths(x) if fibre_lengths else None,
+                                 heel=S.heel_force(x) if toe else None)
         return path_scale * ca.vertcat(*rows)
 
     def foot_at_liftoff(t, x):  # |F_h(t_f)| ≤ LIFTOFF_FH_BW: no sideways push without F_v
@@ -198,7 +201,8 @@ def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, f
     def path(t, x):
         grf = S.grf(x)
         rows = [-grf[1] / bw, *model.limits.rows(x[:model.nq], grf, bw,
-                                                 l_norm=S.fibre_lengths(x))]
+                                                 l_norm=S.fibre_lengths(x),
+                                                 heel=S.heel_force(x))]
         out = path_scale * ca.vertcat(*rows)
         return out if extra_path is None else ca.vertcat(out, extra_path(x))
 

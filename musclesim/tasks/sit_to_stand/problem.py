@@ -1,0 +1,93 @@
+"""Rising from a chair (the paper's second task) posed as a ``musclesim.ocp`` problem.
+
+* the model with its ``[seat]`` on (assets/README.md §11), on the smoothed twin (collocation);
+* from the static seated state (:func:`musclesim.model.equilibrium.seated_state`) to quiet
+  standing in the standing posture of the model file: at t_f the ankle, knee and hip at the
+  standing angles, every joint at rest (q̇ = 0) and unaccelerated (q̈ = 0, so the muscles hold
+  the posture), in a fixed time :data:`DURATION`;
+* during the motion: the toe hinge pushing, not pulling (F_v minus the heel's force >= 0, so
+  the centre of pressure stays under the foot: :meth:`musclesim.model.model.Model.heel_force`),
+  foot friction, the joint ranges and the fibre lengths
+  (:meth:`musclesim.model.limits.ValidityLimits.rows`); controls 0 <= u <= 1;
+* minimised: one criterion of :data:`CRITERIA` (``musclesim.goals``), per kg of body mass.
+
+Status (what was seen solving it by Radau collocation, 20 then 40 intervals): with the toe
+row, the force-rate criterion has not found a feasible rise in 2 s from the two guesses tried
+(the seated state held still; a lean-then-rise sweep of the joint angles): IPOPT reports an
+infeasible problem. The seated centre of mass is 0.19 m behind the heel; leaning to the hip's
+120 deg limit alone leaves it 0.14 m behind, and only with the shank tilted forward too (ankle
+30 deg) is it over the foot. Without the toe row all three criteria solved, by pulling the toe
+down with up to 850 N, which a foot cannot do. Deeper knee flexion (feet drawn back) has no
+seated state on this seat yet. No example ships until a rise passes its audit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...goals import Effort, ForceRate, MetabolicEnergy
+from ...model.equilibrium import seated_state, standing_state
+from ...model.model import Model, load_model
+from ...ocp import Problem
+
+#: Movement time (s), seated state to quiet standing. *Ours*: a round 2 s, not yet set against
+#: published movement times.
+DURATION = 2.0
+#: The criteria side by side (Pandy, Garner & Anderson 1995 compared energy and force-rate
+#: criteria): metabolic energy (Umberger et al. 2003), the squared tendon-force rates, and the
+#: squared activations.
+CRITERIA = {
+    "energy": lambda m, f: MetabolicEnergy(m, smoothing=f),
+    "force-rate": lambda m, f: ForceRate(m, smoothing=f),
+    "effort": lambda m, f: Effort(m, signal="activation", exponent=2.0),
+}
+
+
+@dataclass(frozen=True)
+class SitToStand:
+    """The problem with the pieces that built it."""
+
+    model: Model
+    problem: Problem
+    criterion: str
+    seated: np.ndarray
+    standing: np.ndarray
+
+
+def build_problem(model: Model | None = None, criterion: str = "energy", *,
+                  duration: float = DURATION, smoothing: float = 1.0) -> SitToStand:
+    """Pose rising from the chair (module docstring) with ``criterion`` (a key of
+    :data:`CRITERIA`) on ``model`` (the shipped one by default; its seat is switched on)."""
+    import casadi as ca
+
+    from ...errors import MusclesimError, closest
+
+    if criterion not in CRITERIA:
+        raise MusclesimError(f"sit-to-stand: unknown criterion '{criterion}' "
+                             f"{closest(criterion, CRITERIA)}; valid: {', '.join(CRITERIA)}")
+    model = load_model() if model is None else model
+    model = model if model.seat is not None else model.with_seat()
+    S, nq, bw = model.smoothed(smoothing), model.nq, model.body_weight
+    goal = CRITERIA[criterion](model, smoothing)
+    x0, xs = seated_state(model).x, standing_state(model).x
+    upright = [model.joint_index[r] for r in ("ankle", "knee", "hip")]
+
+    def standing_still(tf, x):  # rad, rad/s, rad/s^2
+        qdd = S.accelerations(x)
+        return ca.vertcat(*[x[i] - xs[i] for i in upright], x[nq:2 * nq], qdd)
+
+    def validity(t, x, u):  # the toe pushes, friction, ranges, fibres: <= 0
+        grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
+        rows = model.limits.rows(x[:nq], grf, bw, l_norm=S.fibre_lengths(x))
+        return ca.vertcat((S.heel_force(x) - grf[1]) / bw, *rows)
+
+    cost = goal.running_cost(1.0 / model.total_mass)
+    problem = Problem(
+        dynamics=lambda t, x, u: S.rhs(x, u), x0=x0, state_names=model.state_names,
+        control_names=model.control_names, final_time=float(duration), running_cost=cost,
+        terminal_equality=standing_still, path_control_inequality=validity,
+        control_bounds=(np.zeros(model.nu), np.ones(model.nu)), backend="casadi",
+        name=f"sit-to-stand ({criterion})")
+    return SitToStand(model, problem, criterion, x0, xs)
