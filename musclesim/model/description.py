@@ -20,6 +20,7 @@ from typing import Any
 
 from ..errors import ModelFileError, closest
 from . import schema
+from .seat import Seat
 
 # --- muscle table -----------------------------------------------------------------------------
 #: column -> (attribute, unit conversion, rule).
@@ -119,12 +120,7 @@ class SeatSpec:
     (rad; the ankle and hip are solved by :func:`musclesim.model.equilibrium.seated_state`)."""
 
     enabled: bool
-    height: float
-    front_edge: float
-    stiffness: float
-    damping: float
-    friction: float
-    slip_velocity: float
+    law: Seat  # geometry and contact law
     link: str
     points: tuple[tuple[float, float, float], ...]
     knee_flexion: float
@@ -631,10 +627,10 @@ def _seat(file: Path, sec: dict | None, joints: dict[str, str], ranges: dict[str
             raise ModelFileError(str(file), f"the seated posture {key} = {sec[key]:g} is outside "
                                  f"joint '{r.joint}''s range in {urdf.name}",
                                  field=f"seat.{key}", valid=f"{lo:g} to {up:g} deg")
-    return SeatSpec(enabled=sec["enabled"], height=sec["height_m"],
-                    front_edge=sec["front_edge_m"], stiffness=sec["stiffness_N_per_m"],
-                    damping=sec["damping_Ns_per_m"], friction=sec["friction_coefficient"],
-                    slip_velocity=sec["slip_velocity_m_per_s"], link=sec["link"],
+    law = Seat(height=sec["height_m"], front_edge=sec["front_edge_m"],
+               stiffness=sec["stiffness_N_per_m"], damping=sec["damping_Ns_per_m"],
+               friction=sec["friction_coefficient"], slip_velocity=sec["slip_velocity_m_per_s"])
+    return SeatSpec(enabled=sec["enabled"], law=law, link=sec["link"],
                     points=tuple(sec["points_m"]),
                     knee_flexion=sec["seated_knee_flexion_deg"] * d2r, source=sec["source"])
 

@@ -66,10 +66,7 @@ class Model:
         self.heel_point = self.skeleton.add_point(d.heel.link, d.heel.point)
         st = d.seat
         #: the chair seat ([seat] enabled; :mod:`musclesim.model.seat`), or None
-        self.seat = (Seat(height=st.height, front_edge=st.front_edge, stiffness=st.stiffness,
-                          damping=st.damping, friction=st.friction,
-                          slip_velocity=st.slip_velocity)
-                     if st is not None and st.enabled else None)
+        self.seat: Seat | None = st.law if st is not None and st.enabled else None
         self.seat_points = ([self.skeleton.add_point(st.link, p) for p in st.points]
                             if self.seat is not None else [])
         self.legs = d.legs
