@@ -15,11 +15,12 @@ Status (what was seen solving it by Radau collocation, 20 then 40 intervals): wi
 row, the force-rate criterion has not found a feasible rise in 2 s from the three guesses tried
 (the seated state held still; lean-then-rise sweeps of the joint angles to hip 131 deg /
 ankle 13 deg and to hip 118 deg / ankle 28 deg at 0.8 s): IPOPT reports an infeasible problem
-or stops at its iteration limit. The seated centre of mass is 0.19 m behind the heel; leaning to the hip's
-120 deg limit alone leaves it 0.14 m behind, and only with the shank tilted forward too (ankle
-30 deg) is it over the foot. Without the toe row all three criteria solved, by pulling the toe
-down with up to 850 N, which a foot cannot do. Deeper knee flexion (feet drawn back) has no
-seated state on this seat yet. No example ships until a rise passes its audit.
+or stops at its iteration limit. The seated centre of mass is 0.19 m behind the heel; leaning
+to the hip's 120 deg limit alone leaves it 0.14 m behind, and only with the shank tilted
+forward too (ankle 30 deg) is it over the foot. Without the toe row all three criteria solved,
+by pulling the toe down with up to 850 N, which a foot cannot do. Deeper knee flexion (feet
+drawn back) has no seated state on this seat yet. No example ships until a rise passes its
+audit.
 """
 
 from __future__ import annotations
