@@ -147,12 +147,14 @@ def verify_intervals(model: Model, sol: Solution) -> dict:
 
 def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes: int = 21,
                                  segments: int = 12, steps: int | None = None,
-                                 max_iter: int = 300, verbose: bool = False,
+                                 max_iter: int = 600, verbose: bool = False,
                                  paper: CMJ | None = None):
     """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
-    the nodes, its states at the segment boundaries). Returns (solution, interval
+    the nodes, its states at the segment boundaries). ``max_iter`` 600: at 300 the jump's run
+    stopped with continuity defects of 4.4e-4 and failed its lift-off fore-aft check; at 600
+    (267 s) 4.6e-5, 39.56 cm, audited. Returns (solution, interval
     verification on ~10 sub-intervals per segment, the problem's CMJ). ``paper``: the
     phase-end problem to solve (default: :func:`.problem.build_paper_problem` of the jump,
     t_f in (0.3, HORIZON) s)."""
