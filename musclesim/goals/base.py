@@ -82,15 +82,21 @@ def as_input(v: Any, xp: Any) -> Any:
     return ca.DM(np.asarray(v, dtype=float).reshape(-1, 1))
 
 
+def finite_positive(value: Any) -> float | None:
+    """``value`` as a float if it is a finite number > 0, else None."""
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) and f > 0.0 else None
+
+
 def check_smoothing(smoothing: float | None, where: str) -> float | None:
     """None (exact) or a finite factor > 0 (MusclesimError otherwise)."""
     if smoothing is None:
         return None
-    try:
-        f = float(smoothing)
-    except (TypeError, ValueError):
-        f = float("nan")
-    if not (math.isfinite(f) and f > 0.0):
+    f = finite_positive(smoothing)
+    if f is None:
         raise MusclesimError(f"{where}: smoothing must be None (exact) or a factor > 0, got "
                              f"{smoothing!r}; valid: None or a finite number > 0 (1 = the "
                              "documented widths)")

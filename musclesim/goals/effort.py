@@ -19,14 +19,13 @@ their bound 0 sit on; p >= 2 keeps the expression C1, p > 2 C2). The sum counts 
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from ..errors import MusclesimError, closest
 from ..model.backend import NP
-from .base import Goal, as_input, muscle_sum, take
+from .base import Goal, as_input, finite_positive, muscle_sum, take
 from .metabolic import SPECIFIC_TENSION
 
 SIGNALS = ("activation", "excitation")
@@ -58,11 +57,8 @@ class Effort(Goal):
             hint = closest(str(signal), SIGNALS)
             raise MusclesimError(f"Effort: unknown signal '{signal}' ({hint}); valid: "
                                  + ", ".join(SIGNALS))
-        try:
-            p = float(exponent)
-        except (TypeError, ValueError):
-            p = float("nan")
-        if not (math.isfinite(p) and p > 0.0):
+        p = finite_positive(exponent)
+        if p is None:
             raise MusclesimError(f"Effort: exponent p must be a finite number > 0, got "
                                  f"{exponent!r}; valid: p > 0, e.g. 2 or 3")
         self.signal, self.exponent = signal, p

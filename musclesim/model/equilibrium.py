@@ -163,11 +163,17 @@ def static_state(model, q: np.ndarray, a_floor: float | None = None) -> Standing
     if not res.success or np.max(np.abs(held(res.x))) > 1e-8:
         raise EquilibriumError(f"no activations in [{a_min}, 1] hold this posture statically "
                                f"({res.message}); choose a shallower posture")
-    a = res.x
-    F = isometric_tendon_force(l_mt, a, p)
-    x = model.pack(q, np.zeros(model.nq), a, F)
+    return _held(model, q, res.x)
+
+
+def _held(model, q: np.ndarray, a: np.ndarray) -> StandingState:
+    """The state at rest at posture ``q`` with activations ``a``, every muscle isometric
+    (Eq. 30 at dF_T/dt = 0), and what holding it takes."""
+    zero = np.zeros(model.nq)
+    F = isometric_tendon_force(model.musculotendon_lengths(q), a, model.muscles)
+    x = model.pack(q, zero, a, F)
     return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
-                         heel_torque=float(-k * q[c]),
+                         heel_torque=float(model.heel_torque(q, zero)[model.contact_index]),
                          residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))
 
 
@@ -256,10 +262,4 @@ def seated_state(model, a_floor: float | None = None) -> StandingState:
             f"their ranges hold knee flexion {np.degrees(st.knee_flexion):g} deg on a seat "
             f"{model.seat.height:g} m high with both thigh points on it and the centre of "
             f"pressure under the feet; change the seat height or the knee flexion in [seat]")
-    q = posture(best.x)
-    a = best.x[:nm]
-    F = isometric_tendon_force(model.musculotendon_lengths(q), a, p)
-    x = model.pack(q, zero, a, F)
-    return StandingState(x=x, q=q, activations=a, tendon_forces=F, biarticular=(),
-                         heel_torque=float(model.heel_torque(q, zero)[c]),
-                         residual_acceleration=float(np.max(np.abs(model.accelerations(x)))))
+    return _held(model, posture(best.x), best.x[:nm])
