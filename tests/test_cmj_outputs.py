@@ -18,16 +18,12 @@ from scipy.integrate import solve_ivp
 import musclesim as ms
 from musclesim.cli import build_parser
 from musclesim.results import io
+from musclesim.results.analysis import contact_phase, upward_crossing
 from musclesim.tasks.cmj import build_problem, countermovement_profile
 from musclesim.tasks.cmj import report as cmj_report
 from musclesim.tasks.cmj import run as cmj_run
 from musclesim.tasks.cmj.plots import FIGURES
-from musclesim.tasks.cmj.summary import (
-    ONSET_THRESHOLD,
-    contact_phase,
-    jump_summary,
-    upward_crossing,
-)
+from musclesim.tasks.cmj.summary import ONSET_THRESHOLD, jump_summary
 
 REQUIRED = ("jump_height_m", "objective_J_m", "liftoff_time_s", "peak_vertical_grf_bw",
             "peak_fore_aft_grf_bw", "peak_com_vertical_acceleration_ms2",

@@ -7,16 +7,15 @@ import numpy as np
 import pytest
 
 import musclesim as ms
-from musclesim.tasks.cmj.plots import (
-    FIGURES,
+from musclesim.results.analysis import contact_phase
+from musclesim.results.stick import (
     STICK_POINTS,
     fig_stick_figures,
     head_geometry,
     stick_instants,
     stick_points,
-    write_figures,
 )
-from musclesim.tasks.cmj.summary import contact_phase
+from musclesim.tasks.cmj.plots import FIGURES, write_figures
 from musclesim.trajectory import Trajectory
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

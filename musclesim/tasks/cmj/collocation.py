@@ -19,6 +19,7 @@ import numpy as np
 
 from ...integrate.reference import interval_defects, verify_collocation
 from ...model.model import Model
+from ...model.motion import keyframe_motion
 from ...ocp.collocation import DirectCollocation, solve_meshes
 from ...ocp.solution import Solution
 from ...trajectory import Trajectory
@@ -85,20 +86,13 @@ def generic_guess(model: Model, kind: str, *, tf: float = 1.0, level: float = 0.
                   samples: int = 41) -> Trajectory:
     """A guess that knows nothing of the jump's solution: ``"rest"`` (standing still, every
     excitation at ``level``) or ``"down-up"`` (the joint angles interpolated from standing to
-    :data:`SQUAT` at 0.6 t_f and back, every excitation at ``level``), on [0, tf]."""
-    x0 = model.standing_state()
-    t = np.linspace(0.0, tf, samples)
-    X = np.repeat(x0[None, :], samples, axis=0)
-    if kind == "down-up":
-        depth = np.interp(t / tf, [0.0, 0.6, 1.0], [0.0, 1.0, 0.0])
-        for role, angle in SQUAT.items():
-            i = model.joint_index[role]
-            X[:, i] = x0[i] + depth * (angle - x0[i])
-            X[:, model.nq + i] = np.gradient(X[:, i], t)
-    elif kind != "rest":
+    :data:`SQUAT` at 0.6 t_f and back, every excitation at ``level``), on [0, tf]
+    (:func:`musclesim.model.motion.keyframe_motion`)."""
+    if kind not in ("rest", "down-up"):
         raise ValueError(f"generic_guess: kind must be 'rest' or 'down-up', got '{kind}'")
-    U = np.full((samples, model.nu), level)
-    return Trajectory(t, X, U, model.state_names, model.control_names)
+    x0 = model.standing_state()
+    knots = {role: [(0.6, angle)] for role, angle in SQUAT.items()} if kind == "down-up" else {}
+    return keyframe_motion(model, x0, x0, tf, knots=knots, excitation=level, samples=samples)
 
 
 def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,

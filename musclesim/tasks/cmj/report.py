@@ -31,8 +31,9 @@ from typing import Any
 import numpy as np
 
 from ...results import io
+from ...results.analysis import solver_info
 from . import plots
-from .summary import PAPER, SUBJECTS, derived_signals, jump_summary, solver_info
+from .summary import PAPER, SUBJECTS, derived_signals, jump_summary
 
 log = logging.getLogger("musclesim.tasks.cmj.report")
 

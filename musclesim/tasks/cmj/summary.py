@@ -30,15 +30,22 @@ Definitions (all SI inside; degrees only for the anatomical joint angles, as peo
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ...results.analysis import (
+    contact_phase,
+    first_below,
+    joint_angle_ranges,
+    liftoff_time,
+    model_files,
+    moving_mean_peak,
+    upward_crossing,
+)
 from ...trajectory import Trajectory
 
 log = logging.getLogger("musclesim.tasks.cmj.summary")
@@ -78,26 +85,6 @@ PAPER_KEYS = {"nodal": "parameter_optimization_eq32", "bang_bang": "bang_bang_eq
 
 
 # --- the contact phase and the signals on it ---------------------------------------------------
-def liftoff_time(traj: Trajectory) -> float:
-    """Lift-off: the ``liftoff`` event if the trajectory has one, else its last sample (s)."""
-    return float(traj.events.get("liftoff", traj.t[-1]))
-
-
-def contact_phase(traj: Trajectory) -> Trajectory:
-    """``traj`` from its first sample to lift-off (the state at lift-off interpolated if needed).
-
-    Extra signals are dropped (they may not follow the states' interpolation).
-    """
-    t_lo = liftoff_time(traj)
-    t = np.asarray(traj.t, float)
-    if t_lo >= t[-1] - 1e-12:
-        return traj
-    keep = t < t_lo - 1e-12
-    x_lo = np.array([np.interp(t_lo, t, traj.x[:, j]) for j in range(traj.x.shape[1])])
-    u_lo = np.array([np.interp(t_lo, t, traj.u[:, j]) for j in range(traj.u.shape[1])])
-    return Trajectory(np.append(t[keep], t_lo), np.vstack([traj.x[keep], x_lo]),
-                      np.vstack([traj.u[keep], u_lo]), traj.state_names, traj.control_names,
-                      {}, dict(traj.events))
 
 
 def _states(model, traj: Trajectory) -> np.ndarray:
@@ -149,39 +136,6 @@ def derived_signals(model, traj: Trajectory) -> dict[str, np.ndarray]:
 
 
 # --- pieces of the summary ---------------------------------------------------------------------
-def upward_crossing(t: np.ndarray, y: np.ndarray, threshold: float) -> float | None:
-    """First time ``y`` rises through ``threshold`` (interpolated); t[0] if it starts above."""
-    above = y >= threshold
-    if above[0]:
-        return float(t[0])
-    idx = np.flatnonzero(above)
-    if idx.size == 0:
-        return None
-    k = int(idx[0])
-    y0, y1 = float(y[k - 1]), float(y[k])
-    frac = (threshold - y0) / (y1 - y0) if y1 != y0 else 1.0
-    return float(t[k - 1] + frac * (t[k] - t[k - 1]))
-
-
-def first_below(t: np.ndarray, y: np.ndarray, level: float) -> float | None:
-    """First time ``y`` falls to ``level`` or below (interpolated); None if it never does."""
-    return upward_crossing(t, -np.asarray(y, float), -level)
-
-
-def moving_mean_peak(t: np.ndarray, y: np.ndarray, window: float) -> float:
-    """Largest mean of ``y`` over any ``window``-long interval inside [t0, t_end] (trapezoid).
-
-    Less sensitive than the sample maximum to one-sample impacts (e.g. the heel striking the
-    ground); equals the maximum of ``y`` when the trajectory is shorter than the window.
-    """
-    t = np.asarray(t, float)
-    y = np.asarray(y, float)
-    if t[-1] - t[0] <= window:
-        return float(y.max())
-    integral = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
-    starts = t[t <= t[-1] - window]
-    return float(np.max((np.interp(starts + window, t, integral)
-                         - np.interp(starts, t, integral)) / window))
 
 
 def heel_contact(model, traj: Trajectory) -> dict[str, Any]:
@@ -245,54 +199,6 @@ def muscle_onsets(model, traj: Trajectory, *, threshold: float = ONSET_THRESHOLD
                                                  if v["onset_s"] is None],
                        "uniaxial_extensors": ext_out}
     return out
-
-
-def joint_angle_ranges(t: np.ndarray, angles_deg: Mapping[str, np.ndarray]) -> dict[str, Any]:
-    """Per joint (deg, anatomical, 180 = full extension): start, lift-off, min, max, range."""
-    out: dict[str, Any] = {}
-    for j, a in angles_deg.items():
-        a = np.asarray(a, float)
-        out[j] = {"start_deg": float(a[0]), "liftoff_deg": float(a[-1]),
-                  "min_deg": float(a.min()), "max_deg": float(a.max()),
-                  "range_deg": float(a.max() - a.min()),
-                  "time_of_min_s": float(t[int(np.argmin(a))]),
-                  "beyond_full_extension_deg": float(max(a.max() - 180.0, 0.0))}
-    return out
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 16), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def model_files(model) -> dict[str, dict[str, Any]]:
-    """The model's files (TOML, URDF, muscle and path-point CSVs): path, bytes and SHA-256."""
-    d = model.description
-    out = {}
-    for role, path in (("model_toml", d.file), ("urdf", d.urdf), ("muscles_csv", d.muscles_file),
-                       ("path_points_csv", d.path_points_file)):
-        p = Path(path)
-        out[role] = {"path": str(p), "bytes": p.stat().st_size, "sha256": file_sha256(p)}
-    return out
-
-
-def solver_info(solution) -> dict[str, Any]:
-    """The optimiser's outcome as a plain dict (fields missing on ``solution`` become None)."""
-    def get(name):
-        v = getattr(solution, name, None)
-        return v.item() if isinstance(v, np.generic) else v
-
-    success = get("success")
-    return {"status": None if success is None else ("converged" if success else "failed"),
-            "success": success, "message": get("message"), "iterations": get("nit"),
-            "function_evaluations": get("nfev"), "gradient_evaluations": get("ngev"),
-            "integrations": get("integrations"), "wall_time_s": get("wall_time"),
-            "max_constraint_violation": get("max_violation"), "cost_J": get("J"),
-            "final_time_s": get("tf")}
 
 
 def _in_range(value: float, bounds: Sequence[float]) -> bool:
