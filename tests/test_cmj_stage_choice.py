@@ -51,3 +51,28 @@ def test_resampled_stage_replaces_an_infeasible_stage(monkeypatch):
     monkeypatch.setattr(strategy, "_stage", lambda *a, **k: (stage1, {"stage": "event-3"}))
     kept, _ = strategy._resampled_stage(cmj, "event-3", stage2, 1.15, nodes=3)
     assert kept is stage2
+
+
+def test_resample_nodes_keeps_a_linear_control_linear():
+    """Oracle: a control linear in time on [0, T_from] is sampled on the new nodes exactly
+    (linear interpolation of a linear function), then held at its last value past T_from."""
+    from musclesim.ocp.continuation import map_starts, resample_nodes
+
+    nu, n_from, n_to, T0, T1 = 2, 5, 9, 1.0, 0.8
+    t0 = np.linspace(0.0, T0, n_from)
+    z = np.r_[0.2 + 0.5 * t0, 1.0 - 0.3 * t0, T0]
+    out = resample_nodes(z, nu, n_from, T0, T1, n_to)
+    t1 = np.linspace(0.0, T1, n_to)
+    np.testing.assert_allclose(out[:-1], np.r_[0.2 + 0.5 * t1, 1.0 - 0.3 * t1], atol=1e-15)
+    assert out[-1] == T1
+    longer = resample_nodes(z, nu, n_from, T0, 2.0, 3)  # nodes at 0, 1, 2 s: 2 s is held
+    np.testing.assert_allclose(longer[:3], [0.2, 0.7, 0.7])
+    import pytest
+
+    with pytest.raises(ValueError, match="expected nu"):
+        resample_nodes(z[:-1], nu, n_from, T0, T1, n_to)
+    from concurrent.futures import ThreadPoolExecutor
+
+    assert map_starts(lambda a, b: a * b, [(1, 2), (3, 4)]) == [2, 12]
+    with ThreadPoolExecutor(2) as ex:  # through an executor: the same results, in order
+        assert map_starts(lambda a, b: a * b, [(1, 2), (3, 4), (5, 6)], ex) == [2, 12, 30]

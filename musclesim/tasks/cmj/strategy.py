@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from ...model.model import Model, load_model
+from ...ocp import continuation, solution_at, solve
 from ...ocp import evaluate as evaluate_points
-from ...ocp import solution_at, solve
 from .problem import (
     CMJ,
     DEFAULT_STEPS,
@@ -82,18 +82,12 @@ def penalty(sol) -> float:
     return float(sol.constraints["path"][0]) + PATH_EPSILON
 
 
-def violation(sol) -> float:
-    """How far a jump solution is outside its constraints: the path integral's excess over ε
-    and the largest violation of every other row (the terminal ones: F_v(t_f), |F_h(t_f)|)."""
-    return max(penalty(sol) - PATH_EPSILON, float(getattr(sol, "max_violation", 0.0)))
-
-
 def feasible(sol) -> bool:
-    """Whether a jump solution meets its path and terminal constraints (within
-    :data:`VIOLATION_TOL`). The path integral alone let a quick stage that SLSQP left with
-    |F_h(t_f)| = 0.047 BW (a "positive directional derivative" stop) count as feasible: it was
-    neither restarted nor rejected."""
-    return bool(np.isfinite(sol.J)) and violation(sol) <= VIOLATION_TOL
+    """Whether a jump solution meets its path and terminal constraints within
+    :data:`VIOLATION_TOL` (:func:`musclesim.ocp.continuation.feasible`: the terminal rows
+    count too; the path integral alone let a quick stage that SLSQP left with
+    |F_h(t_f)| = 0.047 BW count as feasible: it was neither restarted nor rejected)."""
+    return continuation.feasible(sol, VIOLATION_TOL)
 
 
 def _gradient(name: str):
@@ -159,36 +153,20 @@ def _perturbed_profile(model: Model, rng: np.random.Generator | None):
     return countermovement_profile(model, onset=onset, level=level)
 
 
-def resample(z: np.ndarray, nu: int, nodes_from: int, T_from: float, T_to: float,
-             nodes_to: int) -> np.ndarray:
-    """Nodal values of z (on [0, T_from]) sampled at ``nodes_to`` nodes on [0, T_to]."""
-    A = z[:-1].reshape(nu, nodes_from)
-    t_from = np.linspace(0.0, T_from, nodes_from)
-    t_to = np.linspace(0.0, T_to, nodes_to)
-    B = np.array([np.interp(t_to, t_from, a) for a in A])
-    return np.concatenate([B.ravel(), [T_to]])
-
-
 def _resampled_stage(cmj, name, sol, factor, *, nodes, **kw):
     """A nodal stage from ``sol`` with its nodes spread over [0, factor · t_lo] (the horizon
     bounds the lift-off time from above); the better of ``sol`` and the new one, and the
     stage's record."""
     T = min(2.0, factor * sol.tf)
-    z = resample(sol.z, cmj.model.nu, nodes, float(sol.z[-1]), T, nodes)
+    z = continuation.resample_nodes(sol.z, cmj.model.nu, nodes, float(sol.z[-1]), T, nodes)
     new, rec = _stage(cmj, name, z, nodes=nodes, **kw)
     return (new if better(new, sol) else sol), rec
 
 
 def better(a, b) -> bool:
-    """Whether jump solution ``a`` is to be kept over ``b``: a feasible one over an infeasible
-    one whatever their heights; of two feasible ones the higher (lower J); of two infeasible
-    ones the less violated (:func:`violation`)."""
-    fa, fb = feasible(a), feasible(b)
-    if fa != fb:
-        return fa
-    if fa:
-        return bool(a.J < b.J - 1e-9)
-    return bool(np.isfinite(a.J) and (not np.isfinite(b.J) or violation(a) < violation(b)))
+    """Whether jump solution ``a`` is kept over ``b`` (:func:`musclesim.ocp.continuation.better`
+    at :data:`VIOLATION_TOL`): a feasible one over an infeasible one whatever their heights."""
+    return continuation.better(a, b, VIOLATION_TOL)
 
 
 def solve_staged(cmj: CMJ, z0: np.ndarray | None = None, *, nodes: int = 21,
@@ -246,16 +224,17 @@ def solve_cmj(model: Model | None = None, *, nodes: int = 21, quick: bool = Fals
     kw = dict(nodes=nodes, quick=quick, verbose=verbose, steps=steps, max_iter=max_iter,
               gradient=gradient)
     if starts > 1 and executor is not None:
-        futures = [executor.submit(_worker, str(model.description.file), k, seed,
-                                   {**kw, "verbose": False}) for k in range(starts)]
-        runs = [f.result() for f in futures]
+        runs = continuation.map_starts(_worker, [(str(model.description.file), k, seed,
+                                                  {**kw, "verbose": False})
+                                                 for k in range(starts)], executor)
     else:
-        runs = []
-        for k in range(starts):
+        def one(k):
             rng = None if k == 0 else np.random.default_rng(seed + k)
             ck = None if checkpoint is None else f"{checkpoint}.start{k}"
             sol_k, st_k = solve_staged(cmj, rng=rng, checkpoint=ck, resume=resume, **kw)
-            runs.append({"z": sol_k.z, "stages": st_k, "sol": sol_k})
+            return {"z": sol_k.z, "stages": st_k, "sol": sol_k}
+
+        runs = continuation.map_starts(one, [(k,) for k in range(starts)])
     records = [_start_record(k, r["stages"]) for k, r in enumerate(runs)]
     k_best = max(range(len(runs)), key=lambda k: records[k]["J_m"]
                  if records[k]["feasible"] else -9)
