@@ -7,7 +7,7 @@ The problem is ``musclesim.tasks.sit_to_stand``: from the static seated state (t
 model's seat, with GMAX wrapped at the hip, assets/README.md §11 and §13) to quiet standing in
 2 s. Each criterion is solved by Radau collocation on refined meshes, checked interval by
 interval with the exact model and audited. Per criterion, ``<out>/<criterion>/`` receives
-trajectory.csv, summary.json (the audit, the interval check, the measures),
+trajectories.csv, summary.json (the audit, the interval check, the measures),
 fig_signals.png (angles, ground and seat forces, excitations, COM), fig_stick_figures.png
 and replay.html. Exit status 3 if an audit fails.
 """

@@ -30,7 +30,7 @@ def test_minimum_effort_rise_end_to_end(tmp_path):
     assert 0.3 < s["measures"]["seat_off_s"] < 1.5
     assert (out / "effort" / "fig_stick_figures.png").stat().st_size > 10_000
     m = ms.load_model().with_seat().with_wraps()
-    traj = read_trajectory(out / "effort" / "trajectory.csv", m)
+    traj = read_trajectory(out / "effort" / "trajectories.csv", m)
     stand = m.standing_state()
     for role in ("ankle", "knee", "hip"):
         i = m.joint_index[role]
@@ -38,3 +38,9 @@ def test_minimum_effort_rise_end_to_end(tmp_path):
     assert np.abs(traj.x[-1, m.nq:2 * m.nq]).max() < 1e-6
     assert m.seat_reaction(traj.x[0])[1] > 0.5 * m.body_weight  # starts seated
     assert m.seat_reaction(traj.x[-1])[1] == pytest.approx(0.0, abs=1e-6)  # ends off it
+    # the folder replays with its seat and wraps (musclesim replay reads the variant back)
+    from musclesim.cli import main
+
+    html = tmp_path / "r.html"
+    assert main(["replay", str(out / "effort"), "--html", str(html)]) == 0
+    assert html.stat().st_size > 100_000

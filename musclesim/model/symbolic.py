@@ -179,6 +179,20 @@ class SymbolicModel:
         self.nx, self.nu = model.nx, model.nu
         self._x, self._u = x, u
 
+    def validity_rows(self, x, u, *, fibres: bool = True, toe: bool = True,
+                      heel_down: bool = False):
+        """The path rows g <= 0 of a motion on the ground at (x, u) (casadi expressions):
+        :meth:`musclesim.model.limits.ValidityLimits.rows` on this twin's ground force (from
+        the accelerations), with the fibre rows (``fibres``) and the toe row (``toe``: the
+        toe hinge pushes, F_v minus the heel's force >= 0); ``heel_down`` puts the contact
+        hinge q_c <= 0 first (the heel kept on the ground: feet flat)."""
+        m, nq = self.model, self.model.nq
+        grf = self.grf_from_accelerations(x, self.rhs(x, u)[nq:2 * nq])
+        rows = m.limits.rows(x[:nq], grf, m.body_weight,
+                             l_norm=self.fibre_lengths(x) if fibres else None,
+                             heel=self.heel_force(x) if toe else None)
+        return ca.vertcat(*([x[m.contact_index]] if heel_down else []), *rows)
+
     @property
     def rosenbrock_step(self) -> ca.Function:
         """One Rosenbrock-W step ``(x, u0, u1, h) -> x⁺``

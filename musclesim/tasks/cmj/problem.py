@@ -106,12 +106,8 @@ def build_problem(model: Model | None = None, *, horizon: float = 1.0,
         pos, vel = S.com(x)
         return -(pos[1] + ca.fmax(vel[1], 0) ** 2 / (2.0 * g))
 
-    def validity(t, x, u):  # joint ranges, friction and fibre lengths, ≤ 0
-        grf = S.grf_from_accelerations(x, S.rhs(x, u)[nq:2 * nq])
-        rows = model.limits.rows(x[:nq], grf, bw,
-                                 l_norm=S.fibre_lengths(x) if fibre_lengths else None,
-                                 heel=S.heel_force(x) if toe else None)
-        return path_scale * ca.vertcat(*rows)
+    def validity(t, x, u):  # joint ranges, friction, fibre lengths and the toe row, ≤ 0
+        return path_scale * S.validity_rows(x, u, fibres=fibre_lengths, toe=toe)
 
     def foot_at_liftoff(t, x):  # |F_h(t_f)| ≤ LIFTOFF_FH_BW: no sideways push without F_v
         fh = S.grf(x)[0] / bw
