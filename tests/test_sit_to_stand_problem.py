@@ -5,11 +5,14 @@ admissible start (every path row <= 0), the criteria equal their goals per kg.""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
 
 import musclesim as ms
+import musclesim.tasks.sit_to_stand as sts_package
 from musclesim.errors import MusclesimError
 from musclesim.goals import ForceRate
 from musclesim.tasks.sit_to_stand import CRITERIA, build_problem
@@ -112,3 +115,11 @@ def test_keyframe_motion_names_bad_keyframes(kwargs, says):
     with pytest.raises(UsageError) as info:
         keyframe_motion(m, x, x, 1.0, **kwargs)
     assert says in str(info.value)
+
+
+def test_the_task_is_posed_in_under_100_lines():
+    """Issue 19's measure of a declarative task: problem, goal choice and outputs of the
+    sit-to-stand (every line of its package, docstrings included) under 100 lines."""
+    package = Path(sts_package.__file__).parent
+    lines = {f.name: len(f.read_text().splitlines()) for f in package.glob("*.py")}
+    assert sum(lines.values()) < 100, lines

@@ -1,8 +1,6 @@
 """``musclesim sit-to-stand`` (and ``examples/sit_to_stand.py``): each criterion solved by
 collocation on refined meshes, checked, audited and written; exit 3 if one fails."""
 
-from __future__ import annotations
-
 import argparse
 from pathlib import Path
 

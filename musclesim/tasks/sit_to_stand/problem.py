@@ -4,10 +4,6 @@ standing angles, q̇ = q̈ = 0) in :data:`DURATION`; on the way the heel stays d
 the toe pushes, the foot does not slip, joints and fibres stay in range
 (:meth:`musclesim.model.symbolic.SymbolicModel.validity_rows`); one of :data:`CRITERIA`/kg."""
 
-from __future__ import annotations
-
-import math
-
 import numpy as np
 
 from ...errors import UsageError, closest
@@ -25,7 +21,7 @@ CRITERIA = {"energy": lambda m, f: MetabolicEnergy(m, smoothing=f),
             "effort": lambda m, f: Effort(m, signal="activation", exponent=2.0)}
 #: The guess (*ours*): seated to 35 % of the time while the hip flexes to a 125° lean, the
 #: ankle at 25° dorsiflexion at 60 %, then on to standing; excitations 0.2.
-LEAN, ANKLE = math.radians(125.0), math.radians(25.0)
+LEAN, ANKLE = np.radians(125.0), np.radians(25.0)
 
 
 def build_problem(model: Model | None = None, criterion: str = "energy", *,
