@@ -46,8 +46,10 @@ def _replay(args: argparse.Namespace) -> int:
         raise UsageError(f"--speed must be positive, got {args.speed}")
     if args.fps <= 0:
         raise UsageError(f"--fps must be positive, got {args.fps}")
-    model = load_model(args.model)
+    from .results.study import recorded_model
+
     path = io.find_trajectory(args.results)
+    model = recorded_model(load_model(args.model), path)  # a seated task's seat and wraps
     traj = io.read_trajectory(path, model)
     if args.html:
         out = replay.write_html(model, traj, args.html, speed=args.speed, fps=args.fps,

@@ -45,3 +45,45 @@ def test_replay_draws_the_seat_at_its_height(seated):
     assert z + 0.02 == pytest.approx(m.seat.height, abs=1e-12)  # a 4 cm board, top = seat
     plain = build_replay(ms.load_model(), _held(ms.load_model(), ms.load_model().standing_state()))
     assert not any(c.path.lower().endswith("/seat") for c in plain.static)
+
+
+def test_replay_draws_the_seat_force_at_its_centre_of_pressure(seated):
+    """Sitting still, the seat's arrow carries the seat's resultant (the ground's and the
+    seat's vertical forces hold the body weight: static equilibrium), acts between the seat's
+    contact points, and is as long as the ground's per body weight; no arrow without a seat."""
+    from musclesim.results.replay import GRF_HEAD, GRF_M_PER_BODY_WEIGHT
+
+    m, traj = seated
+    rep = build_replay(m, traj)
+    f = rep.frames
+    np.testing.assert_allclose(f.seat[0], m.seat_reaction(traj.x[0]), rtol=1e-12)
+    assert f.seat[0, 1] + f.grf[0, 1] == pytest.approx(m.body_weight, rel=1e-3)
+    pts = m.skeleton.point_positions(traj.x[0, :m.nq], m.seat_points)
+    assert pts[:, 0].min() - 1e-9 <= f.seat_at[0, 0] <= pts[:, 0].max() + 1e-9
+    clips = rep.animation().clips
+    shaft = clips["/musclesim/seat_force/shaft/<object>"].tracks
+    length = np.asarray(shaft["scale"].values)[0][1] + GRF_HEAD[0]
+    assert length == pytest.approx(GRF_M_PER_BODY_WEIGHT * np.linalg.norm(f.seat[0])
+                                   / m.body_weight, rel=1e-5)
+    plain = build_replay(ms.load_model(), _held(ms.load_model(), ms.load_model().standing_state()))
+    assert plain.frames.seat is None and "/musclesim/seat_force" not in plain.animation().clips
+
+
+def test_a_results_folder_gives_back_its_model_variant(tmp_path):
+    """summary.json's ``model`` block (seat on, wrap surfaces) switches them on again for the
+    replay; a folder without it, or with a summary that does not read, leaves the model as
+    loaded."""
+    import json
+
+    from musclesim.results.study import recorded_model
+
+    plain = ms.load_model()
+    assert recorded_model(plain, tmp_path) is plain
+    (tmp_path / "summary.json").write_text("{ not json")
+    assert recorded_model(plain, tmp_path) is plain
+    (tmp_path / "summary.json").write_text(json.dumps({"model": {"seat": True,
+                                                                 "wrap_surfaces": 1}}))
+    (tmp_path / "trajectories.csv").write_text("")
+    m = recorded_model(plain, tmp_path / "trajectories.csv")  # a file: its folder is read
+    assert m.seat is not None and len(m.description.wraps) == 1
+    assert plain.seat is None and not plain.description.wraps

@@ -1,4 +1,4 @@
-"""The front door, ``solve(problem, method, start=None)`` (Fig. 1, steps 1-7, for the paper's
+"""The front door, ``solve(problem, method, z0=None)`` (Fig. 1, steps 1-7, for the paper's
 parameter optimisation; the same call for multiple shooting and direct collocation)."""
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 The scene: the URDF's visual geometry on the four segments, each muscle drawn through its path
 points and coloured by its activation (blue at ``a_min`` → red at 1), the ground, the ground
-reaction force as an arrow at the toe (length ∝ |F| / body weight), the whole-body centre of mass,
+reaction force as an arrow at the toe (length ∝ |F| / body weight), with a seat the seat board and
+the seat's force as an orange arrow at its centre of pressure, the whole-body centre of mass,
 and a camera looking at the sagittal (x–z) plane from the subject's right side (−y): +x (anterior)
 to the right of the screen, z up.
 
@@ -81,6 +82,7 @@ GROUND_TOP = -0.02             # sole cylinder radius: the foot rests on the gro
 LOW = np.array([0.0, 0.0, 1.0])    # activation a_min
 HIGH = np.array([1.0, 0.0, 0.0])   # activation 1
 GRF_RGB = (0.1, 0.65, 0.2)
+SEAT_FORCE_RGB = (0.85, 0.5, 0.1)  # the seat's force arrow, orange
 COM_RGB = (0.05, 0.05, 0.05)
 GROUND_RGB = (0.62, 0.62, 0.60)
 BACKGROUND = ((1.0, 1.0, 1.0), (0.86, 0.87, 0.90))  # top, bottom
@@ -213,6 +215,8 @@ class Frames:
     grf: np.ndarray                       # (n, 2) F_h, F_v, N
     toe: np.ndarray                       # (n, 3) MTP hinge position, m
     com: np.ndarray                       # (n, 2) COM (x, z), m
+    seat: np.ndarray | None = None        # (n, 2) the seat's F_x, F_z on the body, N
+    seat_at: np.ndarray | None = None     # (n, 3) where it acts (its centre of pressure), m
 
 
 def _require(traj: Trajectory, names, what: str) -> np.ndarray:
@@ -249,7 +253,7 @@ def sample_frames(model, traj: Trajectory, *, step: float) -> Frames:
     toe_link = _contact_link(model)
     links: dict[str, list[np.ndarray]] = {}
     muscles: dict[str, list[np.ndarray]] = {m: [] for m in model.muscle_names}
-    grf, toe, com, act = [], [], [], []
+    grf, toe, com, act, seat, seat_at = [], [], [], [], [], []
     for xk in x:
         s = model.unpack(xk)
         placements = model.skeleton.placements(s.q)
@@ -261,9 +265,16 @@ def sample_frames(model, traj: Trajectory, *, step: float) -> Frames:
         com.append(model.center_of_mass(xk)[0])
         toe.append(placements[toe_link][:3, 3])
         act.append(s.a)
+        if model.seat is not None:  # the seat's resultant at its centre of pressure
+            F = model.seat_forces(s.q, s.qd)[0]
+            pts = model.skeleton.point_positions(s.q, model.seat_points)
+            w = F[:, 1] / F[:, 1].sum() if F[:, 1].sum() > 1e-9 else np.full(len(F), 1 / len(F))
+            seat.append(F.sum(axis=0))
+            seat_at.append(w @ pts)
     return Frames(t, {k: np.array(v) for k, v in links.items()},
                   {k: np.array(v) for k, v in muscles.items()}, np.array(act), np.array(grf),
-                  np.array(toe), np.array(com))
+                  np.array(toe), np.array(com), np.array(seat) if seat else None,
+                  np.array(seat_at) if seat_at else None)
 
 
 # --- camera ------------------------------------------------------------------------------------
@@ -395,28 +406,35 @@ class Replay:
                            _continuous(_y_to(d / length[:, None]))),
                     _track("scale", "vector3", times, scale),
                     _track("material.color", "color", times, rgb)])
-        F = np.column_stack([f.grf[:, 0], np.zeros(len(f.t)), f.grf[:, 1]])
-        mag = np.linalg.norm(F, axis=1)
-        shown = (mag > GRF_MIN_BODY_WEIGHTS * self.body_weight) & (f.grf[:, 1] > 0)
-        direction = np.where(mag[:, None] > 1e-9, F / np.maximum(mag, 1e-9)[:, None],
-                             [0.0, 0.0, 1.0])
-        length = GRF_M_PER_BODY_WEIGHT * mag / self.body_weight
-        shaft = np.maximum(length - GRF_HEAD[0], 1e-4)
-        ones = np.ones_like(shaft)
-        clips[f"{ROOT}/grf"] = _clip([
-            _track("position", "vector3", times, f.toe + [0.0, GRF_Y, 0.0]),
-            _track("quaternion", "quaternion", times, _continuous(_y_to(direction))),
-            _track("visible", "boolean", times, [bool(v) for v in shown])])
-        clips[f"{ROOT}/grf/shaft/<object>"] = _clip([
-            _track("position", "vector3", times, np.column_stack([0 * shaft, shaft / 2,
-                                                                  0 * shaft])),
-            _track("scale", "vector3", times, np.column_stack([ones, shaft, ones]))])
-        clips[f"{ROOT}/grf/head/<object>"] = _clip([
-            _track("position", "vector3", times,
-                   np.column_stack([0 * shaft, shaft + GRF_HEAD[0] / 2, 0 * shaft]))])
+        self._arrow(clips, "grf", times, f.toe, f.grf)
+        if f.seat is not None:
+            self._arrow(clips, "seat_force", times, f.seat_at, f.seat)
         com = np.column_stack([f.com[:, 0], np.full(len(f.t), COM_Y), f.com[:, 1]])
         clips[f"{ROOT}/com"] = _clip([_track("position", "vector3", times, com)])
         return _SetAnimation(clips, play=True, repetitions=repetitions)
+
+    def _arrow(self, clips: dict, name: str, times: list, at: np.ndarray,
+               force: np.ndarray) -> None:
+        """The clips of the force arrow ``name``: (F_x, F_z) = ``force`` (n, 2) N drawn from
+        ``at`` (n, 3), :data:`GRF_M_PER_BODY_WEIGHT` long per body weight, hidden while
+        below :data:`GRF_MIN_BODY_WEIGHTS` or not pushing (F_z <= 0)."""
+        F = np.column_stack([force[:, 0], np.zeros(len(times)), force[:, 1]])
+        mag = np.linalg.norm(F, axis=1)
+        shown = (mag > GRF_MIN_BODY_WEIGHTS * self.body_weight) & (force[:, 1] > 0)
+        direction = np.where(mag[:, None] > 1e-9, F / np.maximum(mag, 1e-9)[:, None],
+                             [0.0, 0.0, 1.0])
+        shaft = np.maximum(GRF_M_PER_BODY_WEIGHT * mag / self.body_weight - GRF_HEAD[0], 1e-4)
+        ones, zero = np.ones_like(shaft), np.zeros_like(shaft)
+        clips[f"{ROOT}/{name}"] = _clip([
+            _track("position", "vector3", times, at + [0.0, GRF_Y, 0.0]),
+            _track("quaternion", "quaternion", times, _continuous(_y_to(direction))),
+            _track("visible", "boolean", times, [bool(v) for v in shown])])
+        clips[f"{ROOT}/{name}/shaft/<object>"] = _clip([
+            _track("position", "vector3", times, np.column_stack([zero, shaft / 2, zero])),
+            _track("scale", "vector3", times, np.column_stack([ones, shaft, ones]))])
+        clips[f"{ROOT}/{name}/head/<object>"] = _clip([
+            _track("position", "vector3", times,
+                   np.column_stack([zero, shaft + GRF_HEAD[0] / 2, zero]))])
 
     def commands(self, *, time_scale: float = 1.0, repetitions: int = 1) -> list:
         """Every command, objects first and the animation last."""
@@ -481,11 +499,14 @@ def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60
             radius = styles[muscle].radius
             cmds += [SetObject(mg.Cylinder(1.0, radius), _material(rgb0[j]), _mp(p)),
                      SetProperty("color", [*rgb0[j].tolist(), 1.0], _mp(f"{p}/<object>"))]
-    cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(GRF_RGB),
-                       _mp(f"{ROOT}/grf/shaft")),
-             SetObject(mg.Cylinder(GRF_HEAD[0], radiusTop=0.0, radiusBottom=GRF_HEAD[1]),
-                       _material(GRF_RGB), _mp(f"{ROOT}/grf/head")),
-             SetObject(mg.Sphere(COM_RADIUS), _material(COM_RGB), _mp(f"{ROOT}/com"))]
+    for name, rgb in (("grf", GRF_RGB), ("seat_force", SEAT_FORCE_RGB)):
+        if name == "seat_force" and frames.seat is None:
+            continue
+        cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(rgb),
+                           _mp(f"{ROOT}/{name}/shaft")),
+                 SetObject(mg.Cylinder(GRF_HEAD[0], radiusTop=0.0, radiusBottom=GRF_HEAD[1]),
+                           _material(rgb), _mp(f"{ROOT}/{name}/head"))]
+    cmds.append(SetObject(mg.Sphere(COM_RADIUS), _material(COM_RGB), _mp(f"{ROOT}/com")))
     return Replay(frames, camera, cmds, muscle_paths, styles, float(model.body_weight),
                   float(model.activation.a_min), float(speed), title)
 
@@ -515,7 +536,7 @@ body {{ margin: 0; overflow: hidden; }}
 <div id="meshcat-pane"></div>
 <div id="ms-overlay"><b>{title}</b><br><span id="ms-time">t = {t0:.3f} s</span><br>
 activation {a_min:g} <span id="ms-bar"></span> 1<br>
-GRF arrow: {grf_len:g} m per body weight</div>
+force arrows (ground green, seat orange): {grf_len:g} m per body weight</div>
 <script>
 /* meshcat viewer bundle (three.js, dat.gui, msgpack), inlined from the meshcat Python package */
 {viewer_js}
