@@ -23,6 +23,7 @@ import numpy as np
 
 import musclesim as ms
 from musclesim.ocp import Adjoint, ForwardDifferences
+from musclesim.ocp.continuation import resample_nodes
 from musclesim.ocp.evaluation import Evaluator
 from musclesim.ocp.gradients import BatchRunner
 from musclesim.ocp.transcription import transcribe
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> dict:
     _t = transcribe(cmj.problem, meth)
     _, sh = _t.layout, _t.shooting
     t1 = sh.event_time(z1)
-    z2 = C.resample(z1, model.nu, 21, 1.0, 1.1 * t1, 21)
+    z2 = resample_nodes(z1, model.nu, 21, 1.0, 1.1 * t1, 21)
     rows = []
     for name, z in zip(names, (z1, z2), strict=True):
         new = point(model, z, args.repeat)
