@@ -29,7 +29,10 @@ The subset read is the one :mod:`.osim_export` writes:
   0.05, no friction limit.
 
 Everything else raises :class:`~musclesim.errors.ModelFileError` naming the element, its name,
-its line in the file and what is supported: other joint types (``CustomJoint`` with its spline
+its line in the file and what is supported; components of classes outside the subset are
+listed all at once, in file order, before anything is converted (:mod:`.osim_inventory`), and
+OpenSim's class-qualified tags (``<HuntCrossleyForce::ContactParametersSet>``) are read, not
+called malformed. Outside the subset: other joint types (``CustomJoint`` with its spline
 couplings, ``WeldJoint``, ...), constraints (``CoordinateCouplerConstraint``, ...), wrapping
 (``WrapCylinder``/``WrapSphere``/``WrapEllipsoid``/``WrapTorus``, ``PathWrap``),
 ``ConditionalPathPoint``, ``MovingPathPoint``, other path types, other muscle and force
@@ -60,6 +63,7 @@ from lxml import etree
 from ..errors import ModelFileError
 from .frames import MS_FROM_OSIM, matrix_from_body_xyz, rpy_from_matrix, snap
 from .osim_export import HEEL_MARKER_NAME, SETTINGS_MARKER
+from .osim_inventory import unread_components
 from .toml_text import dumps
 
 log = logging.getLogger("musclesim.exchange.osim_import")
@@ -89,6 +93,7 @@ OTHER_DISPLAY = {"Mesh", "Ellipsoid", "Cone", "Torus", "Arrow", "Line", "FrameGe
 _NUM = r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?"
 HEEL_LAW = re.compile(rf"^max\(0(?:\.0*)?,-({_NUM})\*q-({_NUM})\*qdot\)\*\(1-step\(q\)\)$")
 HEEL_FORM = "max(0,-K*q-C*qdot)*(1-step(q)) (K, C >= 0 numbers)"
+QUALIFIED_TAG = re.compile(rb"<(/?)([A-Za-z_][A-Za-z0-9_.-]*)::")
 
 DEGROOTE = {  # property -> (OpenSim default, required value or None (any), what musclesim has)
     "max_isometric_force": (1000.0, None, ""),
@@ -307,15 +312,21 @@ def _parse(file: Path):
     parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=False,
                              huge_tree=False)
     try:
-        return etree.parse(str(file), parser)
+        data = file.read_bytes()
+    except OSError as exc:
+        raise ModelFileError(str(file), f"cannot read the file: {exc}") from None
+    # OpenSim writes some list properties with a class-qualified tag
+    # (<HuntCrossleyForce::ContactParametersSet>): well-formed XML 1.0, but a namespace error
+    # to a namespace-aware parser; renamed in place (same lines) to <HuntCrossleyForce__...>
+    data = QUALIFIED_TAG.sub(rb"<\1\2__", data)
+    try:
+        return etree.parse(io.BytesIO(data), parser, base_url=str(file))
     except etree.XMLSyntaxError as exc:
         line = exc.position[0] if exc.position else None
         tag = re.search(r"\btag (\w+)", exc.msg or "")
         raise ModelFileError(str(file), f"the file is not well-formed XML: {exc.msg}", row=line,
                              field=tag.group(1) if tag else None,
                              valid="a well-formed OpenSim 4 model file") from None
-    except OSError as exc:
-        raise ModelFileError(str(file), f"cannot read the file: {exc}") from None
 
 
 def _elements(el):
@@ -343,6 +354,21 @@ def _objects(reader: _Reader, set_el) -> list:
 
 
 # --- reading the model -------------------------------------------------------------------------
+def _refuse_unread(reader: _Reader) -> None:
+    """One error naming every component of a class the importer does not read, in file order
+    (:mod:`.osim_inventory`); the row is the first one's line."""
+    unread = unread_components(reader.model, reader.where)
+    if not unread:
+        return
+    n = len(unread)
+    head = (f"{unread[0].describe().split(': ', 1)[1]} is not supported by musclesim's OpenSim "
+            "importer" if n == 1 else f"{n} components are not supported by musclesim's "
+            "OpenSim importer (in file order):\n  " + "\n  ".join(u.describe() for u in unread)
+            + "\n")
+    raise ModelFileError(reader.fname, head, row=unread[0].line, field=unread[0].path,
+                         valid=SUPPORTED)
+
+
 def _read_settings(reader: _Reader) -> dict:
     for node in reader.tree.getroot().iter(etree.Comment):
         text = (node.text or "").lstrip()
@@ -418,11 +444,8 @@ def _read_joints(reader: _Reader, set_el, bodies: dict[str, _Body]) -> list[_Joi
     allowed = {"socket_parent_frame", "socket_child_frame", "coordinates", "frames",
                "components"}
     for j in _objects(reader, set_el):
-        if j.tag != "PinJoint":
-            hint = " (its coordinates are coupled through spline functions)" \
-                if j.tag == "CustomJoint" else ""
-            raise reader.unsupported(j, f"{hint} ".lstrip(),
-                                     valid="PinJoint (one rotational coordinate)")
+        if j.tag != "PinJoint":  # listed first by _refuse_unread; kept for direct callers
+            raise reader.unsupported(j, valid="PinJoint (one rotational coordinate)")
         jname = j.get("name", "?")
         for c in _elements(j):
             if c.tag not in allowed:
@@ -800,6 +823,7 @@ def convert_osim(path: str | Path, out_dir: str | Path) -> Path:
     """
     path = Path(path)
     reader = _Reader(path)
+    _refuse_unread(reader)
     settings = _read_settings(reader)
     model_el = reader.model
     sections: dict[str, Any] = {}
