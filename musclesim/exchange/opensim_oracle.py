@@ -15,15 +15,28 @@ Request (all optional but ``model``)::
      "joints": [...], "muscles": [...], "F0": [...],   # names and per-leg F0 for "states"
      "states_file": "jump_states.sto", "motion_file": "jump_coordinates.mot",
      "resave": "copy.osim",           # Model.printToXML (OpenSim drops XML comments)
+     "moco_trajectory": "traj.sto",   # a states-and-controls file for opensim.MocoTrajectory
+     "inverse_dynamics": {"coordinates": "q.mot", "output": "id.sto"},  # InverseDynamicsTool
      "log_level": "warn"}             # OpenSim console log level (no opensim.log is written)
 
-Answer: the model's state-variable names, coordinates (range, default), muscles (properties),
-gravity, total mass, heel force and markers; per state: mass matrix ``M`` (``calcM``),
-``gravity`` (generalized gravity forces as musclesim's g(q) = −applied), ``com``, muscle
-``lengths`` and ``moment_arms`` (``computeMomentArm``), ``heel`` (the
-ExpressionBasedCoordinateForce's value) and ``udot`` (accelerations); for ``states_file`` the
-times, COM and coordinate values of ``StatesTrajectory.createFromStatesTable``; for
-``motion_file`` the columns of ``TableProcessor.processAndConvertToRadians``.
+Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
+``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
+muscles (properties), gravity, total mass, the ExpressionBasedCoordinateForces (``heel_force``:
+the one named ``heel_spring``; ``coordinate_forces``: all), the CoordinateLimitForces and the
+markers; per state: mass matrix ``M`` (``calcM``), ``gravity`` (generalized gravity forces as
+musclesim's g(q) = −applied), ``com``, muscle ``lengths`` and ``moment_arms``
+(``computeMomentArm``), ``heel`` (the heel spring's value), ``coordinate_forces`` and
+``limit_forces`` (each force's value: ``calcExpressionForce``, ``calcLimitForce``) and ``udot``
+(accelerations); for ``states_file`` the times, COM and coordinate values of
+``StatesTrajectory.createFromStatesTable``; for ``motion_file`` the columns of
+``TableProcessor.processAndConvertToRadians``; for ``moco_trajectory`` what
+``MocoTrajectory(path)`` reads (counts, names, times, states and controls, the header its own
+``write`` gives it, beside the file as ``<stem>.rewritten.sto``), whether it is
+compatible with a ``MocoProblem`` on the model (``isCompatible``) and the times and COM of its
+``exportToStatesTrajectory(model)``; for ``inverse_dynamics`` the times OpenSim's
+``InverseDynamicsTool`` printed (muscles excluded, no filter). Coordinate values of
+``states`` are set without clamping (``setValue(s, q, False)``), so a state may lie past a
+range end.
 """
 
 from __future__ import annotations
@@ -68,12 +81,23 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
     s = om.initSystem()
     coords = om.getCoordinateSet()
     nc = coords.getSize()
+    probe = osim.State(s)
+    clamp_probe = []
+    for i in range(nc):
+        c = coords.get(i)
+        ends = []
+        for v in (c.getRangeMin() - 0.5, c.getRangeMax() + 0.5):
+            c.setValue(probe, v, True)
+            ends.append(c.getValue(probe))
+        clamp_probe.append(ends)
     out: dict[str, Any] = {
         "state_variables": [om.getStateVariableNames().get(i)
                             for i in range(om.getNumStateVariables())],
         "coordinates": [{"name": coords.get(i).getName(),
                          "range": [coords.get(i).getRangeMin(), coords.get(i).getRangeMax()],
-                         "default": coords.get(i).getDefaultValue()} for i in range(nc)],
+                         "default": coords.get(i).getDefaultValue(),
+                         "clamped": bool(coords.get(i).getDefaultClamped()),
+                         "set_past_range_ends": clamp_probe[i]} for i in range(nc)],
         "gravity": _vec(om.getGravity(), 3),
         "total_mass": om.getTotalMass(s),
         "muscles": [],
@@ -94,13 +118,27 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
             "default_activation": m.get_default_activation(),
             "default_normalized_tendon_force": m.get_default_normalized_tendon_force()})
     heel = None
+    expression_forces, limit_forces = [], []
+    out["coordinate_forces"], out["limit_forces"] = {}, {}
     forces = om.getForceSet()
     for i in range(forces.getSize()):
         f = osim.ExpressionBasedCoordinateForce.safeDownCast(forces.get(i))
         if f is not None:
-            heel = f
-            out["heel_force"] = {"name": f.getName(), "coordinate": f.get_coordinate(),
-                                 "expression": f.get_expression()}
+            expression_forces.append(f)
+            out["coordinate_forces"][f.getName()] = {"coordinate": f.get_coordinate(),
+                                                     "expression": f.get_expression()}
+            if heel is None or f.getName() == "heel_spring":
+                heel = f
+                out["heel_force"] = {"name": f.getName(), "coordinate": f.get_coordinate(),
+                                     "expression": f.get_expression()}
+        lf = osim.CoordinateLimitForce.safeDownCast(forces.get(i))
+        if lf is not None:
+            limit_forces.append(lf)
+            out["limit_forces"][lf.getName()] = {
+                "coordinate": lf.get_coordinate(), "upper_limit": lf.get_upper_limit(),
+                "lower_limit": lf.get_lower_limit(), "upper_stiffness": lf.get_upper_stiffness(),
+                "lower_stiffness": lf.get_lower_stiffness(), "damping": lf.get_damping(),
+                "transition": lf.get_transition(), "applies_force": lf.get_appliesForce()}
     markers = om.getMarkerSet()
     for i in range(markers.getSize()):
         mk = markers.get(i)
@@ -134,6 +172,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
                 "lengths": [m.getLength(s) for m in ms],
                 "moment_arms": [[m.computeMomentArm(s, c) for c in cs] for m in ms],
                 "heel": None if heel is None else heel.calcExpressionForce(s),
+                "coordinate_forces": {f.getName(): f.calcExpressionForce(s)
+                                      for f in expression_forces},
+                "limit_forces": {f.getName(): f.calcLimitForce(s) for f in limit_forces},
                 "udot": [s.getUDot().get(i) for i in range(nq)]})
         out["at_states"] = rows
 
@@ -159,10 +200,78 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
             "columns": {lab: [float(v) for v in table.getDependentColumn(lab).to_numpy()]
                         for lab in labels}}
 
+    if request.get("inverse_dynamics"):
+        out["inverse_dynamics"] = _inverse_dynamics(osim, str(request["model"]),
+                                                    request["inverse_dynamics"])
+
+    if request.get("moco_trajectory"):
+        out["moco_trajectory"] = _moco_trajectory(osim, om, str(request["moco_trajectory"]))
+
     if request.get("resave"):
         om.printToXML(str(request["resave"]))
         out["resave"] = str(request["resave"])
     return out
+
+
+def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
+    """What ``MocoTrajectory(path)`` reads, and its states on ``om`` (COM per time)."""
+    traj = osim.MocoTrajectory(path)
+    study = osim.MocoStudy()
+    problem = study.updProblem()
+    problem.setModel(osim.Model(om))  # a copy: the problem owns its model
+    time = traj.getTime()
+    problem.setTimeBounds(time.get(0), time.get(time.size() - 1))
+    compatible = traj.isCompatible(problem.createRep(), False, False)
+    states, controls = traj.getStatesTrajectory(), traj.getControlsTrajectory()
+    again = str(Path(path).with_suffix(".rewritten.sto"))
+    traj.write(again)  # MocoTrajectory's own writer: its header keys for what it read
+    head = Path(again).read_text().split("endheader")[0].splitlines()
+    rewritten = dict(ln.split("=", 1) for ln in head if "=" in ln)
+    sts = traj.exportToStatesTrajectory(om)
+    com = []
+    for i in range(sts.getSize()):
+        st = sts.get(i)
+        om.realizePosition(st)
+        com.append(_vec(om.calcMassCenterPosition(st), 3))
+    return {
+        "num_times": traj.getNumTimes(), "num_states": traj.getNumStates(),
+        "num_controls": traj.getNumControls(), "num_multipliers": traj.getNumMultipliers(),
+        "num_derivatives": traj.getNumDerivatives(), "num_parameters": traj.getNumParameters(),
+        "num_input_controls": traj.getNumInputControls(),
+        "rewritten_header": rewritten, "compatible_with_model": bool(compatible),
+        "time": [float(v) for v in traj.getTime().to_numpy()],
+        "state_names": list(traj.getStateNames()),
+        "control_names": list(traj.getControlNames()),
+        "states": [[states.get(i, j) for j in range(states.ncol())]
+                   for i in range(states.nrow())],
+        "controls": [[controls.get(i, j) for j in range(controls.ncol())]
+                     for i in range(controls.nrow())],
+        "states_trajectory_times": [sts.get(i).getTime() for i in range(sts.getSize())],
+        "states_trajectory_com": com}
+
+
+def _inverse_dynamics(osim, model: str, job: dict[str, Any]) -> dict[str, Any]:
+    """Run OpenSim's InverseDynamicsTool on ``job["coordinates"]`` (a motion file; muscles
+    excluded, no filtering) and return the times it printed in ``job["output"]``."""
+    out = Path(job["output"])
+    table = osim.TimeSeriesTable(str(job["coordinates"]))
+    times = table.getIndependentColumn()
+    tool = osim.InverseDynamicsTool()
+    tool.setModelFileName(model)
+    tool.setCoordinatesFileName(str(job["coordinates"]))
+    tool.setStartTime(times[0])
+    tool.setEndTime(times[len(times) - 1])
+    tool.setLowpassCutoffFrequency(-1.0)
+    excluded = osim.ArrayStr()
+    excluded.append("Muscles")
+    tool.setExcludedForces(excluded)
+    tool.setResultsDir(str(out.parent))
+    tool.setOutputGenForceFileName(out.name)
+    ok = bool(tool.run())
+    lines = out.read_text().splitlines()
+    end = next(i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader")
+    return {"ok": ok, "labels": lines[end + 1].split("\t"),
+            "printed_times": [ln.split("\t")[0].strip() for ln in lines[end + 2:] if ln.strip()]}
 
 
 def main() -> int:

@@ -15,8 +15,9 @@ musclesim's q).
   expects. ``normalized_tendon_force`` = musclesim's per-leg F_T / F0 (the exported muscle has
   max_isometric_force = legs x F0, so the two agree).
 
-Samples whose time does not increase (a repeated lift-off sample) are dropped: OpenSim tables
-need strictly increasing times.
+Samples closer than 1e-6 s to their neighbour (a lift-off sample appended just after a grid
+point) are dropped, the event sample kept: the one rule of
+:func:`musclesim.results.io.distinct_times`.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..results.io import distinct_times
 from ..trajectory import Trajectory
 
 log = logging.getLogger("musclesim.exchange.osim_files")
@@ -52,18 +54,6 @@ def state_labels(model) -> dict[str, str]:
     return out
 
 
-def _increasing(t: np.ndarray) -> np.ndarray:
-    """Indices of the samples to keep: each strictly later than the previous kept one."""
-    keep, last = [], -np.inf
-    for i, ti in enumerate(t):
-        if ti > last:
-            keep.append(i)
-            last = ti
-    if len(keep) < len(t):
-        log.info("dropped %d sample(s) whose time does not increase", len(t) - len(keep))
-    return np.asarray(keep, int)
-
-
 def _write(path: Path, name: str, labels: list[str], table: np.ndarray, in_degrees: bool
            ) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -85,7 +75,7 @@ def write_motion(model, traj: Trajectory, path: str | Path, *, name: str | None 
     Columns: ``time`` and one per coordinate of the exported model (``mtp``, ``ankle``,
     ``knee``, ``hip``), ``inDegrees=yes``. Returns the path.
     """
-    keep = _increasing(np.asarray(traj.t, float))
+    keep = distinct_times(traj.t, traj.events)
     cols = [np.asarray(traj.t, float)[keep]]
     cols += [np.degrees(np.asarray(traj[f"q/{j}"], float)[keep]) for j in model.joint_names]
     return _write(Path(path), name or Path(path).stem, ["time", *model.joint_names],
@@ -100,7 +90,7 @@ def write_states(model, traj: Trajectory, path: str | Path, *, name: str | None 
     opensim.TimeSeriesTable(path))`` on the model :func:`~.osim_export.export_osim` writes from
     ``model``. Returns the path.
     """
-    keep = _increasing(np.asarray(traj.t, float))
+    keep = distinct_times(traj.t, traj.events)
     labels = state_labels(model)
     F0 = dict(zip(model.muscle_names, model.muscles.F0, strict=True))
     cols = [np.asarray(traj.t, float)[keep]]

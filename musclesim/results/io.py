@@ -30,6 +30,15 @@ CSV convention (``write_csv`` / ``read_csv``)
     ``read_sto`` converts back exactly those; ``event_<name>`` lines carry the trajectory's
     events. OpenSim ignores header keys it does not know.
 
+    Times in every OpenSim table musclesim writes (``write_sto``, the ``.mot``/``.sto`` of
+    :mod:`musclesim.exchange.osim_files`, :func:`musclesim.exchange.moco.write_moco_trajectory`)
+    increase by more than :data:`TIME_TOLERANCE` (1e-6 s) from row to row:
+    :func:`distinct_times` drops a sample that close to the one before it, keeping the event
+    samples (e.g. lift-off, appended 1e-9 s after a grid point by the simulators) and the last
+    one. OpenSim differentiates tables over time, and its inverse dynamics prints times with
+    8 decimals: two rows 1.3e-9 s apart come out with one time twice. CSV files keep every
+    sample.
+
 Reading back needs the model's names to sort columns into states and controls: with
 ``model`` given, every ``model.state_names`` and ``model.control_names`` column must be present
 (a :class:`~musclesim.errors.ModelFileError` names the ones missing) and other columns become
@@ -62,7 +71,51 @@ ROTATIONAL_PREFIXES = ("q/", "qdot/")  # every joint of a musclesim skeleton is 
 TRAJECTORY_FILES = ("trajectories.csv", "trajectories.sto")
 
 
+TIME_TOLERANCE = 1e-6
+"""s: consecutive rows of an OpenSim table are further apart than this (:func:`distinct_times`).
+*Our choice*: far above the simulators' event offsets (1e-9 s), far below any time step a
+musclesim trajectory is sampled at (>= 1e-4 s), and 100 times OpenSim's printed time
+resolution (its inverse dynamics writes times with 8 decimals, 1e-8 s)."""
+
+
 # --- writing -------------------------------------------------------------------------------
+def distinct_times(t: Sequence[float] | np.ndarray, events: dict[str, float] | None = None, *,
+                   tol: float = TIME_TOLERANCE) -> np.ndarray:
+    """Indices of the samples of an OpenSim table: each more than ``tol`` after the one before.
+
+    The rule, in one place for every OpenSim table musclesim writes: the sample nearest each
+    event time (within ``tol``) and the last sample are *kept*; any other sample within ``tol``
+    of (or not after) the sample kept before it, or within ``tol`` before a kept one, is
+    dropped. So a lift-off sample 1e-9 s after a grid point replaces the grid point, with its
+    own values. Two kept samples within ``tol`` (two events that close): the first is kept.
+    """
+    t = np.asarray(t, float).reshape(-1)
+    if not (tol >= 0.0 and math.isfinite(tol)):
+        raise ValueError(f"tol = {tol!r}: give a finite tolerance >= 0 (s)")
+    n = len(t)
+    pinned = {n - 1} if n else set()
+    for te in (events or {}).values():
+        if n and math.isfinite(float(te)):
+            i = int(np.argmin(np.abs(t - float(te))))
+            if abs(t[i] - float(te)) <= tol:
+                pinned.add(i)
+    keep: list[int] = []
+    for i in range(n):
+        if i in pinned:
+            while keep and keep[-1] not in pinned and t[i] - t[keep[-1]] <= tol:
+                keep.pop()
+            if keep and t[i] - t[keep[-1]] <= tol:
+                continue
+            keep.append(i)
+        elif not keep or t[i] - t[keep[-1]] > tol:
+            keep.append(i)
+    if len(keep) < n:
+        log.info("dropped %d sample(s) within %g s of a neighbour (OpenSim table times must "
+                 "increase): %s", n - len(keep), tol,
+                 ", ".join(repr(float(t[i])) for i in sorted(set(range(n)) - set(keep))[:5]))
+    return np.asarray(keep, int)
+
+
 def _columns_for_writing(traj: Trajectory) -> dict[str, np.ndarray]:
     n = len(traj.t)
     cols: dict[str, np.ndarray] = {"time": np.asarray(traj.t, float)}
@@ -112,11 +165,13 @@ def write_sto(traj: Trajectory, path: str | Path, *, in_degrees: bool = True,
     """Write ``traj`` as an OpenSim Storage (version 1) file, tab-separated, ``time`` first.
 
     With ``in_degrees`` the ``q/*`` columns are written in deg and ``qdot/*`` in deg/s (the
-    header line ``musclesim_degrees_columns`` lists them); all other columns stay SI.
+    header line ``musclesim_degrees_columns`` lists them); all other columns stay SI. Samples
+    closer than :data:`TIME_TOLERANCE` to their neighbour are dropped (:func:`distinct_times`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cols = _columns_for_writing(traj)
+    keep = distinct_times(traj.t, traj.events)
+    cols = {k: v[keep] for k, v in _columns_for_writing(traj).items()}
     converted = rotational_columns(cols) if in_degrees else []
     for c in converted:
         cols[c] = np.degrees(cols[c])
