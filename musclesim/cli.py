@@ -7,7 +7,7 @@ status; errors are reported by :func:`musclesim.errors.guarded` (one line, statu
     musclesim replay RESULTS [--html out.html] [--speed S] [--fps F] [--model model.toml]
     musclesim cmj [--out DIR] [--nodes W] [--quick] [--resume] [--bang-bang] [--starts N] [--seed S]
     musclesim sit-to-stand [--criteria energy,force-rate,effort] [--out DIR] [--meshes 20,40,80]
-    musclesim export-osim [--model MODEL.toml] OUT.osim
+    musclesim export-osim [--model MODEL.toml] [--limit-forces] OUT.osim
 """
 
 from __future__ import annotations
@@ -111,13 +111,16 @@ def _export_osim_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("out", metavar="OUT.osim", help="OpenSim 4 model file to write")
     p.add_argument("--model", metavar="MODEL.toml",
                    help="model file to export (default: the shipped jumper)")
+    p.add_argument("--limit-forces", action="store_true",
+                   help="add a CoordinateLimitForce at each coordinate's range ends (not part "
+                   "of musclesim's model; musclesim's importer does not read it back)")
 
 
 def _export_osim(args: argparse.Namespace) -> int:
     from .exchange.osim_export import export_osim
     from .model.model import load_model
 
-    out = export_osim(load_model(args.model), args.out)
+    out = export_osim(load_model(args.model), args.out, limit_forces=args.limit_forces)
     print(f"wrote {out}; open it in OpenSim 4 (coordinates mtp, ankle, knee, hip equal "
           "musclesim's q; musclesim.load_model reads it back)")
     return 0

@@ -18,9 +18,20 @@ What maps to what
       about +y (left) = OpenSim -z, so both offset frames are rotated by pi about x
       (``orientation = pi 0 0``), which makes the exported coordinate values *equal* musclesim's
       q (q_ankle = dorsiflexion, q_knee = extension, q_hip = flexion, q_mtp = heel rise).
-      ``range`` is the URDF ``<limit>`` (``model.joint_ranges``), ``clamped = false`` (musclesim
-      enforces ranges as optimal-control path constraints, not as clamps), ``default_value``
-      the standing state (``model.standing_state()[:4]``).
+      ``range`` is the URDF ``<limit>`` (``model.joint_ranges``; ±2 pi for a continuous
+      joint), ``clamped = true``, ``default_value`` the standing state
+      (``model.standing_state()[:4]``). In OpenSim a clamped coordinate is held inside its
+      range where values are *set* (``Coordinate.setValue`` with constraints enforced, inverse
+      kinematics, the GUI's sliders), not during a forward simulation: that is what the
+      optional limit forces are for.
+    * Joint limit forces (``export_osim(..., limit_forces=True)``, ``musclesim export-osim
+      --limit-forces``): one ``CoordinateLimitForce`` per coordinate, named
+      ``<coordinate>_limit``, from its range ends with :data:`LIMIT_STIFFNESS`,
+      :data:`LIMIT_DAMPING` and :data:`LIMIT_TRANSITION` (the reasons are with the
+      constants). musclesim itself has no such forces (it keeps motions inside the ranges by
+      path constraints, :mod:`musclesim.model.limits`), so with them the two models differ
+      beyond the range ends; inside the ranges the forces are exactly zero. They are off by
+      default, and musclesim's importer does not read them back.
     * Muscles: ``DeGrooteFregly2016Muscle`` with fixed ``PathPoint`` s in their bodies,
       ``max_isometric_force = legs * F0`` (the two-leg lumping made explicit: musclesim applies
       each per-leg force twice; one OpenSim actuator with twice F0 gives the same joint moments,
@@ -29,6 +40,14 @@ What maps to what
     * Heel spring: an ``ExpressionBasedCoordinateForce`` on the contact coordinate with the same
       law, ``max(0,-k*q-c*qdot)*(1-step(q))`` (Lepton: ``step(x) = 1`` for x >= 0, so
       ``1-step(q)`` is 1 exactly where q < 0), and a ``Marker`` "heel" at the heel point.
+    * Passive joint moments (``[passive_joint_moments]`` with ``enabled = true``): one
+      ``ExpressionBasedCoordinateForce`` per joint with constants, named
+      ``passive_moment_<joint>``, whose expression is musclesim's law with the bilateral
+      factor written out (:func:`passive_expression`),
+      ``legs*(k1*exp(k2*(q-theta2))+k3*exp(k4*(q-theta1)))``: the generalized force on a
+      coordinate whose value is musclesim's q, so OpenSim's sign convention is musclesim's and
+      the same floating-point operations give the same moments. With ``enabled = false``
+      nothing is applied (the constants stay in the settings comment).
     * Gravity: (0, -g, 0) in OpenSim ground.
     * Visual geometry: URDF cylinders, spheres and boxes as ``Cylinder``/``Sphere``/``Brick`` on
       offset frames, for the OpenSim GUI (display only).
@@ -62,6 +81,26 @@ SETTINGS_MARKER = "musclesim-settings"
 
 HEEL_FORCE_NAME = "heel_spring"
 HEEL_MARKER_NAME = "heel"
+PASSIVE_FORCE_PREFIX = "passive_moment_"
+"""Name of a passive joint moment's force: the prefix and the coordinate's name."""
+LIMIT_FORCE_SUFFIX = "_limit"
+"""Name of a coordinate's CoordinateLimitForce: the coordinate's name and the suffix."""
+
+LIMIT_STIFFNESS = 200.0
+"""CoordinateLimitForce stiffness past either range end, N m/deg (OpenSim's unit). The
+strongest group of the shipped jumper, all its muscles at F0 about one joint, makes about
+880 N m (the ankle plantarflexors at standing, both legs, from ``model.moment_arms``): it is
+held 4.4 deg past the end (plus the transition), a stop, while the bounce's natural frequency
+(sqrt(k/M_ii) with M_ii 9.4-89 kg m^2 at standing) stays 11-35 rad/s, slow for an integrator.
+*Our choice*."""
+LIMIT_DAMPING = 5.0
+"""CoordinateLimitForce damping past a range end, N m s/deg: 0.14-0.44 of critical over the
+same inertias (2 sqrt(k M_ii) = 11-35 N m s/deg), so a stop dissipates the impact without
+holding the joint at its end. *Our choice*."""
+LIMIT_TRANSITION = 2.0
+"""CoordinateLimitForce transition, deg: the stiffness rises smoothly from 0 at the range end
+to LIMIT_STIFFNESS 2 deg past it (C1 for OpenSim's error-controlled integrators), small
+beside the ranges (83-140 deg). *Our choice*."""
 
 
 def _f(v: float) -> str:
@@ -326,8 +365,50 @@ def _visual_frame(comps, body_path: str, link: str, placement: pin.SE3, item) ->
         _sub(g, "half_lengths", _vec(np.asarray(dims, float) / 2))
 
 
-def build_osim_tree(model) -> etree._ElementTree:
-    """The OpenSim 4 XML document of ``model`` (see the module doc)."""
+def _passive_forces(fobjs, model) -> None:
+    """The passive joint moments as ExpressionBasedCoordinateForces (enabled ones only)."""
+    pm = model.description.passive_moments
+    if pm is None or not pm.enabled:
+        return
+    legs = model.legs
+    _comment(fobjs, f"Passive joint moments ([passive_joint_moments], {pm.source or 'no source'}"
+             f"): tau = legs (k1 exp(k2 (q - theta2)) + k3 exp(k4 (q - theta1))) N m per "
+             f"joint, per-leg constants, legs = {legs}.")
+    for joint in model.joint_names:
+        if joint not in pm.constants:
+            continue
+        k, th = pm.constants[joint]
+        ebf = _sub(fobjs, "ExpressionBasedCoordinateForce", name=PASSIVE_FORCE_PREFIX + joint)
+        _sub(ebf, "coordinate", joint)
+        _sub(ebf, "expression", passive_expression(legs, k, th))
+
+
+def _limit_forces(fobjs, model, coordinates: list[str]) -> None:
+    """One CoordinateLimitForce per coordinate with finite range ends."""
+    _comment(fobjs, f"Joint limit forces (not in musclesim: exported on request): beyond each "
+             f"range end a restoring moment of {_f(LIMIT_STIFFNESS)} N m/deg ramped in over "
+             f"{_f(LIMIT_TRANSITION)} deg, damping {_f(LIMIT_DAMPING)} N m s/deg; zero inside "
+             "the range.")
+    ranges = model.joint_ranges
+    for name in coordinates:
+        r = ranges[name]
+        if not (math.isfinite(r.lower) and math.isfinite(r.upper)):
+            log.info("coordinate '%s' has no finite range: no limit force", name)
+            continue
+        el = _sub(fobjs, "CoordinateLimitForce", name=name + LIMIT_FORCE_SUFFIX)
+        _sub(el, "coordinate", name)
+        _sub(el, "upper_stiffness", _f(LIMIT_STIFFNESS))
+        _sub(el, "upper_limit", _f(math.degrees(r.upper)))
+        _sub(el, "lower_stiffness", _f(LIMIT_STIFFNESS))
+        _sub(el, "lower_limit", _f(math.degrees(r.lower)))
+        _sub(el, "damping", _f(LIMIT_DAMPING))
+        _sub(el, "transition", _f(LIMIT_TRANSITION))
+        _sub(el, "compute_dissipation_energy", "false")
+
+
+def build_osim_tree(model, *, limit_forces: bool = False) -> etree._ElementTree:
+    """The OpenSim 4 XML document of ``model`` (see the module doc); ``limit_forces`` adds a
+    CoordinateLimitForce per coordinate."""
     d = model.description
     if d.wraps:
         raise UsageError(f"{d.file.name}: the OpenSim export does not write wrapping "
@@ -406,7 +487,7 @@ def build_osim_tree(model) -> etree._ElementTree:
         lo = r.lower if math.isfinite(r.lower) else -2 * math.pi
         up = r.upper if math.isfinite(r.upper) else 2 * math.pi
         _sub(c, "range", f"{_f(lo)} {_f(up)}")
-        _sub(c, "clamped", "false")
+        _sub(c, "clamped", "true")
         frames = _sub(pj, "frames")
         _offset_frame(frames, f"{j.parent_link}_offset", parent_path,
                       OSIM_FROM_MS @ j.translation, OSIM_FROM_MS @ j.rotation @ Q)
@@ -439,6 +520,9 @@ def build_osim_tree(model) -> etree._ElementTree:
     ebf = _sub(fobjs, "ExpressionBasedCoordinateForce", name=HEEL_FORCE_NAME)
     _sub(ebf, "coordinate", contact)
     _sub(ebf, "expression", heel_expression(k, c_))
+    _passive_forces(fobjs, model)
+    if limit_forces:
+        _limit_forces(fobjs, model, [j.name for j in joints])
     _sub(fset, "groups")
 
     mset = _sub(mod, "MarkerSet", name="markerset")
@@ -456,11 +540,33 @@ def heel_expression(stiffness: float, damping: float) -> str:
     return f"max(0,-{_f(stiffness)}*q-{_f(damping)}*qdot)*(1-step(q))"
 
 
-def export_osim(model, path: str | Path) -> Path:
+def _signed(v: float) -> str:
+    """``v`` with its sign as a binary operator: "+1.5", "-1.5" (after another term)."""
+    text = _f(v)
+    return text if text.startswith("-") else "+" + text
+
+
+def passive_expression(legs: int, k, theta) -> str:
+    """The Lepton expression of one joint's passive moment,
+    ``legs*(k1*exp(k2*(q-theta2))+k3*exp(k4*(q-theta1)))``: the operations of
+    :class:`musclesim.model.limits.PassiveLimitMoments` in the same order (``q-(-t)`` written
+    ``q+t``, ``a+(-b)`` written ``a-b``: the same IEEE results), no whitespace."""
+    (k1, k2, k3, k4), (th1, th2) = k, theta
+    for v in (*k, *theta):
+        if not math.isfinite(float(v)):
+            raise UsageError(f"passive joint moment constant {v!r} is not finite: OpenSim's "
+                             "expression cannot hold it")
+    return (f"{int(legs)}*({_f(k1)}*exp({_f(k2)}*(q{_signed(-th2)}))"
+            f"{_signed(k3)}*exp({_f(k4)}*(q{_signed(-th1)})))")
+
+
+def export_osim(model, path: str | Path, *, limit_forces: bool = False) -> Path:
     """Write ``model`` as an OpenSim 4 model file at ``path``; return the path.
 
     The file loads in OpenSim 4.6 (``opensim.Model(path)``) with coordinates equal to
-    musclesim's q; see the module doc for the mapping and what differs.
+    musclesim's q; see the module doc for the mapping and what differs. ``limit_forces``
+    adds one ``CoordinateLimitForce`` per coordinate at its range ends (not part of musclesim's
+    model: off by default).
     """
     path = Path(path)
     if path.is_dir():
@@ -468,7 +574,7 @@ def export_osim(model, path: str | Path) -> Path:
                          f"{path / 'model.osim'}")
     if path.suffix.lower() != ".osim":
         raise UsageError(f"{path}: an OpenSim model file ends in .osim")
-    tree = build_osim_tree(model)
+    tree = build_osim_tree(model, limit_forces=limit_forces)
     etree.indent(tree, space="\t")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,10 @@ The subset read is the one :mod:`.osim_export` writes:
   F0 = max_isometric_force / legs;
 * one ``ExpressionBasedCoordinateForce`` on the contact coordinate of the form
   ``max(0,-K*q-C*qdot)*(1-step(q))`` (the heel spring, stiffness K, damping C);
+* at most one ``ExpressionBasedCoordinateForce`` per coordinate of the passive-moment form
+  ``L*(k1*exp(k2*(q-theta2))+k3*exp(k4*(q-theta1)))`` (``PASSIVE_LAW``: the passive joint
+  moments, per-leg constants k1 L/legs, k2, k3 L/legs, k4, theta1, theta2, enabled); without
+  such forces the settings comment's constants are read as disabled;
 * the ``Marker`` "heel" (the heel point); other markers are ignored;
 * gravity (0, -g, 0); display geometry (``Cylinder``, ``Sphere``, ``Brick`` become URDF visuals;
   other shapes, e.g. meshes, are skipped);
@@ -93,6 +97,11 @@ OTHER_DISPLAY = {"Mesh", "Ellipsoid", "Cone", "Torus", "Arrow", "Line", "FrameGe
 _NUM = r"[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?"
 HEEL_LAW = re.compile(rf"^max\(0(?:\.0*)?,-({_NUM})\*q-({_NUM})\*qdot\)\*\(1-step\(q\)\)$")
 HEEL_FORM = "max(0,-K*q-C*qdot)*(1-step(q)) (K, C >= 0 numbers)"
+_SNUM = rf"-?{_NUM}"
+PASSIVE_LAW = re.compile(rf"^([0-9]+)\*\(({_SNUM})\*exp\(({_SNUM})\*\(q([-+]{_NUM})\)\)"
+                         rf"([-+]{_NUM})\*exp\(({_SNUM})\*\(q([-+]{_NUM})\)\)\)$")
+"""A passive joint moment as :func:`.osim_export.passive_expression` writes it:
+``L*(k1*exp(k2*(q-theta2))+k3*exp(k4*(q-theta1)))``."""
 QUALIFIED_TAG = re.compile(rb"<(/?)([A-Za-z_][A-Za-z0-9_.-]*)::")
 
 DEGROOTE = {  # property -> (OpenSim default, required value or None (any), what musclesim has)
@@ -669,6 +678,55 @@ def _read_heel(reader: _Reader, forces: list, contact: str) -> tuple[float, floa
     return k, c
 
 
+def _split_passive(reader: _Reader, forces: list, coords: list[str]) -> tuple[list, dict]:
+    """The ExpressionBasedCoordinateForces of the passive-moment form (``PASSIVE_LAW``) by
+    coordinate: (the other forces, {coordinate: (L, (k1, k2, k3, k4), (theta1, theta2))})."""
+    rest, passive = [], {}
+    for f in forces:
+        m = PASSIVE_LAW.match(re.sub(r"\s+", "", _text(f, "expression") or ""))
+        if m is None:
+            rest.append(f)
+            continue
+        coord = _text(f, "coordinate")
+        if coord not in coords:
+            raise reader.error(f, f"the passive moment acts on '{coord}', not a coordinate",
+                               valid=", ".join(coords))
+        if coord in passive:
+            raise reader.unsupported(f, f"(a second passive moment on '{coord}') ",
+                                     valid="one passive-moment force per coordinate")
+        for c in _elements(f):
+            if c.tag not in ("coordinate", "expression", "appliesForce"):
+                raise reader.unsupported(c, "inside the ExpressionBasedCoordinateForce ",
+                                         valid="coordinate, expression")
+        if not reader.flag(f, "appliesForce", True):
+            raise reader.error(f.find("appliesForce"), f"the passive moment on '{coord}' has "
+                               "appliesForce = false", valid="true (or remove the force)")
+        v = [float(g) for g in m.groups()]
+        passive[coord] = (v[0], (v[1], v[2], v[4], v[5]), (0.0 - v[6], 0.0 - v[3]))
+    return rest, passive
+
+
+def _passive_section(reader: _Reader, passive: dict, settings: dict, legs: int) -> dict | None:
+    """``[passive_joint_moments]``: the law of the file's passive-moment forces (per leg), the
+    source from the settings comment; without such forces the comment's constants, disabled
+    (what OpenSim applies is what the forces say)."""
+    old = dict(settings.get("passive_joint_moments", {}))
+    if not passive:
+        if not old:
+            return None
+        if old.get("enabled"):
+            log.warning("%s: the %s comment has passive joint moments enabled but the file has "
+                        "no passive-moment forces: read as disabled", reader.fname,
+                        SETTINGS_MARKER)
+        return {**old, "enabled": False}
+    sec: dict = {"enabled": True, "source": old.get("source", f"{reader.fname}: "
+                                                    "ExpressionBasedCoordinateForce")}
+    for coord, (factor, k, th) in passive.items():
+        scale = factor / legs
+        sec[coord] = {"k": [k[0] * scale, k[1], k[2] * scale, k[3]], "theta": list(th)}
+    return sec
+
+
 def _read_markers(reader: _Reader, set_el) -> dict[str, tuple[str, np.ndarray]]:
     out = {}
     for mk in _objects(reader, set_el):
@@ -913,6 +971,7 @@ def convert_osim(path: str | Path, out_dir: str | Path) -> Path:
                                  f"'{roles.get(r)}' is not a coordinate", field=f"joints.{r}",
                                  valid=", ".join(coord_names))
     contact = roles["contact"]
+    coordinate_forces, passive = _split_passive(reader, coordinate_forces, coord_names)
     k_heel, c_heel = _read_heel(reader, coordinate_forces, contact)
 
     mset = settings.get("model", {})
@@ -987,8 +1046,9 @@ def convert_osim(path: str | Path, out_dir: str | Path) -> Path:
     }
     if "ground" in settings:
         data["ground"] = dict(settings["ground"])
-    if "passive_joint_moments" in settings:
-        data["passive_joint_moments"] = dict(settings["passive_joint_moments"])
+    passive_section = _passive_section(reader, passive, settings, legs)
+    if passive_section is not None:
+        data["passive_joint_moments"] = passive_section
     toml = out / f"{stem}.toml"
     _write(toml, f"# Converted by musclesim from {path.resolve()}; edit freely.\n" + dumps(data))
     return toml
