@@ -91,7 +91,7 @@ def test_moco_states_trajectory_on_the_model(moco, model, traj):
     assert np.array_equal(moco.got["states_trajectory_times"], traj.t)
     com = np.array(moco.got["states_trajectory_com"])
     ours = np.array([model.center_of_mass(x)[0] for x in traj.x])
-    assert np.max(np.abs(com[:, :2] - ours)) < 1e-12  # m; measured ~1e-16
+    assert np.max(np.abs(com[:, :2] - ours)) < 1e-12  # m; measured 3e-16
     assert np.max(np.abs(com[:, 2])) < 1e-12
 
 
