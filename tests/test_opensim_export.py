@@ -376,8 +376,9 @@ def test_file_resaved_by_opensim_reads_back(oracle, model):
 
 
 def test_cmj_outputs_include_the_opensim_files(shipped, tmp_path):
-    """write_cmj_outputs writes jumper.osim, jump_coordinates.mot and jump_states.sto (stand-in
-    jump: the countermovement profile simulated to lift-off); OpenSim reads them."""
+    """write_cmj_outputs writes jumper.osim, jump_coordinates.mot, jump_states.sto and
+    moco_trajectory.sto (stand-in jump: the countermovement profile simulated to lift-off);
+    OpenSim reads them."""
     from musclesim.tasks.cmj import build_problem, countermovement_profile
     from musclesim.tasks.cmj import report as cmj_report
 
@@ -406,6 +407,10 @@ def test_cmj_outputs_include_the_opensim_files(shipped, tmp_path):
     assert np.min(np.diff(t)) > 1e-6
     assert np.max(np.abs(np.array(got["states_file"]["com"])[:, :2] - ours)) < 1e-6
     assert got["motion_file"]["labels"] == list(model.joint_names)
+    moco = opensim_evaluate({"model": str(paths["osim_model"]),
+                             "moco_trajectory": str(paths["moco_trajectory_sto"])})
+    assert moco["moco_trajectory"]["compatible_with_model"] is True
+    assert np.array(moco["moco_trajectory"]["states"]).shape[1] == model.nx
 
 
 def test_cli_export_osim_limit_forces(tmp_path, capsys):

@@ -5,7 +5,8 @@
 * :func:`load_osim` (``musclesim.load_model("x.osim")``) and :func:`convert_osim`: read the
   OpenSim subset musclesim exports back into a model (:mod:`.osim_import`).
 * :func:`write_motion`, :func:`write_states`: a trajectory as an OpenSim motion file (degrees)
-  and an OpenSim 4 states file (:mod:`.osim_files`).
+  and an OpenSim 4 states file (:mod:`.osim_files`); :func:`write_moco_trajectory`: its states
+  and controls as a file ``opensim.MocoTrajectory`` reads (:mod:`.moco`).
 * :func:`~.opensim_oracle.opensim_evaluate`: evaluate a model file in OpenSim itself, in a
   child process (the tests' oracle).
 
@@ -16,9 +17,10 @@ the other fails (see :mod:`.opensim_oracle`). ``pip install 'musclesim[opensim]'
 OpenSim for the oracle tests.
 """
 
+from .moco import write_moco_trajectory
 from .osim_export import export_osim
 from .osim_files import state_labels, write_motion, write_states
 from .osim_import import convert_osim, load_osim
 
-__all__ = ["convert_osim", "export_osim", "load_osim", "state_labels", "write_motion",
-           "write_states"]
+__all__ = ["convert_osim", "export_osim", "load_osim", "state_labels", "write_moco_trajectory",
+           "write_motion", "write_states"]

@@ -12,6 +12,8 @@ its fields: ``model``, ``cmj``, ``solution``, ``trajectory``, ``starts``, ``stag
 * ``jumper.osim``, ``jump_coordinates.mot``, ``jump_states.sto``  the model as an OpenSim 4
   model, the jump's coordinates as an OpenSim motion (degrees; load it onto the model in the
   OpenSim GUI) and every state under its OpenSim state path (:mod:`musclesim.exchange`);
+* ``moco_trajectory.sto`` states and excitations as ``opensim.MocoTrajectory`` reads them
+  (:mod:`musclesim.exchange.moco`: e.g. a Moco guess or a tracking reference);
 * ``fig5_joint_angles.png`` … ``fig8_com.png`` (:mod:`musclesim.tasks.cmj.plots`);
 * ``replay.html``       the self-contained browser replay (:mod:`musclesim.results.replay`);
 * with ``comparison`` (e.g. the bang-bang solution): ``comparison.json`` and
@@ -206,13 +208,15 @@ def write_cmj_outputs(out_dir: str | Path, result_like, *, comparison=None,
     paths["trajectories_csv"] = io.write_csv(full, out / "trajectories.csv")
     paths["trajectories_sto"] = io.write_sto(full, out / "trajectories.sto",
                                              name="musclesim countermovement jump")
-    from ...exchange import osim_export, osim_files
+    from ...exchange import moco, osim_export, osim_files
 
     paths["osim_model"] = osim_export.export_osim(model, out / "jumper.osim")
     paths["jump_coordinates_mot"] = osim_files.write_motion(
         model, traj, out / "jump_coordinates.mot", name="musclesim countermovement jump")
     paths["jump_states_sto"] = osim_files.write_states(
         model, traj, out / "jump_states.sto", name="musclesim countermovement jump states")
+    paths["moco_trajectory_sto"] = moco.write_moco_trajectory(
+        model, traj, out / "moco_trajectory.sto", name="musclesim countermovement jump")
 
     other = None
     if comparison is not None:
