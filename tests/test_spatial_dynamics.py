@@ -329,6 +329,14 @@ def test_mx_and_mixed_inputs():
     a = ca.SX.sym("a", model.nv)
     g = ca.Function("g", [a], [mb.rnea(qn, vn, a)])
     check(dm(g(an)).ravel(), mb.rnea(qn, vn, an), "numeric q, SX a")
+    # symbolic external forces on numeric states; DM and list inputs evaluate as numbers
+    fs = [ca.SX.sym(f"f{i}", 6) for i in range(model.njoints)]
+    fn = [rng.normal(size=6) for _ in range(model.njoints)]
+    h = ca.Function("h", fs, [mb.rnea(qn, vn, an, fs)])
+    check(dm(h(*fn)).ravel(), mb.rnea(qn, vn, an, fn), "SX f_ext")
+    tau_dm = mb.rnea(ca.DM(qn), list(vn), ca.DM(an).T)
+    assert isinstance(tau_dm, np.ndarray)
+    check(tau_dm, mb.rnea(qn, vn, an), "DM and list inputs")
     func = mb.casadi_function("aba")
     check(dm(func(qn, vn, an)).ravel(), mb.aba(qn, vn, an), "casadi_function('aba')")
 

@@ -30,8 +30,6 @@ import pinocchio as pin
 
 from ..errors import ModelFileError, UsageError
 from .spatial import (
-    NUMPY,
-    SX,
     Array,
     Backend,
     Placement,
@@ -257,8 +255,11 @@ class Multibody:
             self._constants[xp.name] = _Constants(self, xp)
         return self._constants[xp.name]
 
-    def _inputs(self, **named) -> tuple[Backend, dict]:
-        xp = backend_of(*[x for x in named.values() if x is not None])
+    def _inputs(self, extra: Sequence = (), **named) -> tuple[Backend, dict]:
+        """The backend of the arguments (and of ``extra`` ones, e.g. external forces) and the
+        named vectors in it, their sizes checked."""
+        xp = backend_of(*[x for x in named.values() if x is not None],
+                        *[getattr(x, "vector", x) for x in extra if x is not None])
         sizes = {"q": self.nq, "v": self.nv, "a": self.nv, "tau": self.nv}
         return xp, {k: (None if x is None else xp.vector(x, sizes[k], k))
                     for k, x in named.items()}
@@ -433,7 +434,7 @@ class Multibody:
         accelerating upwards (a_0 = -g). Each body's net force is then I a + v ×* I v minus
         its external force (``f_ext[i]``, in joint i's frame, as Pinocchio takes it). Inward
         pass: τ_i = S_iᵀ f_i and each body's force is added to its parent's."""
-        xp, x = self._inputs(q=q, v=v, a=a)
+        xp, x = self._inputs(f_ext or (), q=q, v=v, a=a)
         q, v, a = x["q"], x["v"], x["a"]
         c = self._const(xp)
         fext = self._fext(f_ext, xp)
@@ -530,7 +531,7 @@ class Multibody:
         (I^A - U D⁻¹ Uᵀ; p^A + I^a c + U D⁻¹ u), are carried to the parent and added
         (eqs. 7.38-7.43). Outward pass: a' = (parent's acceleration carried in) + c,
         q̈_i = D⁻¹ (u - Uᵀ a'), a_i = a' + S q̈_i, from a_0 = -g."""
-        xp, x = self._inputs(q=q, v=v, tau=tau)
+        xp, x = self._inputs(f_ext or (), q=q, v=v, tau=tau)
         q, v, tau = x["q"], x["v"], x["tau"]
         c = self._const(xp)
         fext = self._fext(f_ext, xp)
@@ -626,4 +627,4 @@ def aba(model, q, v, tau, f_ext: Sequence | None = None) -> Array:
     return _mb(model).aba(q, v, tau, f_ext)
 
 
-__all__ = ["SUPPORTED_JOINTS", "Joint", "Multibody", "aba", "crba", "rnea", "NUMPY", "SX"]
+__all__ = ["SUPPORTED_JOINTS", "Joint", "Multibody", "aba", "crba", "rnea"]
