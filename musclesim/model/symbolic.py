@@ -1,14 +1,17 @@
 """The casadi twin of a :class:`~musclesim.model.model.Model`: same physics, symbolic.
 
 Why a twin: the PyPI Pinocchio wheel has no casadi bindings, and the optimiser needs exact
-derivatives and fast compiled evaluation of ẋ = f(x, u) (issue 5). The twin rebuilds the rigid-body
-dynamics of the same Pinocchio model (joint placements, masses, COM levers, inertias are read from
-``pinocchio.Model``) by the Lagrangian of a planar serial chain, M(q) q̈ + h(q, q̇) = τ, and
-evaluates the muscle physics through the very same functions as the numpy model (``xp=CA``). The
+derivatives and fast compiled evaluation of ẋ = f(x, u) (issue 5). The twin evaluates the
+rigid-body dynamics of the same Pinocchio model (joint placements, masses, COM levers, inertias
+are read from ``pinocchio.Model``) by :class:`musclesim.multibody.Multibody`, Featherstone's
+recursive algorithms on casadi symbols (forward kinematics, ABA for q̈ = M⁻¹(τ − h), CRBA for
+M), and the muscle physics through the very same functions as the numpy model (``xp=CA``). The
 tests check the twin against Pinocchio (M, g, C q̇, ABA) and against ``Model.rhs`` to round-off.
 
-Only serial chains of revolute-y joints with identity joint rotations are supported (planar
-models, like the jumper); anything else raises ModelFileError when the twin is built.
+The muscle paths, the heel law and the seat are planar (the x–z plane), so the twin is built for
+serial chains of revolute-y joints with identity joint rotations (like the jumper); anything else
+raises ModelFileError when the twin is built. (The dynamics alone, :mod:`musclesim.multibody`,
+take any tree Pinocchio loads.)
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ModelFileError
+from ..multibody import Multibody
 from .backend import CA, smooth_casadi
 from .musculotendon import TENDON_FORCE_WIDTH, fibre_state, tendon_force_rate
 from .wrapping import segment_length
@@ -24,12 +28,6 @@ from .wrapping import segment_length
 #: Function options: merge common subexpressions (the twin repeats sin/cos of the joint angles
 #: in every frame; on the jump step 12 458 -> 7153 instructions, identical results).
 CSE = {"cse": True}
-
-
-def _rot(phi, x, z):
-    """Rotate the (x, z) components of a vector by the pitch φ about +y."""
-    c, s = ca.cos(phi), ca.sin(phi)
-    return c * x + s * z, -s * x + c * z
 
 
 class SymbolicModel:
@@ -56,44 +54,22 @@ class SymbolicModel:
         q, qd = x[s["q"]], x[s["qdot"]]
         a, F = x[s["activation"]], x[s["tendon_force"]]
 
-        # --- kinematics of the chain: pitch φ_j and origin p_j of every joint frame
-        phi, px, pz = [], [], []
-        ph, ox, oz = 0.0, 0.0, 0.0
-        for jid in range(1, pm.njoints):
-            t = pm.jointPlacements[jid].translation
-            dx, dz = _rot(ph, t[0], t[2])
-            ox, oz = ox + dx, oz + dz
-            ph = ph + q[jid - 1]
-            phi.append(ph)
-            px.append(ox)
-            pz.append(oz)
+        # --- kinematics and rigid-body dynamics of the tree (musclesim.multibody: Featherstone's
+        # recursive algorithms on the same pin.Model, checked against Pinocchio)
+        mb = Multibody(pm, source=str(model.skeleton.urdf))
+        oM = mb.forward_kinematics(q)
 
         def world(jid: int, local) -> tuple:
-            dx, dz = _rot(phi[jid - 1], local[0], local[2])
-            return px[jid - 1] + dx, pz[jid - 1] + dz
+            R, p = oM[jid]
+            w = R @ ca.DM(np.asarray(local, float)) + p
+            return w[0], w[2]
 
-        # --- Lagrangian dynamics
         g = model.description.gravity
-        T = 0
-        V = 0
-        mtot = 0.0
-        cx, cz = 0, 0
-        for jid in range(1, pm.njoints):
-            inert = pm.inertias[jid]
-            m = float(inert.mass)
-            xc, zc = world(jid, inert.lever)
-            vc = ca.jtimes(ca.vertcat(xc, zc), q, qd)
-            omega = ca.sum1(qd[:jid])
-            T += 0.5 * m * ca.sumsqr(vc) + 0.5 * float(inert.inertia[1, 1]) * omega ** 2
-            V += m * g * zc
-            mtot += m
-            cx, cz = cx + m * xc, cz + m * zc
-        com = ca.vertcat(cx, cz) / mtot
-        dTdqd = ca.gradient(T, qd)
-        M = ca.jacobian(dTdqd, qd)
-        h = ca.jacobian(dTdqd, q) @ qd - ca.gradient(T, q) + ca.gradient(V, q)
-        self.mass_matrix = ca.Function("M", [q], [M])
-        self.gravity = ca.Function("g", [q], [ca.gradient(V, q)])
+        mtot = mb.total_mass
+        c3 = mb.com(q)
+        com = ca.vertcat(c3[0], c3[2])
+        self.mass_matrix = ca.Function("M", [q], [mb.crba(q)])
+        self.gravity = ca.Function("g", [q], [mb.gravity(q)])
 
         # --- paths
         pts = {}
@@ -145,7 +121,7 @@ class SymbolicModel:
         lever = ca.jacobian(hz, q)[c]
         self.heel_force = ca.Function("heel_force", [x], [
             model.heel.torque(q[c], qd[c], xp) / lever], ["x"], ["F"], CSE)
-        qdd = ca.solve(M, tau - h)
+        qdd = mb.aba(q, qd, tau)
         dF = tendon_force_rate(F, l_mt, v_mt, a, model.muscles, xp=xp)
         da = model.activation.rate(a, u, xp=xp)
         xdot = ca.vertcat(qd, qdd, da, dF)
