@@ -24,10 +24,11 @@ demo: venv
 	OMP_NUM_THREADS=1 $(BIN)/python examples/cmj_collocation.py --out results/cmj_best \
 		--single-shooting results/cmj
 
-# the default suite (tests marked slow deselected: pyproject.toml); test-slow: only those;
-# test-all: both (.ci/run runs test, then test-slow)
+# the default suite (tests marked slow deselected: pyproject.toml) on every core (pytest-xdist;
+# a module's tests stay on one worker, so its fixtures are built once); test-slow: only the slow
+# ones; test-all: both (.ci/run runs test, then test-slow)
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist loadfile
 
 test-slow: venv
 	$(BIN)/python -m pytest -q -m slow

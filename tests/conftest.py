@@ -4,6 +4,7 @@ where compilation is enabled, a compiled-engine method (C sweeps)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from functools import cached_property
 from pathlib import Path
@@ -16,6 +17,13 @@ from musclesim.native.compiled import compilation_enabled
 from musclesim.tasks import cmj as C
 
 JUMP_NODES, JUMP_STEPS, JUMP_T = 6, 800, 1.0
+
+# Kernels not yet optimised on this machine run as their fast (-O0) builds for the whole test
+# session, and no optimised build is started in the background (each costs ~18 s of a core, while
+# most tests use a kernel for a second; the two builds are bit-identical, which
+# tests/test_sweeps_builds.py checks with its own setting). Set before any kernel is built, so
+# that subprocesses (examples, workers) inherit it; a value set by the caller is kept.
+os.environ.setdefault("MUSCLESIM_BACKGROUND_BUILD", "fast")
 
 
 @pytest.fixture(scope="session")

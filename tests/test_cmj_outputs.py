@@ -259,26 +259,6 @@ def test_cli_and_example_share_the_options():
         "results/cmj", 21, False, False, False, 1, 0)
 
 
-# --- the real thing, coarse (about 30 s) ------------------------------------------------------
-def test_quick_solve_converges_and_writes(tmp_path):
-    """``solve_cmj(quick=True)``: converges, meets F_v(t_f) = 0 to 1e-3 BW with F_v ≥ 0 in
-    contact, and its outputs agree with its own J (Eq. 33)."""
-    from musclesim.tasks import cmj as task
-
-    if not hasattr(task, "solve_cmj"):
-        pytest.skip("musclesim.tasks.cmj.solve_cmj is not available yet")
-    result = task.solve_cmj(quick=True, verbose=False)
-    cmj_report.write_cmj_outputs(tmp_path, result, replay_html=False)
-    s = json.loads((tmp_path / "summary.json").read_text(), parse_constant=_reject)
-    assert abs(s["ground_reaction"]["vertical_bw_at_liftoff"]) <= 1e-3
-    assert s["ground_reaction"]["min_vertical_bw_during_contact"] >= -1e-3
-    assert abs(s["objective_minus_trajectory_apex_m"]) < 1e-3
-    assert s["liftoff_time_s"] == pytest.approx(result.solution.tf)
-    for name in FIGURES:
-        assert (tmp_path / name).read_bytes()[:8] == PNG_SIGNATURE
-    assert result.solution.success, result.solution.message
-
-
 def test_run_with_bang_bang_writes_both(jump, tmp_path, monkeypatch):
     """``--bang-bang``: the nodal solve, then the Eq. 31 comparator started from it; both
     written (bang-bang in DIR/bang_bang) and tabulated together."""

@@ -33,7 +33,8 @@ def _sweep(sw: StepSweeps, y0, C):
     return Y[: done + 1], O[:done], Cbar, lam
 
 
-def test_fast_and_optimised_builds_are_bit_identical(jump_small):
+def test_fast_and_optimised_builds_are_bit_identical(jump_small, monkeypatch):
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "1")  # the default (conftest: "fast")
     sh = jump_small.sh_compiled if jump_small.compiled is not None else jump_small.sh_loop
     step, nadj = sh.map.step, sh.engine.nadj
     C = sh.controls.values(jump_small.z0)
@@ -66,6 +67,7 @@ def _min_time_step():
 
 def test_first_use_runs_the_fast_build_and_swaps_in_the_optimised(tmp_path, monkeypatch):
     monkeypatch.setenv("MUSCLESIM_CACHE", str(tmp_path))
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "1")
     sh = _min_time_step()
     sw = StepSweeps(sh.map.step, nadj=2)
     assert sw.upgrade is not None and sw.upgrade != sw.library
@@ -100,7 +102,7 @@ def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
         assert sw.upgrade is not None and not sw.upgrade.exists()
         print("started", flush=True)
     """)
-    env = dict(os.environ, MUSCLESIM_CACHE=str(tmp_path),
+    env = dict(os.environ, MUSCLESIM_CACHE=str(tmp_path), MUSCLESIM_BACKGROUND_BUILD="1",
                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = subprocess.run([sys.executable, "-c", child], env=env, capture_output=True,
                          text=True, timeout=300)
@@ -111,3 +113,20 @@ def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
     cache = tmp_path / "casadi-c"
     assert not [p for p in cache.iterdir() if p.is_dir()]  # no scratch folder left
     assert [p.name for p in cache.glob("sweeps_*.so")]  # the fast build stays
+
+
+def test_fast_only_uses_the_fast_build_and_starts_no_other(tmp_path, monkeypatch):
+    """MUSCLESIM_BACKGROUND_BUILD=fast (the test session's setting): the fast build, no
+    upgrade pending, no optimised library appears; an optimised one already built is used."""
+    monkeypatch.setenv("MUSCLESIM_CACHE", str(tmp_path))
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "fast")
+    sh = _min_time_step()
+    sw = StepSweeps(sh.map.step, nadj=2)
+    assert sw.upgrade is None
+    assert sw.library == StepSweeps(sh.map.step, nadj=2, flags=FAST_FLAGS).library
+    compiled.wait_for_background_builds()
+    assert [p.name for p in (tmp_path / "casadi-c").glob("sweeps_*.so")] == [sw.library.name]
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "0")  # build the optimised one and wait
+    best = StepSweeps(sh.map.step, nadj=2)
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "fast")
+    assert StepSweeps(sh.map.step, nadj=2).library == best.library != sw.library

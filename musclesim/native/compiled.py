@@ -149,8 +149,18 @@ def build_in_background(src: str | Sequence[tuple[str, tuple[str, ...]]], name: 
 def background_builds() -> bool:
     """Whether a first use compiles a fast unoptimised library and builds the optimised one in
     the background (default); ``MUSCLESIM_BACKGROUND_BUILD=0`` waits for the optimised build
-    instead (benchmarks that time a cold start)."""
+    instead (benchmarks that time a cold start); ``=fast`` uses the fast build only and never
+    starts the optimised one (:func:`fast_builds_only`)."""
     return os.environ.get("MUSCLESIM_BACKGROUND_BUILD", "1") != "0"
+
+
+def fast_builds_only() -> bool:
+    """``MUSCLESIM_BACKGROUND_BUILD=fast``: a library not yet optimised on this machine is used
+    as its fast unoptimised build for the whole process, and no optimised build is started (the
+    test suite: most of its kernels run for a second, while each optimised build costs ~18 s of
+    a core; the two builds give bit-identical results, tests/test_sweeps_builds.py). An
+    optimised library already in the cache is still used."""
+    return os.environ.get("MUSCLESIM_BACKGROUND_BUILD", "1").strip().lower() == "fast"
 
 
 def wait_for_background_builds(timeout: float | None = None) -> None:

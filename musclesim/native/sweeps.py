@@ -30,7 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import background_builds, build_in_background, build_library, cpu_key, library_path
+from .compiled import (
+    background_builds,
+    build_in_background,
+    build_library,
+    cpu_key,
+    fast_builds_only,
+    library_path,
+)
 
 log = logging.getLogger("musclesim.native.sweeps")
 
@@ -150,7 +157,8 @@ class StepSweeps:
             lib_path = build_library(src, name, flags=flags, key_extra=key)
         else:  # first use on this machine: a fast build now, the optimised one meanwhile
             lib_path = build_library(src, name, flags=FAST_FLAGS, key_extra=key)
-            self.upgrade = build_in_background(src, name, flags=flags, key_extra=key)
+            if not fast_builds_only():
+                self.upgrade = build_in_background(src, name, flags=flags, key_extra=key)
             log.info("%s: using the unoptimised build while the optimised one compiles in "
                      "the background (once per machine)", name)
         self._load(lib_path)

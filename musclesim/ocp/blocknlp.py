@@ -173,6 +173,7 @@ class BlockNLP:
             build_in_background,
             build_library,
             compilation_enabled,
+            fast_builds_only,
             library_path,
         )
 
@@ -191,7 +192,7 @@ class BlockNLP:
             if not lib.exists():  # the quick build now, the optimised one for later NLPs
                 lib = build_library([(src, BLOCK_FLAGS) for src in sources], name,
                                     key_extra=ca.__version__)
-                if background:
+                if background and not fast_builds_only():
                     build_in_background(optimised, name, key_extra=ca.__version__)
             return [tuple(ca.external(f.name(), str(lib)) for f in trio) for trio in fns]
         except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
