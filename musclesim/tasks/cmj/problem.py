@@ -157,14 +157,22 @@ def _build_scheme(model: Model) -> RosenbrockW2:
     return RosenbrockW2(diagonal=diagonal)
 
 
+#: SLSQP's stopping tolerance on J (m): 1 µm of jump height. Measured on four starts of
+#: ``solve_cmj`` (the default and three perturbed, 2026-12-23, 2-core AVX2 EPYC): against 1e-7
+#: the heights were 37.50/36.28/37.38/37.73 cm against 37.35/36.28/37.39/37.83 cm (each start's
+#: local optimum moves by up to 0.15 cm either way, the mean by 0.01 cm) in 95 s of stages
+#: against 135 s; 1e-5 stopped a jump that failed its audit.
+SLSQP_TOL = 1e-6
+
+
 def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS, gradient=None,
            parameterization: str = "linear", first_level="lower", max_iter: int = 300,
            checkpoint=None, resume: bool = False, verbose: bool = True,
-           engine: str | None = None, tol: float = 1e-7) -> ParameterOptimization:
+           engine: str | None = None, tol: float = SLSQP_TOL) -> ParameterOptimization:
     """The method (Fig. 1) the jump is solved with: ``steps`` Rosenbrock-W steps, the path rows
     as one summed integral ≤ :data:`PATH_EPSILON`, SLSQP with ``tol`` on J in m (no scaling:
-    the problem is posed in O(1) units), exact gradients by reverse sweeps (``gradient``), the
-    compiled engine when a C compiler is there."""
+    the problem is posed in O(1) units; :data:`SLSQP_TOL`), exact gradients by reverse sweeps
+    (``gradient``), the compiled engine when a C compiler is there."""
     from ...native.compiled import compilation_enabled
     from ...ocp.jit import have_compiler
 
