@@ -130,3 +130,28 @@ def test_fast_only_uses_the_fast_build_and_starts_no_other(tmp_path, monkeypatch
     best = StepSweeps(sh.map.step, nadj=2)
     monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "fast")
     assert StepSweeps(sh.map.step, nadj=2).library == best.library != sw.library
+
+
+def test_batched_function_swaps_in_its_optimised_build(tmp_path, monkeypatch):
+    """BatchedFunction (multiple shooting's step Jacobians) builds like the sweeps: a quick
+    -O0 library at once, the optimised one in the background, swapped in at the first call
+    after it is in place, with the same numbers."""
+    import casadi as ca
+
+    from musclesim.native.batched import BatchedFunction
+
+    monkeypatch.setenv("MUSCLESIM_CACHE", str(tmp_path))
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "1")
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("batch_probe", [x], [ca.jacobian(ca.vertcat(ca.sin(x[0]) * x[1],
+                                                                 ca.exp(x[2]) - x[0]), x)])
+    bf = BatchedFunction(f)
+    assert bf.upgrade is not None and "O0" not in bf.upgrade.name
+    X = np.random.default_rng(1).normal(size=(50, 3))
+    first = bf(X)[0]
+    compiled.wait_for_background_builds()
+    second = bf(X)[0]
+    assert bf.upgrade is None and bf.library.exists()
+    assert np.array_equal(first, second)
+    ref = np.array([np.asarray(f(xk)) for xk in X])
+    np.testing.assert_allclose(second, ref, rtol=1e-15, atol=1e-15)

@@ -4,7 +4,8 @@
 into numpy goes through casadi's Python element lists, which for the jump's step Jacobians at
 4201 grid points costs ~0.9 s. Here a small C driver loops over the rows and writes every
 (densified) output straight into numpy arrays (one row per evaluation). The library is cached
-per machine (:func:`musclesim.native.compiled.build_library`).
+per machine; the first use on a machine runs a quick unoptimised build while the optimised one
+compiles in the background (:func:`musclesim.native.compiled.build_staged`).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import DEFAULT_FLAGS, build_library
+from .compiled import DEFAULT_FLAGS, build_staged
 
 _DRIVER = r"""
 #include <string.h>
@@ -64,15 +65,25 @@ class BatchedFunction:
             sz_w=dense.sz_w(), in_off=", ".join(map(str, in_off)),
             out_off=", ".join(map(str, out_off)), n_in=dense.n_in(), n_out=dense.n_out(),
             nin=self.nin, nout=self.nout, name=dense.name())
-        lib = build_library(src, f"batch_{dense.name()}", flags=flags, key_extra=ca.__version__)
+        # a quick -O0 build at once and the optimised one in the background (multiple shooting's
+        # step Jacobian: 1 MB of C, 22 s at -O2, which paused the run before its first iteration)
+        lib, self.upgrade = build_staged(src, f"batch_{dense.name()}", flags=flags,
+                                         key_extra=ca.__version__)
+        self._load(lib)
+        self._out_off = out_off
+        self._out_sizes = out_sizes
+
+    def _load(self, lib) -> None:
         self._lib = ctypes.CDLL(str(lib))
         dp = ctypes.POINTER(ctypes.c_double)
         self._lib.ms_batch.argtypes = [ctypes.c_int, dp, dp]
         self._lib.ms_batch.restype = ctypes.c_int
-        self._out_off = out_off
-        self._out_sizes = out_sizes
+        self.library = lib
 
     def __call__(self, X: np.ndarray) -> list[np.ndarray]:
+        if self.upgrade is not None and self.upgrade.exists():  # the optimised build is ready
+            self._load(self.upgrade)
+            self.upgrade = None
         X = np.ascontiguousarray(X, float)
         n = X.shape[0]
         if X.shape != (n, self.nin):

@@ -163,6 +163,32 @@ def fast_builds_only() -> bool:
     return os.environ.get("MUSCLESIM_BACKGROUND_BUILD", "1").strip().lower() == "fast"
 
 
+#: The quick first build of a library (:func:`build_staged`): ~1-3 s to compile, 3-4x slower.
+FAST_FLAGS: tuple[str, ...] = ("-O0", "-fPIC", "-shared")
+
+
+def build_staged(src: str, name: str, *, flags: tuple[str, ...],
+                 key_extra: str = "") -> tuple[Path, Path | None]:
+    """(library to load now, path of the optimised library still being built or None).
+
+    The optimised build (``flags``) when it is in the cache, when ``flags`` are the fast ones or
+    when ``MUSCLESIM_BACKGROUND_BUILD=0`` (then compiled now); otherwise a :data:`FAST_FLAGS`
+    build now and the optimised one on a background thread (none with
+    ``MUSCLESIM_BACKGROUND_BUILD=fast``): the caller loads the first and swaps in the second
+    once ``path.exists()``. Both builds must compute the same results (the callers compile
+    with ``-ffp-contract=off`` or none of the flags that reorder arithmetic)."""
+    if (flags == FAST_FLAGS or not background_builds()
+            or library_path(src, name, flags=flags, key_extra=key_extra).exists()):
+        return build_library(src, name, flags=flags, key_extra=key_extra), None
+    lib = build_library(src, name, flags=FAST_FLAGS, key_extra=key_extra)
+    if fast_builds_only():
+        return lib, None
+    upgrade = build_in_background(src, name, flags=flags, key_extra=key_extra)
+    log.info("%s: using the unoptimised build while the optimised one compiles in the "
+             "background (once per machine)", name)
+    return lib, upgrade
+
+
 def wait_for_background_builds(timeout: float | None = None) -> None:
     """Join the background builds started so far (tests, benchmarks)."""
     for thread in list(_BACKGROUND.values()):

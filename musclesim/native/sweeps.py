@@ -30,14 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .compiled import (
-    background_builds,
-    build_in_background,
-    build_library,
-    cpu_key,
-    fast_builds_only,
-    library_path,
-)
+from .compiled import FAST_FLAGS as _FAST_FLAGS
+from .compiled import build_staged, cpu_key
 
 log = logging.getLogger("musclesim.native.sweeps")
 
@@ -51,9 +45,9 @@ differ from the -O0 build (and between machines) by 2e-7, adjoints by 3e-2; with
 builds are bit-identical (tests/test_sweeps_builds.py), so swapping one for the other mid-solve
 changes nothing."""
 
-FAST_FLAGS: tuple[str, ...] = ("-O0", "-fPIC", "-shared")
+FAST_FLAGS = _FAST_FLAGS
 """The first build on a machine: 1.7 s to compile, then used until the optimised build, compiled
-in the background, is ready (:class:`StepSweeps`)."""
+in the background, is ready (:class:`StepSweeps`; :func:`.compiled.build_staged`)."""
 
 
 _DRIVER = r"""
@@ -151,16 +145,8 @@ class StepSweeps:
             sz_iw_r=rev.sz_iw(), sz_w_r=rev.sz_w())
         name, key = f"sweeps_{names[0]}", ca.__version__ + cpu_key()
         #: path of the optimised library while it is being built in the background
-        self.upgrade: Path | None = None
-        if (flags == FAST_FLAGS or not background_builds()
-                or library_path(src, name, flags=flags, key_extra=key).exists()):
-            lib_path = build_library(src, name, flags=flags, key_extra=key)
-        else:  # first use on this machine: a fast build now, the optimised one meanwhile
-            lib_path = build_library(src, name, flags=FAST_FLAGS, key_extra=key)
-            if not fast_builds_only():
-                self.upgrade = build_in_background(src, name, flags=flags, key_extra=key)
-            log.info("%s: using the unoptimised build while the optimised one compiles in "
-                     "the background (once per machine)", name)
+        self.upgrade: Path | None
+        lib_path, self.upgrade = build_staged(src, name, flags=flags, key_extra=key)
         self._load(lib_path)
 
     def _load(self, lib_path: Path) -> None:
