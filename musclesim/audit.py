@@ -264,8 +264,9 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
     lim = model.limits
     checks = [_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i], "rad",
                        ANGLE_TOL) for i, j in enumerate(model.joint_names)]
-    G = np.array([model.ground_reaction(x) for x in X]) / model.body_weight  # F_h, F_v in BW
-    H = np.array([model.heel_force(x) for x in X]) / model.body_weight  # heel's share, BW
+    S = model.symbolic  # the exact model's twin (Model's Pinocchio evaluation to ~1e-13)
+    G = _at_rows(S.grf, X) / model.body_weight  # F_h, F_v in BW (Model.ground_reaction)
+    H = _at_rows(S.heel_force, X)[:, 0] / model.body_weight  # heel's share, BW
     contact = slice(0, t.size - 1) if ends == "liftoff" else slice(0, t.size)
     checks += _ground_checks(model, t, dt, G, contact)
     checks += [_toe_check(t, dt, G[:, 1] - H, contact)]
@@ -276,8 +277,17 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
     checks += [_radau_check(radau)] if intervals is None else _interval_checks(intervals)
     if model.seat is not None:
         checks += _seat_checks(model, t, dt, X)
-    L = np.array([model.fibre_lengths(x) for x in X])
+    L = _at_rows(S.fibre_lengths, X)  # Model.fibre_lengths
     return Audit(checks, _constraint_rows(model, t, dt, Q, G, L, H, contact))
+
+
+def _at_rows(fn, X: np.ndarray) -> np.ndarray:
+    """A casadi Function of one column (the state, or q) evaluated at every row of X in one
+    mapped call: (N, n_out). The audit's forces and fibre lengths at 4000 samples took 2.5 s
+    through Model's per-sample Pinocchio calls, 0.1 s this way (the same model: the twin
+    equals Model to ~1e-13, tests/test_model.py)."""
+    out = fn.map(X.shape[0])(np.ascontiguousarray(X.T))
+    return np.asarray(out[0] if isinstance(out, (list, tuple)) else out).T
 
 
 def _ground_checks(model, t: np.ndarray, dt: np.ndarray, G: np.ndarray,
@@ -363,7 +373,7 @@ def _muscle_checks(model, t: np.ndarray, dt: np.ndarray, X: np.ndarray,
     """Fibre lengths and velocities against their curves, and the guards of Eq. 30."""
     s = model.slices
     A, F = X[:, s["activation"]], X[:, s["tendon_force"]]
-    L = np.array([model.musculotendon_lengths(q) for q in Q])
+    L = _at_rows(model.symbolic.path, Q)  # Model.musculotendon_lengths
     diag = fibre_diagnostics(F, L, A, model.muscles)
     lo, hi = FIBRE_LENGTH_RANGE
     names = model.muscle_names
