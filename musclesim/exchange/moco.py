@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import UsageError
 from ..results.io import distinct_times
 from ..trajectory import Trajectory
-from .osim_files import state_labels
+from .osim_files import state_columns, state_labels
 
 log = logging.getLogger("musclesim.exchange.moco")
 
@@ -72,13 +72,7 @@ def write_moco_trajectory(model, traj: Trajectory, path: str | Path, *,
         raise UsageError("the trajectory has no samples: nothing to write")
     keep = distinct_times(traj.t, traj.events)
     states, controls = state_labels(model), control_labels(model)
-    F0 = dict(zip(model.muscle_names, model.muscles.F0, strict=True))
-    cols = [np.asarray(traj.t, float)[keep]]
-    for ours in model.state_names:
-        v = np.asarray(traj[ours], float)[keep]
-        if ours.startswith("tendon_force/"):
-            v = v / F0[ours.split("/", 1)[1]]
-        cols.append(v)
+    cols = state_columns(model, traj, keep)
     cols += [np.asarray(traj[c], float)[keep] for c in model.control_names]
     table = np.column_stack(cols)
     counts = {"states": len(model.state_names), "controls": len(model.control_names)}

@@ -68,6 +68,20 @@ def _write(path: Path, name: str, labels: list[str], table: np.ndarray, in_degre
     return path
 
 
+def state_columns(model, traj: Trajectory, keep: np.ndarray) -> list[np.ndarray]:
+    """The time and every state at the samples ``keep``, in OpenSim's units (tendon forces
+    normalised by F0, as DeGrooteFregly2016Muscle's state; the rest as musclesim has them), in
+    ``model.state_names`` order after the time."""
+    F0 = dict(zip(model.muscle_names, model.muscles.F0, strict=True))
+    cols = [np.asarray(traj.t, float)[keep]]
+    for ours in model.state_names:
+        v = np.asarray(traj[ours], float)[keep]
+        if ours.startswith("tendon_force/"):
+            v = v / F0[ours.split("/", 1)[1]]
+        cols.append(v)
+    return cols
+
+
 def write_motion(model, traj: Trajectory, path: str | Path, *, name: str | None = None
                  ) -> Path:
     """Write the joint coordinates of ``traj`` as an OpenSim motion file (degrees).
@@ -92,13 +106,7 @@ def write_states(model, traj: Trajectory, path: str | Path, *, name: str | None 
     """
     keep = distinct_times(traj.t, traj.events)
     labels = state_labels(model)
-    F0 = dict(zip(model.muscle_names, model.muscles.F0, strict=True))
-    cols = [np.asarray(traj.t, float)[keep]]
-    for ours in model.state_names:
-        v = np.asarray(traj[ours], float)[keep]
-        if ours.startswith("tendon_force/"):
-            v = v / F0[ours.split("/", 1)[1]]
-        cols.append(v)
+    cols = state_columns(model, traj, keep)
     return _write(Path(path), name or Path(path).stem,
                   ["time", *(labels[s] for s in model.state_names)], np.column_stack(cols),
                   False)
