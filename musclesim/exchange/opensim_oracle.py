@@ -17,7 +17,8 @@ Request (all optional but ``model``)::
      "resave": "copy.osim",           # Model.printToXML (OpenSim drops XML comments)
      "moco_trajectory": "traj.sto",   # a states-and-controls file for opensim.MocoTrajectory
      "inverse_dynamics": {"coordinates": "q.mot", "output": "id.sto"},  # InverseDynamicsTool
-     "log_level": "warn"}             # OpenSim console log level (no opensim.log is written)
+     "log_level": "warn",             # OpenSim console log level (no opensim.log is written)
+     "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -37,6 +38,18 @@ compatible with a ``MocoProblem`` on the model (``isCompatible``) and the times 
 ``InverseDynamicsTool`` printed (muscles excluded, no filter). Coordinate values of
 ``states`` are set without clamping (``setValue(s, q, False)``), so a state may lie past a
 range end.
+
+For ``skeleton`` (the multibody tree of any model, by coordinate name; :func:`_skeleton`; every
+force of the ForceSet switched off, in a copy of the model, unless ``"forces": true``): the
+coordinate names, each coordinate's index in Simbody's mobility vector u (``u_index``), the body
+names, the total mass, and per state (coordinate values and speeds set without enforcing the
+constraints, so a state should satisfy them): the mobility-space mass matrix ``M``
+(``calcM``, u order), ``tree_forces`` = -``calcTreeEquivalentMobilityForces`` of the gravity
+body forces at the state (the tree's h(q, u)), ``gravity`` the same at zero speeds (g(q)),
+``com``, each body's origin (``getPositionInGround``), rotation and spatial velocity
+(``getVelocityInGround``: angular, then the origin's linear velocity) in ground, the accelerations
+of every coordinate after ``realizeAcceleration`` (constraints enforced: ``udot`` by name) and
+the largest position and velocity constraint errors of the state (``qerr``, ``uerr``).
 """
 
 from __future__ import annotations
@@ -178,6 +191,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
                 "udot": [s.getUDot().get(i) for i in range(nq)]})
         out["at_states"] = rows
 
+    if request.get("skeleton"):
+        out["skeleton"] = _skeleton(osim, om, osim.State(s), request["skeleton"])
+
     if request.get("states_file"):
         table = osim.TimeSeriesTable(str(request["states_file"]))
         traj = osim.StatesTrajectory.createFromStatesTable(om, table)
@@ -211,6 +227,72 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
         om.printToXML(str(request["resave"]))
         out["resave"] = str(request["resave"])
     return out
+
+
+def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
+    """The multibody quantities of the ``skeleton`` request (module doc) at ``job["states"]``."""
+    if not job.get("forces", False):  # the skeleton alone: no muscle, spring, contact force
+        om = osim.Model(om)
+        forces = om.updForceSet()
+        for i in range(forces.getSize()):
+            forces.get(i).set_appliesForce(False)
+        s = om.initSystem()
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    names = [c.getName() for c in cs]
+    nu = s.getNU()
+    matter = om.getMatterSubsystem()
+    probe = osim.State(s)
+    u_index = {}
+    for c in cs:  # the slot of u a coordinate's speed is
+        probe.setU(osim.Vector(nu, 0.0))
+        c.setSpeedValue(probe, 1.0)
+        u = [probe.getU().get(i) for i in range(nu)]
+        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    bodies = om.getBodySet()
+    bs = [bodies.get(i) for i in range(bodies.getSize())]
+
+    def tree_forces(state) -> list[float]:
+        mob = osim.Vector()
+        matter.calcTreeEquivalentMobilityForces(state, om.getGravityBodyForces(state), mob)
+        return [-mob.get(i) for i in range(nu)]
+
+    def worst(v) -> float:
+        return max([abs(v.get(i)) for i in range(v.size())], default=0.0)
+
+    rows = []
+    for st in job.get("states", []):
+        for c in cs:
+            if c.getName() in st["q"]:
+                c.setValue(s, float(st["q"][c.getName()]), False)
+        for c in cs:
+            if c.getName() in st.get("u", {}):
+                c.setSpeedValue(s, float(st["u"][c.getName()]))
+        om.realizeAcceleration(s)
+        M = osim.Matrix()
+        matter.calcM(s, M)
+        rest = osim.State(s)
+        rest.setU(osim.Vector(nu, 0.0))
+        om.realizeAcceleration(rest)
+        rotations = {}
+        for b in bs:
+            R = b.getTransformInGround(s).R().asMat33()
+            rotations[b.getName()] = [[R.get(i, j) for j in range(3)] for i in range(3)]
+        rows.append({
+            "q": {c.getName(): c.getValue(s) for c in cs},
+            "u": {c.getName(): c.getSpeedValue(s) for c in cs},
+            "M": [[M.get(i, j) for j in range(nu)] for i in range(nu)],
+            "tree_forces": tree_forces(s),
+            "gravity": tree_forces(rest),
+            "com": _vec(om.calcMassCenterPosition(s), 3),
+            "origins": {b.getName(): _vec(b.getPositionInGround(s), 3) for b in bs},
+            "rotations": rotations,
+            "velocities": {b.getName(): [_vec(V.get(0), 3), _vec(V.get(1), 3)]
+                           for b in bs for V in [b.getVelocityInGround(s)]},
+            "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
+            "qerr": worst(s.getQErr()), "uerr": worst(s.getUErr())})
+    return {"coordinates": names, "u_index": u_index, "bodies": [b.getName() for b in bs],
+            "nu": nu, "total_mass": om.getTotalMass(s), "states": rows}
 
 
 def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
