@@ -23,7 +23,8 @@ satisfies OpenSim's constraints), OpenSim in a child process (every force switch
 - the gravity forces at rest (−``calcTreeEquivalentMobilityForces`` of the gravity body forces
   at zero speed), in the mobilities and projected (Pᵀ g); the same at the states' speeds (the
   tree's h(q, u));
-- the whole-body COM (``calcMassCenterPosition``), every body's origin and rotation in ground;
+- the whole-body COM (``calcMassCenterPosition``), every body's origin, rotation, angular and
+  linear velocity in ground and its acceleration at zero udot (the velocity terms);
 - every coordinate's acceleration under gravity with the constraints enforced
   (``realizeAcceleration``, ``getAccelerationValue``) against the coupled model's forward
   dynamics mapped to every coordinate (a = G a_i + Ġ v_i).
@@ -34,6 +35,14 @@ M_u = T⁻ᵀ M T⁻¹, g_u = T⁻ᵀ g, h_u = T⁻ᵀ (h − M T⁻¹ Ṫ v), u
 (:meth:`OsimSkeleton.opensim_speed_matrix`). Errors are max |x − ref| / max |ref| per state
 (the quantity's scale); measured: about 1e-15 (the accelerations up to ~3e-14), asserted
 1e-11 (the brief's bound is 1e-8).
+
+Two CustomJoint patterns that neither published model has are evaluated inconsistently by
+OpenSim 4.6 itself (the last two tests, on one-body models; the reader notes both): a constant
+rotation of no coordinate before a moving one (OpenSim's body velocities are not the
+derivatives of its own positions: ~60 % off for a 0.5 rad constant, calcM ~55 %), and one
+coordinate moving all three rotations (its velocity terms Ḣu are not the derivatives of its
+own velocities: 12-36 %, accelerations at speed 0.4-2 %). musclesim's are, to 1e-10 (central
+differences of OpenSim's positions and velocities, step 1e-5).
 """
 
 from __future__ import annotations
@@ -309,7 +318,7 @@ def _report(case, what: str, errors: list[float]) -> None:
 
 def _P(sk: OsimSkeleton, qi, T) -> np.ndarray:
     """∂u/∂v_i: OpenSim's speeds from the independent velocities (T G, G's coordinate rows)."""
-    G = np.asarray(sk.coupled().coupling_jacobian(qi), float)[sk._mobility_index()]
+    G = np.asarray(sk.coupled().coupling_jacobian(qi), float)[sk.mobility_index()]
     return T @ G
 
 
@@ -370,20 +379,59 @@ def test_gravity_and_tree_forces(case):
     _report(case, "tree h(q, u)", h_err)
 
 
+def body_motion(sk: OsimSkeleton) -> ca.Function:
+    """(q, v, a) of :meth:`OsimSkeleton.tree` -> per body (in ``sk.body_frames`` order) its
+    angular velocity ω, origin velocity, angular acceleration and origin acceleration in
+    ground, by casadi's derivatives of the frame placements (ω = vee(Ṙ Rᵀ))."""
+    tree = sk.tree()
+    q, v, a = (ca.SX.sym(n, tree.nq) for n in "qva")
+    out = []
+    for frame in sk.body_frames.values():
+        R, p = tree.frame_placement(q, frame)
+        Rdot = ca.reshape(ca.jacobian(ca.vec(R), q) @ v, 3, 3)
+        W = Rdot @ R.T
+        w = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
+        pdot = ca.jacobian(p, q) @ v
+        for x in (w, pdot):
+            out.append(x)
+        for x in (w, pdot):
+            out.append(ca.jacobian(x, q) @ v + ca.jacobian(x, v) @ a)
+    return ca.Function("body_motion", [q, v, a], [ca.horzcat(*out)])
+
+
 @needs_opensim
-def test_com_and_body_placements(case):
+def test_body_kinematics(case):
+    """The COM; every body's origin, rotation, angular and linear velocity in ground and its
+    acceleration at zero OpenSim udot (calcBodyAccelerationFromUDot: the velocity terms,
+    a = -T⁻¹ Ṫ v here)."""
     sk = case["sk"]
     cm = sk.coupled()
-    com, origin, rotation = [], [], []
-    for qi, *_, row in _per_state(case):
+    motion = body_motion(sk)
+    com, origin, rotation, velocity, bias = [], [], [], [], []
+    for qi, vi, q, v, T, row in _per_state(case):
         com.append(rel(cm.com(qi), row["com"]))
+        a = -np.linalg.solve(T, sk.opensim_speed_bias(q, v))
+        mine = np.array(motion(q, v, a)).reshape(3, -1, order="F")
         for body, frame in sk.body_frames.items():
             R, p = cm.frame_placement(qi, frame)
             origin.append(float(np.max(np.abs(p - np.array(row["origins"][body])))))
             rotation.append(float(np.max(np.abs(R - np.array(row["rotations"][body])))))
+        # all bodies at once (the pelvis of a planar model has no velocity terms)
+        bodies = list(sk.body_frames)
+        V = np.array([row["velocities"][b] for b in bodies])  # body, (ω, v), xyz
+        A = np.array([row["bias_accelerations"][b] for b in bodies])
+        mine_V = np.stack([mine[:, 4 * k:4 * k + 2].T for k in range(len(bodies))])
+        mine_A = np.stack([mine[:, 4 * k + 2:4 * k + 4].T for k in range(len(bodies))])
+        if vi.any():
+            velocity.append(rel(mine_V, V))
+            bias.append(rel(mine_A, A))
+        else:
+            assert not V.any() and not A.any() and not mine_V.any() and not mine_A.any()
     _report(case, "COM", com)
     _report(case, "body origins in ground (abs, m)", origin)
     _report(case, "body rotations in ground (abs)", rotation)
+    _report(case, "body velocities", velocity)
+    _report(case, "body accelerations at zero udot", bias)
 
 
 @needs_opensim
@@ -552,3 +600,159 @@ def test_not_an_opensim_4_file(tmp_path):
                     "</OpenSimDocument>", encoding="utf-8")
     with pytest.raises(ModelFileError, match="OpenSim 4"):
         read_osim_skeleton(path)
+
+
+# --- two CustomJoint patterns OpenSim 4.6 evaluates inconsistently --------------------------------
+
+TINY = """<?xml version="1.0" encoding="UTF-8" ?>
+<OpenSimDocument Version="40000">
+<Model name="tiny">
+  <gravity>0 -9.80665 0</gravity>
+  <BodySet name="bodyset"><objects>
+    <Body name="b"><mass>2.0</mass><mass_center>0.1 -0.3 0.05</mass_center>
+      <inertia>0.05 0.03 0.04 0.004 -0.002 0.003</inertia></Body>
+  </objects><groups /></BodySet>
+  <JointSet name="jointset"><objects>
+    <CustomJoint name="cj">
+      <socket_parent_frame>ground_offset</socket_parent_frame>
+      <socket_child_frame>b_offset</socket_child_frame>
+      <coordinates>{coordinates}</coordinates>
+      <frames>
+        <PhysicalOffsetFrame name="ground_offset"><socket_parent>/ground</socket_parent>
+          <translation>0 1 0</translation><orientation>0.2 0 0.1</orientation>
+        </PhysicalOffsetFrame>
+        <PhysicalOffsetFrame name="b_offset"><socket_parent>/bodyset/b</socket_parent>
+          <translation>0.05 0.1 0</translation><orientation>0 0.3 0</orientation>
+        </PhysicalOffsetFrame>
+      </frames>
+      <SpatialTransform>{rotations}
+        <TransformAxis name="translation1"><axis>1 0 0</axis></TransformAxis>
+        <TransformAxis name="translation2"><axis>0 1 0</axis></TransformAxis>
+        <TransformAxis name="translation3"><axis>0 0 1</axis></TransformAxis>
+      </SpatialTransform>
+    </CustomJoint>
+  </objects><groups /></JointSet>
+</Model>
+</OpenSimDocument>
+"""
+
+#: rotation1 about x by a, a constant 0.5 about z, then rotation3 about y by b
+CONSTANT_BETWEEN = TINY.format(
+    coordinates='<Coordinate name="a"><range>-1 1</range></Coordinate>'
+                '<Coordinate name="b"><range>-1 1</range></Coordinate>',
+    rotations="""
+        <TransformAxis name="rotation1"><coordinates>a</coordinates><axis>1 0 0</axis>
+          <LinearFunction name="function"><coefficients>1 0</coefficients></LinearFunction>
+        </TransformAxis>
+        <TransformAxis name="rotation2"><axis>0 0 1</axis>
+          <Constant name="function"><value>0.5</value></Constant></TransformAxis>
+        <TransformAxis name="rotation3"><coordinates>b</coordinates><axis>0 1 0</axis>
+          <LinearFunction name="function"><coefficients>1 0</coefficients></LinearFunction>
+        </TransformAxis>""")
+
+#: one coordinate k turning about z, and about x and y by functions of k (a knee whose
+#: secondary rotations follow its flexion)
+ONE_COORDINATE_THREE_ROTATIONS = TINY.format(
+    coordinates='<Coordinate name="k"><range>-1.2 0.8</range></Coordinate>',
+    rotations="""
+        <TransformAxis name="rotation1"><coordinates>k</coordinates><axis>0 0 1</axis>
+          <LinearFunction name="function"><coefficients>1 0</coefficients></LinearFunction>
+        </TransformAxis>
+        <TransformAxis name="rotation2"><coordinates>k</coordinates><axis>1 0 0</axis>
+          <SimmSpline name="function"><x>-1.5 -0.5 0.3 1.2</x><y>0.3 -0.2 0.4 0.1</y>
+          </SimmSpline></TransformAxis>
+        <TransformAxis name="rotation3"><coordinates>k</coordinates><axis>0 1 0</axis>
+          <LinearFunction name="function"><coefficients>0.5 0</coefficients></LinearFunction>
+        </TransformAxis>""")
+
+H = 1e-5  # central differences: truncation ~1e-10, round-off ~1e-11
+
+
+def _fd_case(tmp_path: Path, text: str, name: str) -> dict:
+    """The tiny model's skeleton, 3 states with speeds and OpenSim at each q and q ± H v
+    (u = v: no Ball/Free joint; every coordinate independent)."""
+    path = tmp_path / f"{name}.osim"
+    path.write_text(text, encoding="utf-8")
+    sk = read_osim_skeleton(path)
+    assert sk.coordinate_names == sk.mobility_names
+    rng = np.random.default_rng(7)
+    states = [(np.array([rng.uniform(*sk.coordinates[c].range) for c in sk.coordinate_names]),
+               rng.normal(size=len(sk.coordinate_names))) for _ in range(3)]
+    rows = []
+    for q, v in states:
+        for x in (q, q + H * v, q - H * v):
+            rows.append({"q": dict(zip(sk.mobility_names, x.tolist(), strict=True)),
+                         "u": dict(zip(sk.mobility_names, v.tolist(), strict=True))})
+    answer = opensim_evaluate({"model": str(path), "skeleton": {"states": rows}})["skeleton"]
+    got = answer["states"]
+    return {"sk": sk, "states": states, "at": got[0::3], "plus": got[1::3],
+            "minus": got[2::3], "u": [answer["u_index"][c] for c in sk.mobility_names]}
+
+
+def _vee(W: np.ndarray) -> np.ndarray:
+    return np.array([W[2, 1], W[0, 2], W[1, 0]])
+
+
+@needs_opensim
+def test_opensim_4_6_ignores_a_constant_rotation_in_its_velocities(tmp_path):
+    """A constant rotation of no coordinate between two moving ones: OpenSim's positions are
+    this model's (1e-16), but its body velocities are not the derivatives of its own positions
+    (central differences of OpenSim's positions along q + t v), which this model's are; so
+    its calcM differs too. The reader notes the pattern."""
+    c = _fd_case(tmp_path, CONSTANT_BETWEEN, "constant_between")
+    sk = c["sk"]
+    assert any("constant rotation2" in n and "4.6" in n for n in sk.notes)
+    motion = body_motion(sk)
+    mine_err, osim_err, M_err, pos_err = [], [], [], []
+    for (q, v), at, plus, minus in zip(c["states"], c["at"], c["plus"], c["minus"],
+                                       strict=True):
+        R, p = sk.tree().frame_placement(q, "b")
+        pos_err.append(max(float(np.max(np.abs(p - np.array(at["origins"]["b"])))),
+                           float(np.max(np.abs(R - np.array(at["rotations"]["b"]))))))
+        Rdot = (np.array(plus["rotations"]["b"]) - np.array(minus["rotations"]["b"])) / (2 * H)
+        pdot = (np.array(plus["origins"]["b"]) - np.array(minus["origins"]["b"])) / (2 * H)
+        fd = np.concatenate([_vee(Rdot @ np.array(at["rotations"]["b"]).T), pdot])
+        mine = np.array(motion(q, v, np.zeros_like(v)))[:, :2].T.ravel()
+        mine_err.append(rel(mine, fd))
+        osim_err.append(rel(np.concatenate(at["velocities"]["b"]), fd))
+        M_os = np.array(at["M"])[np.ix_(c["u"], c["u"])]
+        M_err.append(rel(sk.tree().crba(q), M_os))
+    print(f"positions {max(pos_err):.1e}; velocities vs central differences of OpenSim's "
+          f"positions: these {max(mine_err):.1e}, OpenSim's {min(osim_err):.1e}.."
+          f"{max(osim_err):.1e}; calcM {min(M_err):.1e}..{max(M_err):.1e}")
+    assert max(pos_err) < 1e-14
+    assert max(mine_err) < 1e-8
+    assert min(osim_err) > 1e-3 and min(M_err) > 1e-4
+
+
+@needs_opensim
+def test_opensim_4_6_velocity_terms_of_one_coordinate_turning_three_axes(tmp_path):
+    """One coordinate moving all three rotations: OpenSim's positions, velocities and mass
+    matrix are this model's, but its body accelerations at zero udot (the velocity terms
+    Ḣu) are not the derivatives of its own body velocities along q + t u (u constant), which
+    this model's are; so its accelerations at speed differ (at rest they agree)."""
+    c = _fd_case(tmp_path, ONE_COORDINATE_THREE_ROTATIONS, "one_coordinate")
+    sk = c["sk"]
+    assert any("velocity-product" in n and "4.6" in n for n in sk.notes)
+    motion = body_motion(sk)
+    tree = sk.tree()
+    vel_err, M_err, mine_err, osim_err, udot_err, rest_err = [], [], [], [], [], []
+    for (q, v), at, plus, minus in zip(c["states"], c["at"], c["plus"], c["minus"],
+                                       strict=True):
+        mine = np.array(motion(q, v, np.zeros_like(v))).T  # ω, v, α, a (rows)
+        vel_err.append(rel(mine[:2].ravel(), np.concatenate(at["velocities"]["b"])))
+        M_err.append(rel(tree.crba(q), np.array(at["M"])))
+        fd = (np.concatenate(plus["velocities"]["b"])
+              - np.concatenate(minus["velocities"]["b"])) / (2 * H)
+        mine_err.append(rel(mine[2:].ravel(), fd))
+        osim_err.append(rel(np.concatenate(at["bias_accelerations"]["b"]), fd))
+        udot_err.append(rel(tree.aba(q, v), [at["udot"][n] for n in sk.mobility_names]))
+        rest_err.append(rel(tree.aba(q, 0 * v), -np.linalg.solve(
+            np.array(at["M"]), np.array(at["gravity"]))))
+    print(f"velocities {max(vel_err):.1e}, calcM {max(M_err):.1e}; accelerations at zero "
+          f"udot vs central differences of OpenSim's velocities: these {max(mine_err):.1e}, "
+          f"OpenSim's {min(osim_err):.1e}..{max(osim_err):.1e}; udot at speed "
+          f"{min(udot_err):.1e}..{max(udot_err):.1e}, at rest (M⁻¹ g) {max(rest_err):.1e}")
+    assert max(vel_err) < 1e-13 and max(M_err) < 1e-13 and max(rest_err) < 1e-12
+    assert max(mine_err) < 1e-7
+    assert min(osim_err) > 1e-4 and min(udot_err) > 1e-6

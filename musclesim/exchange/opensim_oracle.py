@@ -47,7 +47,8 @@ constraints, so a state should satisfy them): the mobility-space mass matrix ``M
 (``calcM``, u order), ``tree_forces`` = -``calcTreeEquivalentMobilityForces`` of the gravity
 body forces at the state (the tree's h(q, u)), ``gravity`` the same at zero speeds (g(q)),
 ``com``, each body's origin (``getPositionInGround``), rotation and spatial velocity
-(``getVelocityInGround``: angular, then the origin's linear velocity) in ground, the accelerations
+(``getVelocityInGround``: angular, then the origin's linear velocity) in ground and its
+acceleration at zero udot (``calcBodyAccelerationFromUDot``: the velocity terms), the accelerations
 of every coordinate after ``realizeAcceleration`` (constraints enforced: ``udot`` by name) and
 the largest position and velocity constraint errors of the state (``qerr``, ``uerr``).
 """
@@ -274,6 +275,8 @@ def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
         rest = osim.State(s)
         rest.setU(osim.Vector(nu, 0.0))
         om.realizeAcceleration(rest)
+        bias = osim.VectorOfSpatialVec()  # body accelerations at zero udot: velocity terms
+        matter.calcBodyAccelerationFromUDot(s, osim.Vector(nu, 0.0), bias)
         rotations = {}
         for b in bs:
             R = b.getTransformInGround(s).R().asMat33()
@@ -289,6 +292,9 @@ def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
             "rotations": rotations,
             "velocities": {b.getName(): [_vec(V.get(0), 3), _vec(V.get(1), 3)]
                            for b in bs for V in [b.getVelocityInGround(s)]},
+            "bias_accelerations": {b.getName(): [_vec(A.get(0), 3), _vec(A.get(1), 3)]
+                                   for b in bs
+                                   for A in [bias.get(int(b.getMobilizedBodyIndex()))]},
             "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
             "qerr": worst(s.getQErr()), "uerr": worst(s.getUErr())})
     return {"coordinates": names, "u_index": u_index, "bodies": [b.getName() for b in bs],

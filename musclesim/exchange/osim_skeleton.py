@@ -46,6 +46,13 @@ What is read:
   :class:`Coupling`; couplings on a coordinate that is itself coupled are composed onto the
   independent one (:class:`Composed`).
 
+Two CustomJoint patterns are noted as evaluated differently by OpenSim 4.6 itself (measured
+in tests/test_osim_skeleton.py, neither in the published models): a constant rotation of no
+coordinate before a moving one (OpenSim's velocities and mass matrix take it as zero, its
+positions do not), and some rotations driven by one coordinate (one coordinate moving all
+three, say: OpenSim's velocity-product terms are not the derivative of its velocities). This
+module follows the joint's X_FM(q), which OpenSim's positions match.
+
 Ignored with a note in :attr:`OsimSkeleton.notes`: display geometry, wrap objects, forces
 (muscles included), markers, controllers, probes, contact geometry, clamping (it limits
 ``setValue``, not the dynamics). Anything else in the skeleton's part of the file (other joint
@@ -64,6 +71,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from lxml import etree
 
 from ..errors import ModelFileError, UsageError
 from ..multibody.coupling import Constant, CoupledMultibody, Coupling, LinearFunction, SimmSpline
@@ -287,7 +295,7 @@ class OsimSkeleton:
                                                    self.source)
         return self._cache["tree"]
 
-    def _mobility_index(self) -> list[int]:
+    def mobility_index(self) -> list[int]:
         """The full-q index of every coordinate's joint, in :attr:`mobility_names` order."""
         model = self.model
         return [int(model.joints[model.getJointId(self.joint_of_coordinate[c])].idx_q)
@@ -297,7 +305,7 @@ class OsimSkeleton:
         """(q, v) of :meth:`tree` (every coordinate's value and velocity) at the independent
         (q_i, v_i) of :meth:`coupled` (numpy)."""
         cm = self.coupled()
-        idx = self._mobility_index()
+        idx = self.mobility_index()
         q = np.asarray(cm.configuration(np.asarray(q_i, float)), float)[idx]
         if v_i is None:
             return q, None
@@ -308,7 +316,7 @@ class OsimSkeleton:
         """Every coordinate's acceleration (the :meth:`tree` a) at (q_i, v_i, a_i)."""
         a = self.coupled().acceleration(np.asarray(q_i, float), np.asarray(v_i, float),
                                         np.asarray(a_i, float))
-        return np.asarray(a, float)[self._mobility_index()]
+        return np.asarray(a, float)[self.mobility_index()]
 
     def coordinate_values(self, q_i) -> dict[str, float]:
         """Every coordinate's value at the independent coordinates q_i."""
@@ -424,6 +432,8 @@ class _Reader:
             raise self.error(root, f"{len(models)} <Model> elements", valid="exactly one")
         self.model = models[0]
         self._index(self.model, "")
+        if "/ground" not in self.paths:  # OpenSim makes a Ground when the file has none
+            self.paths["/ground"] = etree.Element("Ground", name="ground")
 
     def _index(self, el, path: str) -> None:
         for c in _elements(el):
@@ -577,10 +587,49 @@ class _Reader:
         kids = [c for c in _elements(el) if c.tag not in ("coordinates", "axis")]
         if not kids:
             return None
+        if len(kids) == 1 and kids[0].tag == "function":  # <function><LinearFunction>...
+            kids = _elements(kids[0])
         if len(kids) != 1:
             raise self.error(el, f"{what} holds {len(kids)} elements",
                              valid="one function: " + ", ".join(FUNCTION_TYPES))
         return self.function(kids[0])
+
+
+def _simbody_caveats(jname: str, axes: list[_Axis], order: list[str]) -> list[str]:
+    """Notes on two CustomJoint patterns that OpenSim 4.6 (its Simbody FunctionBased
+    mobilizer) evaluates inconsistently, measured in tests/test_osim_skeleton.py: musclesim
+    follows the joint's kinematics X_FM(q), as OpenSim's positions do.
+
+    1. A constant rotation of no coordinate before a moving one: OpenSim's velocities and
+       calcM take that rotation as zero (its positions do not).
+    2. The velocity-product terms Ḣu take the angular velocity after the first rotation as
+       that of the first mobility alone (and, with three or more mobilities, the one after the
+       second rotation as that of all mobilities but the third): wrong when the first
+       mobility also moves the third rotation, another one moves the first rotation, or the
+       third mobility moves the first or second rotation (the second, or third, rotation
+       moving)."""
+    rot = axes[:3]
+    moving = [a.coordinate is not None and not isinstance(a.function, Constant) for a in rot]
+    out = []
+    for k in (0, 1):
+        a = rot[k]
+        if a.coordinate is None and _value(a.function, 0.0) != 0.0 and any(moving[k + 1:]):
+            out.append(f"CustomJoint '{jname}': its constant {a.name} (no coordinate) precedes a "
+                       "moving rotation; OpenSim 4.6's velocities and mass matrix take it as "
+                       "zero (its positions do not), so OpenSim's dynamics of this joint "
+                       "differ from these")
+
+    def drives(mob: int, r: int) -> bool:
+        return mob < len(order) and moving[r] and rot[r].coordinate == order[mob]
+
+    col1 = moving[1] and ((moving[0] and rot[0].coordinate != order[0]) or drives(0, 2))
+    col2 = len(order) > 2 and moving[2] and (drives(2, 0) or drives(2, 1))
+    if col1 or col2:
+        out.append(f"CustomJoint '{jname}': its rotations are driven in a pattern whose "
+                   "velocity-product terms OpenSim 4.6 evaluates wrongly (its accelerations "
+                   "at non-zero speed differ from these; positions, velocities, mass matrix "
+                   "and accelerations at rest agree)")
+    return out
 
 
 def _names(text: str | None) -> list[str]:
@@ -757,6 +806,8 @@ class _Builder:
             celems = self.coordinates_of(j, jname, jtype, None, count)
             order = list(celems)
         axes = self.read_axes(j, jname, jtype, order)
+        if jtype == "CustomJoint":
+            self.notes += _simbody_caveats(jname, axes, order)
         if jtype in ("BallJoint", "FreeJoint"):
             self.angular.append((order[0], order[1], order[2]))
         jP = self.body_joint[pb]
@@ -1030,10 +1081,13 @@ def read_osim_skeleton(path: str | Path) -> OsimSkeleton:
                 _read_couplers(r, constraint_set, coords, notes))
     couplings, joint_couplings, locked = _couplings(r, b, coords, couplers)
     cm_names = _independent_names(model, couplings, coords)
-    mobility = [c for c in _joint_order(model, coords)]
+    mobility = _joint_order(model, coords)
     if any(c.clamped for c in coords.values()):
         notes.append("clamped coordinates: clamping limits OpenSim's setValue, not the "
                      "dynamics; ranges are in OsimSkeleton.coordinates")
+    if locked:
+        notes.append("locked coordinates held at their default values: "
+                     + ", ".join(f"{c} = {v:g}" for c, v in locked.items()))
     if b.angular:
         notes.append("Ball/Free joints: the velocities here are the Euler angles' rates; "
                      "OpenSim's speeds are angular velocities (opensim_speed_matrix)")
