@@ -18,7 +18,8 @@ Request (all optional but ``model``)::
      "moco_trajectory": "traj.sto",   # a states-and-controls file for opensim.MocoTrajectory
      "inverse_dynamics": {"coordinates": "q.mot", "output": "id.sto"},  # InverseDynamicsTool
      "log_level": "warn",             # OpenSim console log level (no opensim.log is written)
-     "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]}}
+     "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
+     "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -51,6 +52,12 @@ body forces at the state (the tree's h(q, u)), ``gravity`` the same at zero spee
 acceleration at zero udot (``calcBodyAccelerationFromUDot``: the velocity terms), the accelerations
 of every coordinate after ``realizeAcceleration`` (constraints enforced: ``udot`` by name) and
 the largest position and velocity constraint errors of the state (``qerr``, ``uerr``).
+
+For ``paths`` (every muscle's path, :func:`_paths`; coordinate values set without clamping or
+enforcing constraints, then ``realizePosition``): the muscle names and classes, and per state
+each muscle's ``getLength`` and ``getGeometryPath().getLength``, the names of the points of
+its current path (``getCurrentPath``: the active ones), and ``computeMomentArm(state,
+coordinate)`` for each coordinate named in ``coordinates`` (default: all), by name.
 """
 
 from __future__ import annotations
@@ -195,6 +202,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
     if request.get("skeleton"):
         out["skeleton"] = _skeleton(osim, om, osim.State(s), request["skeleton"])
 
+    if request.get("paths"):
+        out["paths"] = _paths(osim, om, osim.State(s), request["paths"])
+
     if request.get("states_file"):
         table = osim.TimeSeriesTable(str(request["states_file"]))
         traj = osim.StatesTrajectory.createFromStatesTable(om, table)
@@ -299,6 +309,34 @@ def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
             "qerr": worst(s.getQErr()), "uerr": worst(s.getUErr())})
     return {"coordinates": names, "u_index": u_index, "bodies": [b.getName() for b in bs],
             "nu": nu, "total_mass": om.getTotalMass(s), "states": rows}
+
+
+def _paths(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
+    """Muscle path lengths, current points and moment arms (module doc) at ``job["states"]``."""
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    wanted = job.get("coordinates") or [c.getName() for c in cs]
+    by_name = {c.getName(): c for c in cs}
+    muscles = om.getMuscles()
+    ms = [muscles.get(i) for i in range(muscles.getSize())]
+    rows = []
+    for st in job.get("states", []):
+        for c in cs:
+            if c.getName() in st:
+                c.setValue(s, float(st[c.getName()]), False)
+        om.realizePosition(s)
+        lengths, path_lengths, points, arms = {}, {}, {}, {}
+        for m in ms:
+            gp = m.getGeometryPath()
+            lengths[m.getName()] = m.getLength(s)
+            path_lengths[m.getName()] = gp.getLength(s)
+            current = gp.getCurrentPath(s)
+            points[m.getName()] = [current.get(i).getName() for i in range(current.getSize())]
+            arms[m.getName()] = {n: m.computeMomentArm(s, by_name[n]) for n in wanted}
+        rows.append({"q": {c.getName(): c.getValue(s) for c in cs}, "lengths": lengths,
+                     "path_lengths": path_lengths, "points": points, "moment_arms": arms})
+    return {"muscles": [m.getName() for m in ms],
+            "classes": [m.getConcreteClassName() for m in ms], "states": rows}
 
 
 def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
