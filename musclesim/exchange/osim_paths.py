@@ -51,6 +51,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from ..errors import ModelFileError
 from ..multibody.coupling import Constant, CoupledMultibody
 from .osim_import import _elements, _text
 from .osim_skeleton import OsimSkeleton, _objects, _Reader, read_osim_skeleton
@@ -320,6 +321,13 @@ class OsimPaths:
 # --- reading --------------------------------------------------------------------------------------
 
 
+def _unsupported(r: _Reader, el, what: str, valid: str) -> ModelFileError:
+    name = el.get("name")
+    label = f"<{el.tag}" + (f" name='{name}'" if name else "") + ">"
+    return r.error(el, f"{label} {what} is not supported by musclesim's OpenSim path reader",
+                   valid=valid)
+
+
 def _frame(r: _Reader, sk: OsimSkeleton, el) -> tuple[str, str | None, np.ndarray, np.ndarray]:
     parent = r.resolve(el, _text(el, "socket_parent_frame"), "socket_parent_frame")
     body, X = r.frame_pose(parent)
@@ -344,9 +352,12 @@ def _coordinate(r: _Reader, sk: OsimSkeleton, el, socket: str) -> str:
 
 def _point(r: _Reader, sk: OsimSkeleton, el, owner: str) -> OsimPathPoint:
     if el.tag not in POINT_TYPES:
-        raise r.unsupported(el, f"in the path of '{owner}'", ", ".join(POINT_TYPES))
+        raise _unsupported(r, el, f"in the path of '{owner}'", ", ".join(POINT_TYPES))
     name = el.get("name") or "?"
-    r.check_parts(el, POINT_PARTS[el.tag], f"{el.tag} '{name}'")
+    for c in _elements(el):
+        if c.tag not in POINT_PARTS[el.tag]:
+            raise _unsupported(r, c, f"inside {el.tag} '{name}'",
+                               ", ".join(sorted(POINT_PARTS[el.tag])))
     body, frame, R, p = _frame(r, sk, el)
     if el.tag == "MovingPathPoint":
         functions, coords = [], []
@@ -374,11 +385,14 @@ def _point(r: _Reader, sk: OsimSkeleton, el, owner: str) -> OsimPathPoint:
 
 def _path(r: _Reader, sk: OsimSkeleton, force, gp) -> OsimPath:
     name = force.get("name") or "?"
-    r.check_parts(gp, PATH_PARTS, f"the GeometryPath of '{name}'")
+    for c in _elements(gp):
+        if c.tag not in PATH_PARTS:
+            raise _unsupported(r, c, f"inside the GeometryPath of '{name}'",
+                               ", ".join(sorted(PATH_PARTS)))
     wraps = gp.find("PathWrapSet")
     if wraps is not None:
         for w in _objects(r, wraps):
-            raise r.unsupported(w, f"(wrapping of the path of '{name}' over "
+            raise _unsupported(r, w, f"(wrapping of the path of '{name}' over "
                                 f"'{_text(w, 'wrap_object') or '?'}')",
                                 "paths of PathPoint, ConditionalPathPoint, MovingPathPoint "
                                 "without wrapping")
@@ -404,7 +418,7 @@ def read_osim_paths(path: str | Path, skeleton: OsimSkeleton | None = None) -> O
             others = [c for c in _elements(force) if c.tag.endswith("Path")
                       and c.tag != "GeometryPath"]
             if others:
-                raise r.unsupported(others[0], f"(the path of '{force.get('name')}')",
+                raise _unsupported(r, others[0], f"(the path of '{force.get('name')}')",
                                     "GeometryPath")
             if not gps:
                 continue
