@@ -19,7 +19,9 @@ Request (all optional but ``model``)::
      "inverse_dynamics": {"coordinates": "q.mot", "output": "id.sto"},  # InverseDynamicsTool
      "log_level": "warn",             # OpenSim console log level (no opensim.log is written)
      "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
-     "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]}}
+     "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]},
+     "muscles": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
+                 "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -58,6 +60,18 @@ enforcing constraints, then ``realizePosition``): the muscle names and classes, 
 each muscle's ``getLength`` and ``getGeometryPath().getLength``, the names of the points of
 its current path (``getCurrentPath``: the active ones), and ``computeMomentArm(state,
 coordinate)`` for each coordinate named in ``coordinates`` (default: all), by name.
+
+For ``muscles`` (every muscle's static equilibrium, :func:`_muscles`, answered as
+``muscles_equilibrium``; in a copy of the model whose muscles get ``variant``'s
+``ignore_tendon_compliance`` and, Millard's, ``fiber_damping`` when given): per muscle its
+class, ``getMinimumFiberLength``, ``getMinimumActivation`` and, for Millard2012EquilibriumMuscle,
+the fibre damping in use and its active-force-length curve's minimum value after OpenSim's
+adjustments; then for every state (coordinate values set without clamping, all speeds zero) and
+every activation a of ``activations``: every muscle's ``setActivation(a)``,
+``Model.equilibrateMuscles``, ``realizeDynamics``, and per muscle ``getFiberLength``,
+``getPennationAngle``, ``getTendonLength``, ``getTendonForce``, ``getActuation``,
+``getActiveForceLengthMultiplier``, ``getPassiveForceMultiplier``, ``getFiberVelocity`` and
+``getActivation`` (or ``error``: OpenSim's message when it cannot equilibrate).
 """
 
 from __future__ import annotations
@@ -205,6 +219,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
     if request.get("paths"):
         out["paths"] = _paths(osim, om, osim.State(s), request["paths"])
 
+    if request.get("muscles"):
+        out["muscles_equilibrium"] = _muscles(osim, om, request["muscles"])
+
     if request.get("states_file"):
         table = osim.TimeSeriesTable(str(request["states_file"]))
         traj = osim.StatesTrajectory.createFromStatesTable(om, table)
@@ -337,6 +354,71 @@ def _paths(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
                      "path_lengths": path_lengths, "points": points, "moment_arms": arms})
     return {"muscles": [m.getName() for m in ms],
             "classes": [m.getConcreteClassName() for m in ms], "states": rows}
+
+
+def _muscles(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """Every muscle's static equilibrium (module doc) at ``job["states"]`` x ``activations``."""
+    variant = job.get("variant") or {}
+    om = osim.Model(om)  # a copy: the variant changes its muscles' properties
+    for i in range(om.getMuscles().getSize()):
+        m = om.updMuscles().get(i)
+        if "ignore_tendon_compliance" in variant:
+            m.set_ignore_tendon_compliance(bool(variant["ignore_tendon_compliance"]))
+        mm = osim.Millard2012EquilibriumMuscle.safeDownCast(m)
+        if mm is not None and "fiber_damping" in variant:
+            mm.set_fiber_damping(float(variant["fiber_damping"]))
+    s = om.initSystem()
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    muscles = om.getMuscles()
+    ms = [muscles.get(i) for i in range(muscles.getSize())]
+    info = []
+    for m in ms:
+        entry: dict[str, Any] = {"name": m.getName(), "class": m.getConcreteClassName(),
+                                 "ignore_tendon_compliance": bool(
+                                     m.get_ignore_tendon_compliance())}
+        for cls in (osim.Millard2012EquilibriumMuscle, osim.Thelen2003Muscle):
+            d = cls.safeDownCast(m)
+            if d is not None:
+                entry["minimum_fiber_length"] = d.getMinimumFiberLength()
+                entry["minimum_activation"] = d.getMinimumActivation()
+        mm = osim.Millard2012EquilibriumMuscle.safeDownCast(m)
+        if mm is not None:
+            entry["fiber_damping"] = mm.getFiberDamping()
+            entry["use_fiber_damping"] = bool(mm.getUseFiberDamping())
+            entry["active_minimum_value"] = mm.getActiveForceLengthCurve().getMinValue()
+        info.append(entry)
+    rows = []
+    for st in job.get("states", []):
+        for a in job.get("activations", [0.5]):
+            for c in cs:
+                if c.getName() in st:
+                    c.setValue(s, float(st[c.getName()]), False)
+                c.setSpeedValue(s, 0.0)
+            for m in ms:
+                m.setActivation(s, float(a))
+            row: dict[str, Any] = {"activation": float(a)}
+            try:
+                om.equilibrateMuscles(s)
+                om.realizeDynamics(s)
+            except Exception as exc:  # OpenSim's MuscleCannotEquilibrate and the like
+                row["error"] = str(exc)[-2000:]
+                rows.append(row)
+                continue
+            out: dict[str, dict[str, float]] = {}
+            for m in ms:
+                out[m.getName()] = {
+                    "length": m.getLength(s), "fiber_length": m.getFiberLength(s),
+                    "pennation_angle": m.getPennationAngle(s),
+                    "tendon_length": m.getTendonLength(s),
+                    "tendon_force": m.getTendonForce(s), "actuation": m.getActuation(s),
+                    "active_force_length": m.getActiveForceLengthMultiplier(s),
+                    "passive_force": m.getPassiveForceMultiplier(s),
+                    "fiber_velocity": m.getFiberVelocity(s),
+                    "activation": m.getActivation(s)}
+            row["muscles"] = out
+            rows.append(row)
+    return {"muscles": info, "states": rows}
 
 
 def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
