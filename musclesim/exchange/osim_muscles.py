@@ -322,6 +322,7 @@ class OsimMuscle:
             clamped = f_lo >= 0.0
             lm = self._solve(lmt, a, lo, hi, f_lo, f_hi, ~clamped)
             lm = np.where(clamped, lmin, lm)
+            clamped = clamped | (lm <= lmin)  # OpenSim's clamped fibre state (lM <= minimum)
         if strict and clamped.any():
             k = int(np.flatnonzero(clamped)[0])
             raise UsageError(
