@@ -67,7 +67,7 @@ def _setup(name: str, variant: dict | None = None) -> dict:
     if HAS_OPENSIM:
         states = [dict(zip(sk.mobility_names, sk.mobility_state(qi)[0].tolist(), strict=True))
                   for qi in qis]
-        answer = opensim_evaluate({"model": str(file), "muscles": {
+        answer = opensim_evaluate({"model": str(file), "muscle_equilibrium": {
             "states": states, "activations": ACTIVATIONS, "variant": variant or {}}}
                                   )["muscles_equilibrium"]
     assert paths.names == muscles.names

@@ -7,7 +7,9 @@
 * :func:`read_osim_skeleton`: the body and joint tree of any OpenSim 4 model (CustomJoints,
   couplers, welds, floating bases) as a ``pin.Model`` with its coupled coordinates, for
   :mod:`musclesim.multibody` (:mod:`.osim_skeleton`); :func:`read_osim_paths`: every muscle's
-  path on it (path, conditional and moving points: lengths and moment arms, :mod:`.osim_paths`).
+  path on it (path, conditional and moving points: lengths and moment arms, :mod:`.osim_paths`);
+  :func:`read_osim_muscles`: Millard2012 and Thelen2003 muscles with their static equilibrium
+  (:mod:`.osim_muscles`).
 * :func:`write_motion`, :func:`write_states`: a trajectory as an OpenSim motion file (degrees)
   and an OpenSim 4 states file (:mod:`.osim_files`); :func:`write_moco_trajectory`: its states
   and controls as a file ``opensim.MocoTrajectory`` reads (:mod:`.moco`).
@@ -25,9 +27,10 @@ from .moco import write_moco_trajectory
 from .osim_export import export_osim
 from .osim_files import state_labels, write_motion, write_states
 from .osim_import import convert_osim, load_osim
+from .osim_muscles import OsimMuscles, read_osim_muscles
 from .osim_paths import OsimPaths, read_osim_paths
 from .osim_skeleton import OsimSkeleton, read_osim_skeleton
 
-__all__ = ["OsimPaths", "OsimSkeleton", "convert_osim", "export_osim", "load_osim",
-           "read_osim_paths", "read_osim_skeleton", "state_labels", "write_moco_trajectory",
-           "write_motion", "write_states"]
+__all__ = ["OsimMuscles", "OsimPaths", "OsimSkeleton", "convert_osim", "export_osim",
+           "load_osim", "read_osim_muscles", "read_osim_paths", "read_osim_skeleton",
+           "state_labels", "write_moco_trajectory", "write_motion", "write_states"]

@@ -20,7 +20,7 @@ Request (all optional but ``model``)::
      "log_level": "warn",             # OpenSim console log level (no opensim.log is written)
      "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
      "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]},
-     "muscles": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
+     "muscle_equilibrium": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
                  "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
@@ -61,7 +61,7 @@ each muscle's ``getLength`` and ``getGeometryPath().getLength``, the names of th
 its current path (``getCurrentPath``: the active ones), and ``computeMomentArm(state,
 coordinate)`` for each coordinate named in ``coordinates`` (default: all), by name.
 
-For ``muscles`` (every muscle's static equilibrium, :func:`_muscles`, answered as
+For ``muscle_equilibrium`` (every muscle's static equilibrium, :func:`_muscles`, answered as
 ``muscles_equilibrium``; in a copy of the model whose muscles get ``variant``'s
 ``ignore_tendon_compliance`` and, Millard's, ``fiber_damping`` when given): per muscle its
 class, ``getMinimumFiberLength``, ``getMinimumActivation`` and, for Millard2012EquilibriumMuscle,
@@ -219,8 +219,8 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
     if request.get("paths"):
         out["paths"] = _paths(osim, om, osim.State(s), request["paths"])
 
-    if request.get("muscles"):
-        out["muscles_equilibrium"] = _muscles(osim, om, request["muscles"])
+    if request.get("muscle_equilibrium"):  # not "muscles": the states request's muscle names
+        out["muscles_equilibrium"] = _muscles(osim, om, request["muscle_equilibrium"])
 
     if request.get("states_file"):
         table = osim.TimeSeriesTable(str(request["states_file"]))
