@@ -68,6 +68,7 @@ from ..errors import ModelFileError
 from .frames import MS_FROM_OSIM, matrix_from_body_xyz, rpy_from_matrix, snap
 from .osim_export import HEEL_MARKER_NAME, SETTINGS_MARKER
 from .osim_inventory import unread_components
+from .osim_xml import OsimReader, _elements, _text
 from .toml_text import dumps
 
 log = logging.getLogger("musclesim.exchange.osim_import")
@@ -80,11 +81,6 @@ SUPPORTED = ("Ground, Body, PhysicalOffsetFrame, PinJoint (a serial chain from g
              "ExpressionBasedCoordinateForce (the heel spring), Markers, display geometry")
 """What the importer reads, for error messages."""
 
-SET_NAMES = {"BodySet": "bodyset", "JointSet": "jointset", "ForceSet": "forceset",
-             "MarkerSet": "markerset", "ControllerSet": "controllerset",
-             "ConstraintSet": "constraintset", "ContactGeometrySet": "contactgeometryset",
-             "ProbeSet": "probeset", "ComponentSet": "componentset", "Ground": "ground",
-             "GeometryPath": "path"}
 EMPTY_SETS = {"ControllerSet": "a controller", "ConstraintSet": "a constraint",
               "ContactGeometrySet": "contact geometry", "ProbeSet": "a probe",
               "ComponentSet": "an extra component"}
@@ -102,7 +98,6 @@ PASSIVE_LAW = re.compile(rf"^([0-9]+)\*\(({_SNUM})\*exp\(({_SNUM})\*\(q([-+]{_NU
                          rf"([-+]{_NUM})\*exp\(({_SNUM})\*\(q([-+]{_NUM})\)\)\)$")
 """A passive joint moment as :func:`.osim_export.passive_expression` writes it:
 ``L*(k1*exp(k2*(q-theta2))+k3*exp(k4*(q-theta1)))``."""
-QUALIFIED_TAG = re.compile(rb"<(/?)([A-Za-z_][A-Za-z0-9_.-]*)::")
 
 DEGROOTE = {  # property -> (OpenSim default, required value or None (any), what musclesim has)
     "max_isometric_force": (1000.0, None, ""),
@@ -163,91 +158,13 @@ class _Muscle:
     points: list[tuple[str, np.ndarray, int]]  # (body, location in body frame, line)
 
 
-class _Reader:
+class _Reader(OsimReader):
     """One pass over the XML: component paths, frames, and the supported elements."""
 
-    def __init__(self, file: Path) -> None:
-        self.file = file
-        self.fname = str(file)
-        self.tree = _parse(file)
-        root = self.tree.getroot()
-        if root.tag != "OpenSimDocument":
-            raise self.error(root, f"the root element is <{root.tag}>, not <OpenSimDocument>",
-                             valid="an OpenSim 4 model file")
-        version = root.get("Version", "")
-        if not version.isdigit() or int(version) < 40000:
-            raise self.error(root, f"OpenSimDocument Version = '{version}' is not an OpenSim 4 "
-                             "file (OpenSim 3 keeps joints inside bodies)",
-                             valid="Version >= 40000 (open and save the model in OpenSim 4)")
-        models = [c for c in root if c.tag == "Model"]
-        if len(models) != 1:
-            raise self.error(root, f"{len(models)} <Model> elements", valid="exactly one")
-        self.model = models[0]
-        self.paths: dict[str, Any] = {}
-        self.path_of: dict[Any, str] = {}
-        self._index(self.model, "")
-
-    # --- errors ---------------------------------------------------------------------------
-    def error(self, el, problem: str, *, valid: str | None = None) -> ModelFileError:
-        return ModelFileError(self.fname, problem, row=getattr(el, "sourceline", None),
-                              field=self.where(el), valid=valid)
-
-    def where(self, el) -> str:
-        """The component path of ``el``, or of its component ancestor plus its tags."""
-        paths = getattr(self, "path_of", {})
-        tail: list[str] = []
-        node = el
-        while node is not None and node not in paths:
-            if isinstance(node.tag, str) and node.tag not in ("objects", "components",
-                                                              "frames", "coordinates"):
-                tail.append(node.tag)
-            node = node.getparent()
-            if node is not None and node.tag == "OpenSimDocument":
-                node = None
-        if node is None:
-            return _describe(el)
-        return "/".join([paths[node], *reversed(tail)])
+    READER = "musclesim's OpenSim importer"
 
     def unsupported(self, el, what: str = "", valid: str = SUPPORTED) -> ModelFileError:
-        name = el.get("name")
-        label = f"<{el.tag}" + (f" name='{name}'" if name is not None else "") + ">"
-        return self.error(el, f"{label} {what}is not supported by musclesim's OpenSim importer"
-                          .replace("  ", " "), valid=valid)
-
-    # --- component tree -------------------------------------------------------------------
-    def _index(self, el, path: str) -> None:
-        for c in _elements(el):
-            name = c.get("name") or SET_NAMES.get(c.tag)
-            if name is not None and c.tag[:1].isupper():
-                p = f"{path}/{name}"
-                self.paths.setdefault(p, c)
-                self.path_of[c] = p
-                self._index(c, p)
-            else:
-                self._index(c, path)
-
-    def resolve(self, owner, text: str | None, socket: str):
-        """The element a socket path names, relative to its owner component ``owner``."""
-        if not text or not text.strip():
-            raise self.error(owner, f"socket '{socket}' is empty", valid="a component path")
-        text = text.strip()
-        base = "" if text.startswith("/") else self.path_of.get(owner, "")
-        parts: list[str] = [p for p in base.split("/") if p]
-        for p in text.split("/"):
-            if p in ("", "."):
-                continue
-            if p == "..":
-                if parts:
-                    parts.pop()
-            else:
-                parts.append(p)
-        path = "/" + "/".join(parts)
-        el = self.paths.get(path)
-        if el is None:
-            raise self.error(owner, f"socket '{socket}' = '{text}' names no component "
-                             f"(resolved to '{path}')", valid="the path of a Body, Ground or "
-                             "PhysicalOffsetFrame")
-        return el
+        return super().unsupported(el, what, valid)
 
     def frame_pose(self, el, seen: tuple = ()) -> tuple[str, np.ndarray, np.ndarray]:
         """(body, R, t) of a physical frame: its orientation and origin in its body's frame."""
@@ -271,85 +188,6 @@ class _Reader:
         t = self.vec(el, "translation", 3, (0.0, 0.0, 0.0))
         R = matrix_from_body_xyz(self.vec(el, "orientation", 3, (0.0, 0.0, 0.0)))
         return body, snap(R0 @ R), t0 + R0 @ t
-
-    # --- values ---------------------------------------------------------------------------
-    def vec(self, el, tag: str, n: int, default=None) -> np.ndarray:
-        sub = el.find(tag)
-        if sub is None or sub.text is None or not sub.text.strip():
-            if default is None:
-                raise self.error(el, f"<{tag}> is missing", valid=f"{n} numbers")
-            return np.array(default, float)
-        raw = sub.text.replace("(", " ").replace(")", " ").replace(",", " ").split()
-        try:
-            vals = np.array([float(v) for v in raw], float)
-        except ValueError:
-            raise self.error(sub, f"<{tag}> = '{sub.text.strip()}' is not {n} numbers",
-                             valid=f"{n} numbers") from None
-        if vals.shape != (n,) or not np.all(np.isfinite(vals)):
-            raise self.error(sub, f"<{tag}> = '{sub.text.strip()}' is not {n} finite numbers",
-                             valid=f"{n} numbers")
-        return vals
-
-    def num(self, el, tag: str, default: float | None = None, rule: str = "any") -> float:
-        v = float(self.vec(el, tag, 1, None if default is None else (default,))[0])
-        sub = el.find(tag)
-        at = sub if sub is not None else el
-        if rule == "pos" and v <= 0:
-            raise self.error(at, f"<{tag}> = {v:g} must be positive", valid="a number > 0")
-        if rule == "nonneg" and v < 0:
-            raise self.error(at, f"<{tag}> = {v:g} must not be negative",
-                             valid="a number >= 0")
-        return v
-
-    def flag(self, el, tag: str, default: bool) -> bool:
-        sub = el.find(tag)
-        if sub is None or sub.text is None:
-            return default
-        t = sub.text.strip().lower()
-        if t in ("true", "1"):
-            return True
-        if t in ("false", "0"):
-            return False
-        raise self.error(sub, f"<{tag}> = '{sub.text.strip()}' is not true/false",
-                         valid="true, false")
-
-
-# --- XML helpers -------------------------------------------------------------------------------
-def _parse(file: Path):
-    if not file.is_file():
-        raise ModelFileError(str(file), "file not found")
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=False,
-                             huge_tree=False)
-    try:
-        data = file.read_bytes()
-    except OSError as exc:
-        raise ModelFileError(str(file), f"cannot read the file: {exc}") from None
-    # OpenSim writes some list properties with a class-qualified tag
-    # (<HuntCrossleyForce::ContactParametersSet>): well-formed XML 1.0, but a namespace error
-    # to a namespace-aware parser; renamed in place (same lines) to <HuntCrossleyForce__...>
-    data = QUALIFIED_TAG.sub(rb"<\1\2__", data)
-    try:
-        return etree.parse(io.BytesIO(data), parser, base_url=str(file))
-    except etree.XMLSyntaxError as exc:
-        line = exc.position[0] if exc.position else None
-        tag = re.search(r"\btag (\w+)", exc.msg or "")
-        raise ModelFileError(str(file), f"the file is not well-formed XML: {exc.msg}", row=line,
-                             field=tag.group(1) if tag else None,
-                             valid="a well-formed OpenSim 4 model file") from None
-
-
-def _elements(el):
-    return [c for c in el if isinstance(c.tag, str)]
-
-
-def _text(el, tag: str) -> str | None:
-    sub = el.find(tag)
-    return None if sub is None or sub.text is None else sub.text.strip()
-
-
-def _describe(el) -> str:
-    name = el.get("name") if hasattr(el, "get") else None
-    return f"{el.tag}" + (f" '{name}'" if name else "")
 
 
 def _objects(reader: _Reader, set_el) -> list:

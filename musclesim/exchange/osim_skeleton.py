@@ -75,7 +75,7 @@ from lxml import etree
 
 from ..errors import ModelFileError, UsageError
 from ..multibody.coupling import Constant, CoupledMultibody, Coupling, LinearFunction, SimmSpline
-from .osim_import import _elements, _parse, _text
+from .osim_xml import OsimReader, _elements, _text
 
 JOINT_TYPES = ("CustomJoint", "PinJoint", "SliderJoint", "PlanarJoint", "BallJoint", "FreeJoint",
                "WeldJoint")
@@ -409,90 +409,21 @@ class _Inertia:
         return pin.Inertia(0.0, np.zeros(3), 0.5 * (self.Ibar + self.Ibar.T))
 
 
-class _Reader:
-    """One .osim file: component paths, frames, values and errors."""
+class _Reader(OsimReader):
+    """One .osim file (:class:`.osim_xml.OsimReader`) with the frames and functions the
+    skeleton needs."""
+
+    READER = "musclesim's OpenSim skeleton reader"
 
     def __init__(self, file: Path) -> None:
-        self.file = file
-        self.fname = str(file)
-        self.paths: dict[str, Any] = {}
-        self.path_of: dict[Any, str] = {}
-        self.tree = _parse(file)
-        root = self.tree.getroot()
-        if root.tag != "OpenSimDocument":
-            raise self.error(root, f"the root element is <{root.tag}>, not <OpenSimDocument>",
-                             valid="an OpenSim 4 model file")
-        version = root.get("Version", "")
-        if not version.isdigit() or int(version) < 40000:
-            raise self.error(root, f"OpenSimDocument Version = '{version}' is not an OpenSim 4 "
-                             "file (OpenSim 3 keeps joints inside bodies)",
-                             valid="Version >= 40000 (open and save the model in OpenSim 4)")
-        models = [c for c in _elements(root) if c.tag == "Model"]
-        if len(models) != 1:
-            raise self.error(root, f"{len(models)} <Model> elements", valid="exactly one")
-        self.model = models[0]
-        self._index(self.model, "")
+        super().__init__(file)
         if "/ground" not in self.paths:  # OpenSim makes a Ground when the file has none
             self.paths["/ground"] = etree.Element("Ground", name="ground")
-
-    def _index(self, el, path: str) -> None:
-        for c in _elements(el):
-            name = c.get("name") or SET_NAMES.get(c.tag)
-            if name is not None and c.tag[:1].isupper():
-                p = f"{path}/{name}"
-                self.paths.setdefault(p, c)
-                self.path_of[c] = p
-                self._index(c, p)
-            else:
-                self._index(c, path)
-
-    def where(self, el) -> str:
-        node, tail = el, []
-        while node is not None and node not in self.path_of:
-            if node.tag not in ("objects", "components", "frames", "coordinates"):
-                tail.append(node.tag)
-            node = node.getparent()
-            if node is not None and node.tag == "OpenSimDocument":
-                node = None
-        base = self.path_of.get(node, "") if node is not None else ""
-        return "/".join([base, *reversed(tail)]) if tail else (base or el.tag)
-
-    def error(self, el, problem: str, *, valid: str | None = None) -> ModelFileError:
-        return ModelFileError(self.fname, problem, row=getattr(el, "sourceline", None),
-                              field=self.where(el), valid=valid)
-
-    def unsupported(self, el, what: str, valid: str) -> ModelFileError:
-        name = el.get("name")
-        label = f"<{el.tag}" + (f" name='{name}'" if name else "") + ">"
-        return self.error(el, f"{label} {what} is not supported by musclesim's OpenSim "
-                          "skeleton reader", valid=valid)
 
     def check_parts(self, el, allowed: set[str], what: str) -> None:
         for c in _elements(el):
             if c.tag not in allowed:
                 raise self.unsupported(c, f"inside {what}", ", ".join(sorted(allowed)))
-
-    def resolve(self, owner, text: str | None, socket: str):
-        """The element a socket path names, relative to its owner component."""
-        if not text:
-            raise self.error(owner, f"socket '{socket}' is empty", valid="a component path")
-        base = "" if text.startswith("/") else self.path_of.get(owner, "")
-        parts = [p for p in base.split("/") if p]
-        for p in text.split("/"):
-            if p in ("", "."):
-                continue
-            if p == "..":
-                if parts:
-                    parts.pop()
-            else:
-                parts.append(p)
-        path = "/" + "/".join(parts)
-        el = self.paths.get(path)
-        if el is None:
-            raise self.error(owner, f"socket '{socket}' = '{text}' names no component "
-                             f"(resolved to '{path}')",
-                             valid="the path of a Body, Ground or PhysicalOffsetFrame")
-        return el
 
     def frame_pose(self, el, seen: tuple = ()) -> tuple[str, pin.SE3]:
         """(body, X_BF): the body a physical frame is fixed to and its pose in the body."""
@@ -511,44 +442,6 @@ class _Reader:
         X = pin.SE3(_euler_xyz(self.vec(el, "orientation", 3, (0.0, 0.0, 0.0))),
                     self.vec(el, "translation", 3, (0.0, 0.0, 0.0)))
         return body, X0 * X
-
-    def numbers(self, el, tag: str | None, n: int | None = None, default=None) -> np.ndarray:
-        sub = el if tag is None else el.find(tag)
-        label = el.tag if tag is None else tag
-        if sub is None or sub.text is None or not sub.text.strip():
-            if default is None:
-                raise self.error(el if sub is None else sub, f"<{label}> is missing or empty",
-                                 valid="numbers" if n is None else f"{n} numbers")
-            return np.array(default, float)
-        raw = sub.text.replace("(", " ").replace(")", " ").replace(",", " ").split()
-        try:
-            vals = np.array([float(v) for v in raw], float)
-        except ValueError:
-            raise self.error(sub, f"<{label}> = '{sub.text.strip()}' is not numbers",
-                             valid="numbers" if n is None else f"{n} numbers") from None
-        if (n is not None and vals.shape != (n,)) or not np.all(np.isfinite(vals)):
-            raise self.error(sub, f"<{label}> = '{sub.text.strip()}' is not "
-                             + (f"{n} " if n is not None else "") + "finite numbers",
-                             valid="numbers" if n is None else f"{n} numbers")
-        return vals
-
-    def vec(self, el, tag: str, n: int, default=None) -> np.ndarray:
-        return self.numbers(el, tag, n, default)
-
-    def num(self, el, tag: str, default: float | None = None) -> float:
-        return float(self.numbers(el, tag, 1, None if default is None else (default,))[0])
-
-    def flag(self, el, tag: str, default: bool) -> bool:
-        sub = el.find(tag)
-        if sub is None or sub.text is None or not sub.text.strip():
-            return default
-        t = sub.text.strip().lower()
-        if t in ("true", "1"):
-            return True
-        if t in ("false", "0"):
-            return False
-        raise self.error(sub, f"<{tag}> = '{sub.text.strip()}' is not true/false",
-                         valid="true, false")
 
     # --- functions ----------------------------------------------------------------------------
     def function(self, el):
