@@ -51,6 +51,12 @@ def test_a_published_model_gets_one_error_listing_every_unread_component(file):
     assert err.row == expected[0][0] and err.valid
     assert "well-formed" not in str(err)
     assert err.__cause__ is None
+    # the error points to the readers that do read such a file; they read this one
+    assert "read_osim_skeleton" in str(err) and "read_osim_muscles" in str(err)
+    from musclesim.exchange import read_osim_muscles
+
+    assert len(read_osim_muscles(path).muscles) == sum(
+        u.startswith(("Millard", "Thelen")) for u in (t for _, t, _ in expected))
 
 
 def test_a_published_model_fails_on_the_first_unread_component_not_a_later_one():

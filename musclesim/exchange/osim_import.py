@@ -212,6 +212,9 @@ def _refuse_unread(reader: _Reader) -> None:
             "importer" if n == 1 else f"{n} components are not supported by musclesim's "
             "OpenSim importer (in file order):\n  " + "\n  ".join(u.describe() for u in unread)
             + "\n")
+    head += ("\n(what can be read of such a model today: its skeleton with coupled coordinates, "
+             "musclesim.exchange.read_osim_skeleton; its muscle paths, read_osim_paths; its "
+             "Millard and Thelen muscles at equilibrium, read_osim_muscles — docs/opensim.md)")
     raise ModelFileError(reader.fname, head, row=unread[0].line, field=unread[0].path,
                          valid=SUPPORTED)
 
