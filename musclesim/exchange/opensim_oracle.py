@@ -21,7 +21,9 @@ Request (all optional but ``model``)::
      "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
      "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]},
      "muscle_equilibrium": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
-                 "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}}}
+                 "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}},
+     "sphere_contacts": {"spheres": [...], "half_space": {...}, "forces": [...],
+                         "save": "with_contact.osim", "states": [{"q": {...}, "u": {...}}]}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -72,6 +74,10 @@ every activation a of ``activations``: every muscle's ``setActivation(a)``,
 ``getPennationAngle``, ``getTendonLength``, ``getTendonForce``, ``getActuation``,
 ``getActiveForceLengthMultiplier``, ``getPassiveForceMultiplier``, ``getFiberVelocity`` and
 ``getActivation`` (or ``error``: OpenSim's message when it cannot equilibrate).
+
+For ``sphere_contacts`` (contact spheres added to a copy of the model, :func:`_sphere_contacts`):
+per state each SmoothSphereHalfSpaceForce's record values, the spheres' kinematics and the
+generalised forces of the contact forces in Simbody's mobilities.
 """
 
 from __future__ import annotations
@@ -218,6 +224,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
 
     if request.get("paths"):
         out["paths"] = _paths(osim, om, osim.State(s), request["paths"])
+
+    if request.get("sphere_contacts"):  # a unique key: contact spheres added to a copy
+        out["sphere_contacts"] = _sphere_contacts(osim, om, request["sphere_contacts"])
 
     if request.get("muscle_equilibrium"):  # not "muscles": the states request's muscle names
         out["muscles_equilibrium"] = _muscles(osim, om, request["muscle_equilibrium"])
@@ -419,6 +428,122 @@ def _muscles(osim, om, job: dict[str, Any]) -> dict[str, Any]:
             row["muscles"] = out
             rows.append(row)
     return {"muscles": info, "states": rows}
+
+
+def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """The ``sphere_contacts`` request: in a copy of the model with every force switched off,
+    add ContactSpheres (``job["spheres"]``: name, body, location, radius), one ContactHalfSpace
+    on ground (``job["half_space"]``: name, location, orientation) and one
+    SmoothSphereHalfSpaceForce per sphere (``job["forces"]``: name, sphere, params); save it to
+    ``job["save"]``; per state (``{"q": {coordinate: value}, "u": {coordinate: speed}}``, set
+    without enforcing constraints): each force's ``getRecordValues`` after realizeDynamics,
+    each sphere centre's position and velocity in ground and its body's angular velocity (and
+    the body's origin); the generalised forces of the contact forces alone, in Simbody's u
+    order (``u_index`` by coordinate): M (udot_on - udot_off) (``mass_udot``; accelerations
+    with the contact forces on and off by ``setAppliesForce`` in the state), and the body
+    forces the record values give (force and torque about the sphere body's origin; the
+    Python wrapping has no ``MultibodySystem.getRigidBodyForces``) mapped by
+    ``multiplyBySystemJacobianTranspose`` (``jacobian_transpose``) and by
+    ``calcTreeEquivalentMobilityForces`` minus the same call with zero body forces (it holds
+    velocity terms; ``tree_equivalent``)."""
+    om = osim.Model(om)
+    forces = om.updForceSet()
+    for i in range(forces.getSize()):
+        forces.get(i).set_appliesForce(False)
+    spheres = {}
+    for sp in job["spheres"]:
+        body = om.getBodySet().get(sp["body"])
+        g = osim.ContactSphere(float(sp["radius"]), osim.Vec3(*sp["location"]), body,
+                               sp["name"])
+        om.addContactGeometry(g)
+        spheres[sp["name"]] = g
+    hs = job["half_space"]
+    floor = osim.ContactHalfSpace(osim.Vec3(*hs["location"]), osim.Vec3(*hs["orientation"]),
+                                  om.getGround(), hs["name"])
+    om.addContactGeometry(floor)
+    contact = []
+    for fj in job["forces"]:
+        f = osim.SmoothSphereHalfSpaceForce(fj["name"], spheres[fj["sphere"]], floor)
+        for key, value in fj.get("params", {}).items():
+            getattr(f, "set_" + key)(float(value))
+        om.addForce(f)
+        contact.append(f)
+    s = om.initSystem()
+    if job.get("save"):
+        om.printToXML(str(job["save"]))
+    contact = [osim.SmoothSphereHalfSpaceForce.safeDownCast(om.getForceSet().get(fj["name"]))
+               for fj in job["forces"]]
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    nu = s.getNU()
+    matter = om.getMatterSubsystem()
+    probe = osim.State(s)
+    u_index = {}
+    for c in cs:
+        probe.setU(osim.Vector(nu, 0.0))
+        c.setSpeedValue(probe, 1.0)
+        u = [probe.getU().get(i) for i in range(nu)]
+        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    bodies = om.getBodySet()
+    nb = 1 + max(int(bodies.get(i).getMobilizedBodyIndex()) for i in range(bodies.getSize()))
+
+    def zero_forces():
+        return osim.VectorOfSpatialVec(nb, osim.SpatialVec(osim.Vec3(0.0), osim.Vec3(0.0)))
+
+    def udot(state, on: bool) -> list[float]:
+        for f in contact:
+            f.setAppliesForce(state, on)
+        om.realizeAcceleration(state)
+        return [state.getUDot().get(i) for i in range(nu)]
+
+    rows = []
+    for st in job.get("states", []):
+        for c in cs:
+            if c.getName() in st["q"]:
+                c.setValue(s, float(st["q"][c.getName()]), False)
+        for c in cs:
+            if c.getName() in st.get("u", {}):
+                c.setSpeedValue(s, float(st["u"][c.getName()]))
+        udot_off = udot(s, False)
+        udot_on = udot(s, True)
+        om.realizeDynamics(s)
+        record = {}
+        diff = zero_forces()  # the contact forces' body forces, from their record values
+        for f, fj in zip(contact, job["forces"], strict=True):
+            v = f.getRecordValues(s)
+            values = [v.get(i) for i in range(v.size())]
+            record[f.getName()] = values
+            b = int(spheres[fj["sphere"]].getFrame().getMobilizedBodyIndex())
+            old = diff.get(b)
+            diff.set(b, osim.SpatialVec(
+                osim.Vec3(*[old.get(0).get(i) + values[3 + i] for i in range(3)]),
+                osim.Vec3(*[old.get(1).get(i) + values[i] for i in range(3)])))
+        jt = osim.Vector()
+        matter.multiplyBySystemJacobianTranspose(s, diff, jt)
+        tree, zero = osim.Vector(), osim.Vector()
+        matter.calcTreeEquivalentMobilityForces(s, diff, tree)
+        matter.calcTreeEquivalentMobilityForces(s, zero_forces(), zero)
+        M = osim.Matrix()
+        matter.calcM(s, M)
+        du = [udot_on[i] - udot_off[i] for i in range(nu)]
+        geometry = {}
+        for name, g in spheres.items():
+            frame, loc = g.getFrame(), g.get_location()
+            body = osim.PhysicalFrame.safeDownCast(frame)
+            geometry[name] = {
+                "centre": _vec(frame.findStationLocationInGround(s, loc), 3),
+                "velocity": _vec(frame.findStationVelocityInGround(s, loc), 3),
+                "omega": _vec(body.getAngularVelocityInGround(s), 3),
+                "origin": _vec(body.getPositionInGround(s), 3)}
+        rows.append({
+            "record": record, "spheres": geometry,
+            "jacobian_transpose": [jt.get(i) for i in range(nu)],
+            "tree_equivalent": [tree.get(i) - zero.get(i) for i in range(nu)],
+            "mass_udot": [sum(M.get(i, j) * du[j] for j in range(nu)) for i in range(nu)]})
+    labels = contact[0].getRecordLabels() if contact else None
+    return {"u_index": u_index, "nu": nu,
+            "labels": [] if labels is None else [labels.get(i) for i in range(labels.size())],
+            "states": rows}
 
 
 def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
