@@ -35,12 +35,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from musclesim.errors import ModelFileError
 from musclesim.exchange.opensim_oracle import opensim_evaluate
 from musclesim.exchange.osim_contact import (
     SphereContact,
     body_point_kinematics,
     read_osim_contacts,
     sphere_contact_forces,
+    sphere_contact_forces_casadi,
 )
 from musclesim.exchange.osim_skeleton import OsimSkeleton, read_osim_skeleton
 from musclesim.model.contact_sphere import ContactSphere, GroundPlane
@@ -143,7 +145,7 @@ def case(tmp_path_factory) -> dict:
         "save": str(saved), "states": rows}
     answer = opensim_evaluate({"model": str(MODEL), "sphere_contacts": job})["sphere_contacts"]
     sk = read_osim_skeleton(saved)
-    return {"sk": sk, "states": states, "answer": answer,
+    return {"sk": sk, "states": states, "answer": answer, "saved": saved,
             "contacts": read_osim_contacts(saved),
             "u": [answer["u_index"][c] for c in sk.mobility_names]}
 
@@ -242,3 +244,37 @@ def test_contact_point_jacobian_form(case):
             JP = np.asarray(cm.point_jacobian(qi, c.body, local), float)
             np.testing.assert_allclose(res.taus[k], JP.T @ res.forces[k], rtol=0.0,
                                        atol=1e-13 * scale)
+
+
+def test_casadi_equals_numpy(case):
+    """The casadi forces and tau (an SX Function of (q_i, v_i)) equal the numpy ones."""
+    import casadi as ca
+
+    sk = case["sk"]
+    n = sk.coupled().nv
+    q, v = ca.SX.sym("q", n), ca.SX.sym("v", n)
+    forces, tau = sphere_contact_forces_casadi(sk, case["contacts"], q, v)
+    fn = ca.Function("contact", [q, v], [forces, tau])
+    for qi, vi, _ in case["states"]:
+        res = sphere_contact_forces(sk, case["contacts"], qi, vi)
+        F, T = (np.asarray(x, float) for x in fn(qi, vi))
+        assert rel(F, res.forces) < 1e-13
+        assert rel(T.ravel(), res.tau) < 1e-13
+
+
+@pytest.mark.parametrize(("old", "new", "problem"), [
+    ("<socket_frame>/ground</socket_frame>", "<socket_frame>/bodyset/pelvis</socket_frame>",
+     "fixed to body 'pelvis'"),
+    ("<socket_frame>/bodyset/calcn_r</socket_frame>", "<socket_frame>/ground</socket_frame>",
+     "fixed to ground"),
+    ("<socket_half_space>/contactgeometryset/floor</socket_half_space>",
+     "<socket_half_space>/contactgeometryset/heel_l</socket_half_space>", "ContactSphere"),
+])
+def test_unsupported_contacts_raise(case, tmp_path, old, new, problem):
+    """A half space on a moving body, a sphere on ground, a sphere as the half space."""
+    text = Path(case["saved"]).read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / "edited.osim"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(ModelFileError, match=problem):
+        read_osim_contacts(path)

@@ -27,6 +27,9 @@ PhysicalOffsetFrame on one) and ``ContactHalfSpace`` (location and orientation i
 to ground; the solid is the +x side of its frame, so the plane's outward normal is the frame's
 -x axis: orientation (0, 0, -π/2) in ground gives +y).
 
+:func:`sphere_contact_forces` is numpy; :func:`sphere_contact_forces_casadi` builds the same
+forces and tau from casadi symbols (for a casadi Function of (q_i, v_i)).
+
 Checked against OpenSim 4.6 in tests/test_osim_contact.py.
 """
 
@@ -69,7 +72,7 @@ class ContactState:
     """Per sphere (rows in the order of the contacts): world ``centres``, ``velocities``,
     body ``omegas``, ``forces`` on the spheres and contact ``points`` (n × 3 each); ``tau``
     the generalised forces of all of them in the independent coordinates, and ``taus`` each
-    sphere's (n × nv)."""
+    sphere's (n × nv). (casadi: :func:`sphere_contact_forces_casadi`.)"""
 
     centres: np.ndarray
     velocities: np.ndarray
@@ -136,16 +139,50 @@ def sphere_contact_forces(skeleton: OsimSkeleton, contacts: list[SphereContact],
                         stack("P", 3), taus, taus.sum(axis=0))
 
 
+def sphere_contact_forces_casadi(skeleton: OsimSkeleton, contacts: list[SphereContact], q_i,
+                                 v_i, *, only_applied: bool = True) -> tuple[Any, Any]:
+    """(forces, tau) at casadi (q_i, v_i) (SX or MX columns of the independent coordinates):
+    ``forces`` the n × 3 matrix of the forces on the spheres, ``tau`` the nv × 1 generalised
+    forces, the same equations as :func:`sphere_contact_forces`."""
+    import casadi as ca
+
+    from ..model.backend import CA
+
+    cm = skeleton.coupled()
+    tau = ca.DM.zeros(cm.nv, 1)
+    rows = []
+    for contact in contacts:
+        s = contact.sphere
+        frame = skeleton.body_frames.get(s.frame)
+        if frame is None:
+            raise ValueError(f"contact: body '{s.frame}' is not a moving body of the "
+                             f"skeleton {skeleton.source}")
+        r = np.asarray(s.location, float)
+        R, p = cm.frame_placement(q_i, frame)
+        J = cm.point_jacobian(q_i, frame, r)
+        Jw = 0
+        for k in range(3):
+            e = np.zeros(3)
+            e[k] = 1.0
+            d = R[:, k]
+            skew = ca.vertcat(ca.horzcat(0, -d[2], d[1]), ca.horzcat(d[2], 0, -d[0]),
+                              ca.horzcat(-d[1], d[0], 0))
+            Jw = Jw + 0.5 * (skew @ (cm.point_jacobian(q_i, frame, r + e) - J))
+        c = R @ ca.DM(r) + p
+        F, P = s.force(c, J @ v_i, Jw @ v_i, plane=contact.plane, xp=CA)
+        rows.append(F.T)
+        if only_applied and not contact.applies_force:
+            continue
+        tau = tau + J.T @ F + Jw.T @ ca.cross(P - c, F)
+    return (ca.vertcat(*rows) if rows else ca.DM.zeros(0, 3)), tau
+
+
 # --- reading the .osim file ---------------------------------------------------------------------
 
 
-def _frame_in(r: _Reader, el, what: str) -> tuple[str, pin.SE3]:
-    frame = r.resolve(el, _text_of(el, "socket_frame"), "socket_frame")
-    try:
-        return r.frame_pose(frame)
-    except Exception as exc:  # a frame the skeleton reader does not place
-        raise r.error(el, f"{what}: its socket_frame is not a Body, Ground or "
-                      f"PhysicalOffsetFrame ({exc})", valid="a physical frame") from None
+def _frame_in(r: _Reader, el) -> tuple[str, pin.SE3]:
+    """(body, X_BF) of a contact geometry's socket_frame (the skeleton reader's frames)."""
+    return r.frame_pose(r.resolve(el, _text_of(el, "socket_frame"), "socket_frame"))
 
 
 def _text_of(el, tag: str) -> str | None:
@@ -173,14 +210,14 @@ def read_osim_contacts(path: str | Path, *, stribeck_smoothing: float = 0.0
             raise r.unsupported(sph, f"as the sphere of '{name}'", "ContactSphere")
         if half.tag != "ContactHalfSpace":
             raise r.unsupported(half, f"as the half space of '{name}'", "ContactHalfSpace")
-        body, X_BF = _frame_in(r, sph, f"ContactSphere '{sph.get('name')}'")
+        body, X_BF = _frame_in(r, sph)
         if body == "ground":
             raise r.error(sph, f"ContactSphere '{sph.get('name')}' is fixed to ground",
                           valid="a sphere on a moving body")
         X_FS = pin.SE3(_euler_xyz(r.vec(sph, "orientation", 3, (0.0, 0.0, 0.0))),
                        r.vec(sph, "location", 3, (0.0, 0.0, 0.0)))
         centre = (X_BF * X_FS).translation
-        hbody, X_GH = _frame_in(r, half, f"ContactHalfSpace '{half.get('name')}'")
+        hbody, X_GH = _frame_in(r, half)
         if hbody != "ground":
             raise r.error(half, f"ContactHalfSpace '{half.get('name')}' is fixed to body "
                           f"'{hbody}'", valid="a half space fixed to ground")
@@ -199,4 +236,5 @@ def read_osim_contacts(path: str | Path, *, stribeck_smoothing: float = 0.0
 
 
 __all__ = ["FORCE_PARAMETERS", "ContactState", "SphereContact", "body_point_kinematics",
-           "read_osim_contacts", "sphere_contact_forces"]
+           "read_osim_contacts", "sphere_contact_forces",
+           "sphere_contact_forces_casadi"]
