@@ -9,7 +9,8 @@
   :mod:`musclesim.multibody` (:mod:`.osim_skeleton`); :func:`read_osim_paths`: every muscle's
   path on it (path, conditional and moving points: lengths and moment arms, :mod:`.osim_paths`);
   :func:`read_osim_muscles`: Millard2012 and Thelen2003 muscles with their static equilibrium
-  (:mod:`.osim_muscles`).
+  (:mod:`.osim_muscles`); :func:`read_osim_contacts` / :func:`sphere_contact_forces`: contact
+  spheres on its bodies and their generalised forces (:mod:`.osim_contact`).
 * :func:`write_motion`, :func:`write_states`: a trajectory as an OpenSim motion file (degrees)
   and an OpenSim 4 states file (:mod:`.osim_files`); :func:`write_moco_trajectory`: its states
   and controls as a file ``opensim.MocoTrajectory`` reads (:mod:`.moco`).
@@ -24,6 +25,7 @@ OpenSim for the oracle tests.
 """
 
 from .moco import write_moco_trajectory
+from .osim_contact import SphereContact, read_osim_contacts, sphere_contact_forces
 from .osim_export import export_osim
 from .osim_files import state_labels, write_motion, write_states
 from .osim_import import convert_osim, load_osim
@@ -31,6 +33,7 @@ from .osim_muscles import OsimMuscles, read_osim_muscles
 from .osim_paths import OsimPaths, read_osim_paths
 from .osim_skeleton import OsimSkeleton, read_osim_skeleton
 
-__all__ = ["OsimMuscles", "OsimPaths", "OsimSkeleton", "convert_osim", "export_osim",
-           "load_osim", "read_osim_muscles", "read_osim_paths", "read_osim_skeleton",
-           "state_labels", "write_moco_trajectory", "write_motion", "write_states"]
+__all__ = ["OsimMuscles", "OsimPaths", "OsimSkeleton", "SphereContact", "convert_osim",
+           "export_osim", "load_osim", "read_osim_contacts", "read_osim_muscles",
+           "read_osim_paths", "read_osim_skeleton", "sphere_contact_forces", "state_labels",
+           "write_moco_trajectory", "write_motion", "write_states"]
