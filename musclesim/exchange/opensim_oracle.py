@@ -299,12 +299,7 @@ def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
 
     rows = []
     for st in job.get("states", []):
-        for c in cs:
-            if c.getName() in st["q"]:
-                c.setValue(s, float(st["q"][c.getName()]), False)
-        for c in cs:
-            if c.getName() in st.get("u", {}):
-                c.setSpeedValue(s, float(st["u"][c.getName()]))
+        _set_coordinates(cs, s, st)
         om.realizeAcceleration(s)
         M = osim.Matrix()
         matter.calcM(s, M)
@@ -498,12 +493,7 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
 
     rows = []
     for st in job.get("states", []):
-        for c in cs:
-            if c.getName() in st["q"]:
-                c.setValue(s, float(st["q"][c.getName()]), False)
-        for c in cs:
-            if c.getName() in st.get("u", {}):
-                c.setSpeedValue(s, float(st["u"][c.getName()]))
+        _set_coordinates(cs, s, st)
         udot_off = udot(s, False)
         udot_on = udot(s, True)
         om.realizeDynamics(s)
@@ -544,6 +534,17 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     return {"u_index": u_index, "nu": nu,
             "labels": [] if labels is None else [labels.get(i) for i in range(labels.size())],
             "states": rows}
+
+
+def _set_coordinates(cs, s, st: dict[str, Any]) -> None:
+    """Coordinate values ``st["q"]`` and speeds ``st.get("u")``, by coordinate name, into the
+    state ``s`` (constraints not enforced: the values as given)."""
+    for c in cs:
+        if c.getName() in st["q"]:
+            c.setValue(s, float(st["q"][c.getName()]), False)
+    for c in cs:
+        if c.getName() in st.get("u", {}):
+            c.setSpeedValue(s, float(st["u"][c.getName()]))
 
 
 def _moco_trajectory(osim, om, path: str) -> dict[str, Any]:
