@@ -55,7 +55,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import UsageError
-from .dynamics import Multibody
+from .dynamics import Multibody, quantity_function
 from .spatial import Array, Backend, Placement, backend_of
 
 #: The one-degree-of-freedom joint types a coupling may join (Pinocchio short names).
@@ -533,25 +533,8 @@ class CoupledMultibody:
         (q_i, v_i, a_i), ``"aba"`` (q_i, v_i, tau_i), ``"crba"`` (q_i), ``"nonlinear_effects"``
         (q_i, v_i), ``"gravity"`` (q_i), ``"com"`` (q_i), ``"configuration"`` (q_i),
         ``"coupling_jacobian"`` (q_i)."""
-        q = ca.SX.sym("q_i", self.nq)
-        v = ca.SX.sym("v_i", self.nv)
-        w = ca.SX.sym("a_i" if which == "rnea" else "tau_i", self.nv)
-        table = {
-            "rnea": ([q, v, w], ["q_i", "v_i", "a_i"], lambda: self.rnea(q, v, w)),
-            "aba": ([q, v, w], ["q_i", "v_i", "tau_i"], lambda: self.aba(q, v, w)),
-            "crba": ([q], ["q_i"], lambda: self.crba(q)),
-            "nonlinear_effects": ([q, v], ["q_i", "v_i"],
-                                  lambda: self.nonlinear_effects(q, v)),
-            "gravity": ([q], ["q_i"], lambda: self.gravity(q)),
-            "com": ([q], ["q_i"], lambda: self.com(q)),
-            "configuration": ([q], ["q_i"], lambda: self.configuration(q)),
-            "coupling_jacobian": ([q], ["q_i"], lambda: self.coupling_jacobian(q)),
-        }
-        if which not in table:
-            raise UsageError(f"casadi_function: unknown quantity '{which}'; valid: "
-                             + ", ".join(table))
-        args, names, build = table[which]
-        return ca.Function(which, args, [build()], names, ["out"], {"cse": cse})
+        return quantity_function(self, which, suffix="_i", cse=cse,
+                                 q_only=("configuration", "coupling_jacobian"))
 
 
 __all__ = ["COUPLABLE_JOINTS", "Constant", "CoupledMultibody", "Coupling", "CouplingFunction",

@@ -586,23 +586,36 @@ class Multibody:
         """A casadi Function of one quantity built on ``SX`` symbols: ``"rnea"`` (q, v, a),
         ``"aba"`` (q, v, tau), ``"crba"`` (q), ``"nonlinear_effects"`` (q, v), ``"gravity"``
         (q), ``"com"`` (q). ``cse`` merges common subexpressions."""
-        q = ca.SX.sym("q", self.nq)
-        v = ca.SX.sym("v", self.nv)
-        w = ca.SX.sym("a" if which == "rnea" else "tau", self.nv)
-        table = {
-            "rnea": ([q, v, w], ["q", "v", "a"], lambda: self.rnea(q, v, w)),
-            "aba": ([q, v, w], ["q", "v", "tau"], lambda: self.aba(q, v, w)),
-            "crba": ([q], ["q"], lambda: self.crba(q)),
-            "nonlinear_effects": ([q, v], ["q", "v"], lambda: self.nonlinear_effects(q, v)),
-            "gravity": ([q], ["q"], lambda: self.gravity(q)),
-            "com": ([q], ["q"], lambda: self.com(q)),
-        }
-        if which not in table:
-            raise UsageError(f"casadi_function: unknown quantity '{which}'; valid: "
-                             + ", ".join(table))
-        args, names, build = table[which]
-        out = build()
-        return ca.Function(which, args, [out], names, ["out"], {"cse": cse})
+        return quantity_function(self, which, cse=cse)
+
+
+def quantity_function(owner, which: str, *, suffix: str = "", q_only: Sequence[str] = (),
+                      cse: bool = True) -> ca.Function:
+    """``owner``'s quantity ``which`` as a casadi Function on ``SX`` symbols (named ``q``,
+    ``v``, ``a`` / ``tau`` plus ``suffix``): rnea (q, v, a), aba (q, v, tau), crba, gravity,
+    com (q), nonlinear_effects (q, v), and the methods ``q_only`` of q alone. Shared by
+    :class:`Multibody` and :class:`~.coupling.CoupledMultibody` (``suffix="_i"``: independent
+    coordinates)."""
+    q = ca.SX.sym("q" + suffix, owner.nq)
+    v = ca.SX.sym("v" + suffix, owner.nv)
+    w_name = ("a" if which == "rnea" else "tau") + suffix
+    w = ca.SX.sym(w_name, owner.nv)
+    qn, vn = "q" + suffix, "v" + suffix
+    table = {
+        "rnea": ([q, v, w], [qn, vn, w_name], lambda: owner.rnea(q, v, w)),
+        "aba": ([q, v, w], [qn, vn, w_name], lambda: owner.aba(q, v, w)),
+        "crba": ([q], [qn], lambda: owner.crba(q)),
+        "nonlinear_effects": ([q, v], [qn, vn], lambda: owner.nonlinear_effects(q, v)),
+        "gravity": ([q], [qn], lambda: owner.gravity(q)),
+        "com": ([q], [qn], lambda: owner.com(q)),
+    }
+    for name in q_only:
+        table[name] = ([q], [qn], lambda name=name: getattr(owner, name)(q))
+    if which not in table:
+        raise UsageError(f"casadi_function: unknown quantity '{which}'; valid: "
+                         + ", ".join(table))
+    args, names, build = table[which]
+    return ca.Function(which, args, [build()], names, ["out"], {"cse": cse})
 
 
 # --- functional interface -------------------------------------------------------------------------
