@@ -68,7 +68,7 @@ from ..errors import ModelFileError
 from .frames import MS_FROM_OSIM, matrix_from_body_xyz, rpy_from_matrix, snap
 from .osim_export import HEEL_MARKER_NAME, SETTINGS_MARKER
 from .osim_inventory import unread_components
-from .osim_xml import OsimReader, _elements, _text
+from .osim_xml import OsimReader, _elements, _objects, _text
 from .toml_text import dumps
 
 log = logging.getLogger("musclesim.exchange.osim_import")
@@ -188,16 +188,6 @@ class _Reader(OsimReader):
         t = self.vec(el, "translation", 3, (0.0, 0.0, 0.0))
         R = matrix_from_body_xyz(self.vec(el, "orientation", 3, (0.0, 0.0, 0.0)))
         return body, snap(R0 @ R), t0 + R0 @ t
-
-
-def _objects(reader: _Reader, set_el) -> list:
-    out = []
-    for c in _elements(set_el):
-        if c.tag == "objects":
-            out += _elements(c)
-        elif c.tag != "groups":
-            raise reader.unsupported(c, f"inside <{set_el.tag}> ", valid="objects, groups")
-    return out
 
 
 # --- reading the model -------------------------------------------------------------------------

@@ -77,8 +77,8 @@ from numpy.typing import ArrayLike
 
 from ..errors import UsageError
 from ..model.curve_sets import Millard2012Curves, Thelen2003Curves
-from .osim_skeleton import _objects, _Reader
-from .osim_xml import _elements
+from .osim_skeleton import _Reader
+from .osim_xml import _elements, _objects
 
 MUSCLE_TYPES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle")
 """The muscle classes read."""

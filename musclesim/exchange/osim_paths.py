@@ -53,8 +53,8 @@ import numpy as np
 
 from ..errors import ModelFileError
 from ..multibody.coupling import Constant, CoupledMultibody
-from .osim_skeleton import OsimSkeleton, _objects, _Reader, read_osim_skeleton
-from .osim_xml import _elements, _text
+from .osim_skeleton import OsimSkeleton, _Reader, read_osim_skeleton
+from .osim_xml import _elements, _objects, _text
 
 POINT_TYPES = ("PathPoint", "ConditionalPathPoint", "MovingPathPoint")
 """The path point classes read."""

@@ -75,7 +75,7 @@ from lxml import etree
 
 from ..errors import ModelFileError, UsageError
 from ..multibody.coupling import Constant, CoupledMultibody, Coupling, LinearFunction, SimmSpline
-from .osim_xml import OsimReader, _elements, _text
+from .osim_xml import OsimReader, _elements, _objects, _text
 
 JOINT_TYPES = ("CustomJoint", "PinJoint", "SliderJoint", "PlanarJoint", "BallJoint", "FreeJoint",
                "WeldJoint")
@@ -767,16 +767,6 @@ class _Builder:
                               (float(lo), float(up)), r.flag(c, "locked", False),
                               r.flag(c, "clamped", False), pin_joint, c.sourceline)
 
-
-
-def _objects(r: _Reader, set_el) -> list:
-    out = []
-    for c in _elements(set_el):
-        if c.tag == "objects":
-            out += _elements(c)
-        elif c.tag != "groups":
-            raise r.unsupported(c, f"inside <{set_el.tag}>", "objects, groups")
-    return out
 
 
 def _read_bodies(r: _Reader, b: _Builder, set_el) -> dict[str, Any]:

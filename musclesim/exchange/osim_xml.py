@@ -58,6 +58,17 @@ def _text(el, tag: str) -> str | None:
     return None if sub is None or sub.text is None else sub.text.strip()
 
 
+def _objects(reader: OsimReader, set_el) -> list:
+    """The components of an OpenSim Set (inside its <objects>; <groups> skipped)."""
+    out = []
+    for c in _elements(set_el):
+        if c.tag == "objects":
+            out += _elements(c)
+        elif c.tag != "groups":
+            raise reader.unsupported(c, f"inside <{set_el.tag}>", "objects, groups")
+    return out
+
+
 def _describe(el) -> str:
     name = el.get("name") if hasattr(el, "get") else None
     return f"{el.tag}" + (f" '{name}'" if name else "")
