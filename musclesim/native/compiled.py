@@ -167,20 +167,27 @@ def fast_builds_only() -> bool:
 FAST_FLAGS: tuple[str, ...] = ("-O0", "-fPIC", "-shared")
 
 
-def build_staged(src: str, name: str, *, flags: tuple[str, ...],
-                 key_extra: str = "") -> tuple[Path, Path | None]:
+def build_staged(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
+                 flags: tuple[str, ...] = DEFAULT_FLAGS, key_extra: str = "",
+                 quick: Sequence[tuple[str, tuple[str, ...]]] | None = None
+                 ) -> tuple[Path, Path | None]:
     """(library to load now, path of the optimised library still being built or None).
 
-    The optimised build (``flags``) when it is in the cache, when ``flags`` are the fast ones or
-    when ``MUSCLESIM_BACKGROUND_BUILD=0`` (then compiled now); otherwise a :data:`FAST_FLAGS`
-    build now and the optimised one on a background thread (none with
+    ``src``: one C source compiled with ``flags``, or (source, flags) parts
+    (:func:`build_library`); ``quick``: the quick build's parts (default: ``src`` at
+    :data:`FAST_FLAGS`). The optimised build when it is in the cache, when ``flags`` are the
+    fast ones or when ``MUSCLESIM_BACKGROUND_BUILD=0`` (then compiled now); otherwise the
+    quick build now and the optimised one on a background thread (none with
     ``MUSCLESIM_BACKGROUND_BUILD=fast``): the caller loads the first and swaps in the second
     once ``path.exists()``. Both builds must compute the same results (the callers compile
     with ``-ffp-contract=off`` or none of the flags that reorder arithmetic)."""
-    if (flags == FAST_FLAGS or not background_builds()
+    if ((isinstance(src, str) and flags == FAST_FLAGS) or not background_builds()
             or library_path(src, name, flags=flags, key_extra=key_extra).exists()):
         return build_library(src, name, flags=flags, key_extra=key_extra), None
-    lib = build_library(src, name, flags=FAST_FLAGS, key_extra=key_extra)
+    if quick is None:
+        lib = build_library(src, name, flags=FAST_FLAGS, key_extra=key_extra)
+    else:
+        lib = build_library(quick, name, key_extra=key_extra)
     if fast_builds_only():
         return lib, None
     upgrade = build_in_background(src, name, flags=flags, key_extra=key_extra)

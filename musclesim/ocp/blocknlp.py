@@ -166,16 +166,13 @@ class BlockNLP:
 
     # --- compilation ---------------------------------------------------------------------
     @staticmethod
-    def _compile(fns: list, label: str, background: bool = True) -> list:
+    def _compile(fns: list, label: str) -> list:
+        """The blocks as compiled externals: the optimised library when this machine has it,
+        else a quick -O0 build now and the optimised one in the background for later NLPs
+        (:func:`musclesim.native.compiled.build_staged`); the casadi VM when compiling fails."""
         import casadi as ca
 
-        from musclesim.native.compiled import (
-            build_in_background,
-            build_library,
-            compilation_enabled,
-            fast_builds_only,
-            library_path,
-        )
+        from musclesim.native.compiled import build_staged, compilation_enabled
 
         if not compilation_enabled():
             return fns
@@ -186,14 +183,9 @@ class BlockNLP:
                     cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
                     cg.add(f)
                     sources.append(cg.dump())
-            name = f"{label}_blocks"
-            optimised = [(src, OPTIMISED_FLAGS) for src in sources]
-            lib = library_path(optimised, name, key_extra=ca.__version__)
-            if not lib.exists():  # the quick build now, the optimised one for later NLPs
-                lib = build_library([(src, BLOCK_FLAGS) for src in sources], name,
-                                    key_extra=ca.__version__)
-                if background and not fast_builds_only():
-                    build_in_background(optimised, name, key_extra=ca.__version__)
+            lib, _ = build_staged([(src, OPTIMISED_FLAGS) for src in sources],
+                                  f"{label}_blocks", key_extra=ca.__version__,
+                                  quick=[(src, BLOCK_FLAGS) for src in sources])
             return [tuple(ca.external(f.name(), str(lib)) for f in trio) for trio in fns]
         except Exception as exc:  # noqa: BLE001 - any failure falls back to the VM
             log.warning("%s: compiling the blocks failed (%s: %s); using the casadi VM", label,
