@@ -103,6 +103,16 @@ class OsimPath:
 
 
 @dataclass
+class _ActivePoints:
+    """One path's active points (:meth:`OsimPaths._active`)."""
+
+    indices: list[int]
+    names: list[str]
+    points: list[np.ndarray]
+    jacobians: list[np.ndarray | None]
+
+
+@dataclass
 class OsimPaths:
     """Every path of a model on its skeleton (module doc). ``q_i`` are the skeleton's
     independent coordinates (:attr:`OsimSkeleton.coordinate_names`, :meth:`OsimSkeleton.coupled`);
@@ -134,23 +144,22 @@ class OsimPaths:
 
     # --- numpy ------------------------------------------------------------------------------------
 
-    def _evaluate(self, cm: CoupledMultibody, x, which: list[OsimPath] | None = None
-                  ) -> tuple[np.ndarray, np.ndarray, list[list[str]]]:
-        """(lengths, ∂l/∂x, active point names) at cm's coordinates x."""
+    def _active(self, cm: CoupledMultibody, x, which: list[OsimPath] | None = None, *,
+                jacobians: bool = True) -> list[_ActivePoints]:
+        """Each path's active points at cm's coordinates x: their index in the path, name,
+        world position and (``jacobians``) 3 × nv Jacobian in cm's coordinates. The one loop
+        over the points that lengths, moment arms and drawn positions share."""
         x = np.asarray(x, float)
         mb = cm.multibody
         q = np.asarray(cm.configuration(x), float)
-        G = np.asarray(cm.coupling_jacobian(x), float)
+        G = np.asarray(cm.coupling_jacobian(x), float) if jacobians else None
         rows = self._coordinate_rows()
         placements: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         jac_cache: dict[tuple[str, bytes], np.ndarray] = {}
-        paths = self.paths if which is None else which
-        lengths = np.zeros(len(paths))
-        grads = np.zeros((len(paths), cm.nv))
-        active_names: list[list[str]] = []
-        for m, path in enumerate(paths):
-            pts, jacs, names = [], [], []
-            for pt in path.points:
+        out: list[_ActivePoints] = []
+        for path in self.paths if which is None else which:
+            act = _ActivePoints([], [], [], [])
+            for i, pt in enumerate(path.points):
                 if pt.condition is not None:
                     c, lo, hi = pt.condition
                     v = q[rows[c][0]]
@@ -169,35 +178,70 @@ class OsimPaths:
                         v = q[rows[c][0]]
                         f, d1, _ = pt.functions[k].evaluate(float(np.clip(v, lo, hi)))
                         loc[k] = float(f)
-                        if lo <= v <= hi:
+                        if G is not None and lo <= v <= hi:
                             dloc[k] = float(d1) * G[rows[c][1]]
                 local = pt.R_BF @ loc + pt.p_BF
+                J = None
                 if pt.frame is None:
                     R, t = np.eye(3), np.zeros(3)
-                    J = np.zeros((3, cm.nv))
+                    if G is not None:
+                        J = np.zeros((3, cm.nv))
                 else:
                     if pt.frame not in placements:
                         Rf, tf = mb.frame_placement(q, pt.frame)
                         placements[pt.frame] = (np.asarray(Rf, float), np.asarray(tf, float))
                     R, t = placements[pt.frame]
-                    key = (pt.frame, local.tobytes())
-                    if key not in jac_cache:
-                        jac_cache[key] = np.asarray(mb.point_jacobian(q, pt.frame, local),
-                                                    float) @ G
-                    J = jac_cache[key]
-                if pt.functions is not None:
+                    if G is not None:
+                        key = (pt.frame, local.tobytes())
+                        if key not in jac_cache:
+                            jac_cache[key] = np.asarray(mb.point_jacobian(q, pt.frame, local),
+                                                        float) @ G
+                        J = jac_cache[key]
+                if J is not None and pt.functions is not None:
                     J = J + R @ pt.R_BF @ dloc
-                pts.append(R @ local + t)
-                jacs.append(J)
-                names.append(pt.name)
+                act.indices.append(i)
+                act.names.append(pt.name)
+                act.points.append(R @ local + t)
+                act.jacobians.append(J)
+            out.append(act)
+        return out
+
+    def _evaluate(self, cm: CoupledMultibody, x, which: list[OsimPath] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, list[list[str]]]:
+        """(lengths, ∂l/∂x, active point names) at cm's coordinates x."""
+        active = self._active(cm, x, which)
+        lengths = np.zeros(len(active))
+        grads = np.zeros((len(active), cm.nv))
+        for m, act in enumerate(active):
+            pts, jacs = act.points, act.jacobians
             for k in range(len(pts) - 1):
                 d = pts[k + 1] - pts[k]
                 n = float(np.linalg.norm(d))
                 lengths[m] += n
                 if n > 0.0:
                     grads[m] += (d / n) @ (jacs[k + 1] - jacs[k])
-            active_names.append(names)
-        return lengths, grads, active_names
+        return lengths, grads, [act.names for act in active]
+
+    def point_positions(self, q_i, *, all_points: bool = False) -> list[np.ndarray]:
+        """World positions (k, 3) of each path's points at the independent coordinates q_i
+        (in :attr:`names` order; the skeleton's world, m): the active points (the polyline
+        whose length :meth:`lengths` gives). With ``all_points`` every point of the path, in
+        path order, so k is fixed per path (for drawing a motion): an inactive
+        ConditionalPathPoint sits on the active point before it (after it if none is before),
+        which leaves the polyline and its length unchanged."""
+        active = self._active(self.skeleton.coupled(), q_i, jacobians=False)
+        out = []
+        for path, act in zip(self.paths, active, strict=True):
+            pts = np.array(act.points, float).reshape(-1, 3)
+            if all_points and len(act.indices) < len(path.points):
+                if not act.indices:
+                    raise ValueError(f"path '{path.name}' has no active point at q_i")
+                # each point takes the last active point at or before it (the first after it
+                # for the points before the first active one)
+                take = np.searchsorted(act.indices, np.arange(len(path.points)), side="right")
+                pts = pts[np.maximum(take - 1, 0)]
+            out.append(pts)
+        return out
 
     def lengths(self, q_i) -> np.ndarray:
         """Every path's length at the independent coordinates q_i (in :attr:`names` order)."""
