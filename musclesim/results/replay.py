@@ -1,11 +1,20 @@
-"""Replay a trajectory in a browser with meshcat: a live server, or one self-contained HTML file.
+"""Replay a motion in a browser with meshcat: a live server, or one self-contained HTML file.
 
-The scene: the URDF's visual geometry on the four segments, each muscle drawn through its path
-points and coloured by its activation (blue at ``a_min`` → red at 1), the ground, the ground
-reaction force as an arrow at the toe (length ∝ |F| / body weight), with a seat the seat board and
-the seat's force as an orange arrow at its centre of pressure, the whole-body centre of mass,
-and a camera looking at the sagittal (x–z) plane from the subject's right side (−y): +x (anterior)
-to the right of the screen, z up.
+One scene machinery for every model. A producer describes what the animation shows as a
+:class:`~musclesim.results.scene.Scene` (link placements, static visuals, muscle point chains
+with activations, force arrows, COM, ground, static boxes, in the meshcat world, z up);
+:func:`scene_replay` turns it into meshcat commands and a camera, :func:`html_page` /
+:func:`write_replay_html` into a page, :func:`serve_replay` sends it to a server. Producers:
+the jumper's (this module: :func:`sample_frames`, :func:`jumper_scene`; :func:`build_replay`,
+:func:`write_html` and :func:`serve` are its thin front ends) and OpenSim models'
+(:mod:`musclesim.results.osim_replay`).
+
+The jumper's scene: the URDF's visual geometry on the four segments, each muscle drawn through
+its path points, the ground reaction force as an arrow at the toe, with a seat the seat board and
+the seat's force as an orange arrow at its centre of pressure, the whole-body centre of mass.
+Every scene: muscles coloured by activation (blue at ``a_min`` → red at 1, grey where the motion
+gives none), arrows of length ∝ |F| / body weight, and a camera looking at the sagittal (x–z)
+plane from the subject's right side (−y): +x (anterior) to the right of the screen, z up.
 
 How it animates (meshcat 0.3.2: the three.js ``AnimationMixer`` of its bundled viewer)
     meshcat's animation tracks may name any property three.js's ``PropertyBinding`` can reach, not
@@ -16,7 +25,7 @@ How it animates (meshcat 0.3.2: the three.js ``AnimationMixer`` of its bundled v
     (segment midpoint), quaternion (y axis → segment direction), scale (y = segment length) and
     ``material.color`` (from the activation); no colour bins or visibility switching needed
     (``tests/test_replay.py`` checks the colours in Chromium, and fails if this track is
-    renamed). Links, the GRF arrow and the COM marker carry
+    renamed). Links, the force arrows and the COM marker carry
     transform tracks on their groups. Key times are trajectory seconds (from ``t[0]``); frames
     are sampled every ``speed / fps`` s of trajectory time.
 
@@ -34,12 +43,12 @@ Two outputs, one scene (a list of meshcat commands):
                          animation command is stored last in the server's scene tree so that a
                          browser connecting later still receives it after the objects it drives.
 
-Drawing choices: muscles are drawn at y = −0.13 m (toward the camera, i.e. on the subject's
-right side, in front of the trunk cylinder of radius 0.11 m) so the bones do not hide them, as
-cylinders of radius ∝ √F0, thinner ones nearer (:func:`muscle_styles`); the
-GRF arrow and the COM marker are drawn in front of the muscles. The whole scene sits under
-``/musclesim`` translated by −(view centre), so that meshcat's orbit controls, which orbit about
-the world origin, orbit about the jumper.
+The jumper's drawing choices (:func:`jumper_scene`): muscles are drawn at y = −0.13 m (toward the
+camera, i.e. on the subject's right side, in front of the trunk cylinder of radius 0.11 m) so
+the bones do not hide them, as cylinders of radius ∝ √F0, thinner ones nearer
+(:func:`muscle_styles`); the GRF arrow and the COM marker are drawn in front of the muscles.
+The whole scene sits under ``/musclesim`` translated by −(view centre), so that meshcat's orbit
+controls, which orbit about the world origin, orbit about the subject.
 """
 
 from __future__ import annotations
@@ -62,6 +71,7 @@ from scipy.spatial.transform import Rotation
 
 from ..errors import ModelFileError
 from ..trajectory import Trajectory
+from .scene import ForceArrow, MuscleStyle, Scene, SceneBox, Visual
 
 log = logging.getLogger("musclesim.results.replay")
 
@@ -81,6 +91,7 @@ SEAT_RGB = (0.55, 0.38, 0.22)
 GROUND_TOP = -0.02             # sole cylinder radius: the foot rests on the ground
 LOW = np.array([0.0, 0.0, 1.0])    # activation a_min
 HIGH = np.array([1.0, 0.0, 0.0])   # activation 1
+UNKNOWN_RGB = np.array([0.6, 0.6, 0.6])  # no activation in the motion (NaN)
 GRF_RGB = (0.1, 0.65, 0.2)
 SEAT_FORCE_RGB = (0.85, 0.5, 0.1)  # the seat's force arrow, orange
 COM_RGB = (0.05, 0.05, 0.05)
@@ -88,14 +99,6 @@ GROUND_RGB = (0.62, 0.62, 0.60)
 BACKGROUND = ((1.0, 1.0, 1.0), (0.86, 0.87, 0.90))  # top, bottom
 ROOT = "/musclesim"
 ANIMATION_PATH = "/musclesim_animation"  # created last in the server's tree: replayed last
-
-
-@dataclass(frozen=True)
-class MuscleStyle:
-    """How one muscle is drawn: depth plane ``y`` and cylinder ``radius``, m."""
-
-    y: float
-    radius: float
 
 
 def muscle_styles(names, F0: np.ndarray) -> dict[str, MuscleStyle]:
@@ -116,24 +119,14 @@ def _rgb_int(rgb) -> int:
 
 
 def activation_color(a: np.ndarray, a_min: float) -> np.ndarray:
-    """RGB (…, 3) for activations ``a``: blue at ``a_min``, red at 1, linear in between."""
-    s = np.clip((np.asarray(a, float) - a_min) / (1.0 - a_min), 0.0, 1.0)[..., None]
-    return (1.0 - s) * LOW + s * HIGH
+    """RGB (…, 3) for activations ``a``: blue at ``a_min``, red at 1, linear in between; grey
+    (:data:`UNKNOWN_RGB`) where ``a`` is NaN (not known)."""
+    a = np.asarray(a, float)
+    s = np.clip((a - a_min) / (1.0 - a_min), 0.0, 1.0)[..., None]
+    return np.where(np.isnan(a)[..., None], UNKNOWN_RGB, (1.0 - s) * LOW + s * HIGH)
 
 
 # --- URDF visual geometry ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class Visual:
-    """One URDF visual: meshcat geometry, colour and placement in its link frame."""
-
-    link: str
-    name: str
-    geometry: mg.Geometry
-    rgba: tuple[float, float, float, float]
-    offset: np.ndarray          # 4×4, link frame → meshcat geometry frame
-    extent: np.ndarray          # (k, 3) points in the link frame that bound the shape
-
-
 _Y_TO_Z = np.array([[1.0, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]])  # Rx(+90°)
 
 
@@ -219,12 +212,32 @@ class Frames:
     seat_at: np.ndarray | None = None     # (n, 3) where it acts (its centre of pressure), m
 
 
-def _require(traj: Trajectory, names, what: str) -> np.ndarray:
+def _require(traj: Trajectory, names, what: str, *, valid: str | None = None) -> np.ndarray:
     missing = [n for n in names if n not in traj.state_names]
     if missing:
         raise ModelFileError("trajectory", f"{what} missing for the replay: "
-                             + ", ".join(f"'{m}'" for m in missing), field=missing[0])
+                             + ", ".join(f"'{m}'" for m in missing), field=missing[0],
+                             valid=valid)
     return np.column_stack([traj[n] for n in names])
+
+
+def resample(traj: Trajectory, names, what: str, *, step: float, valid: str | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """(t, X): the times every ``step`` s from ``traj.t[0]`` to ``traj.t[-1]`` (the last
+    sample included) and the state columns ``names`` linearly interpolated at them. A missing
+    column raises :class:`~musclesim.errors.ModelFileError` naming it (``what`` says what the
+    columns are, ``valid`` what would do)."""
+    if len(traj.t) < 1:
+        raise ValueError("empty trajectory")
+    x_all = _require(traj, names, what, valid=valid)
+    t0, t1 = float(traj.t[0]), float(traj.t[-1])
+    n = max(1, int(np.ceil((t1 - t0) / step - 1e-9))) if t1 > t0 else 0
+    t = np.linspace(t0, t1, n + 1) if n else np.array([t0])
+    if len(traj.t) > 1:
+        x = np.column_stack([np.interp(t, traj.t, x_all[:, j]) for j in range(x_all.shape[1])])
+    else:
+        x = x_all[:1].copy()
+    return t, x
 
 
 def _contact_link(model) -> str:
@@ -240,16 +253,7 @@ def _contact_link(model) -> str:
 
 def sample_frames(model, traj: Trajectory, *, step: float) -> Frames:
     """Interpolate ``traj`` every ``step`` s (plus its last sample) and evaluate the scene."""
-    if len(traj.t) < 1:
-        raise ValueError("empty trajectory")
-    x_all = _require(traj, model.state_names, "state column(s)")
-    t0, t1 = float(traj.t[0]), float(traj.t[-1])
-    n = max(1, int(np.ceil((t1 - t0) / step - 1e-9))) if t1 > t0 else 0
-    t = np.linspace(t0, t1, n + 1) if n else np.array([t0])
-    if len(traj.t) > 1:
-        x = np.column_stack([np.interp(t, traj.t, x_all[:, j]) for j in range(x_all.shape[1])])
-    else:
-        x = x_all[:1].copy()
+    t, x = resample(traj, model.state_names, "state column(s)", step=step)
     toe_link = _contact_link(model)
     links: dict[str, list[np.ndarray]] = {}
     muscles: dict[str, list[np.ndarray]] = {m: [] for m in model.muscle_names}
@@ -277,6 +281,36 @@ def sample_frames(model, traj: Trajectory, *, step: float) -> Frames:
                   np.array(seat_at) if seat_at else None)
 
 
+def jumper_scene(model, frames: Frames, visuals: list[Visual]) -> Scene:
+    """The jumper's :class:`Scene` of ``frames`` (its drawing choices, module doc): muscles at
+    their :func:`muscle_styles` depth planes, the GRF arrow (F_h, 0, F_v) at the toe and the
+    seat's force at its centre of pressure moved to y = :data:`GRF_Y`, the COM marker at
+    y = :data:`COM_Y`, the ground's top at :data:`GROUND_TOP`, the seat board."""
+    n = len(frames.t)
+
+    def planar(F2: np.ndarray) -> np.ndarray:  # (F_x, F_z) → (F_x, 0, F_z)
+        return np.column_stack([F2[:, 0], np.zeros(n), F2[:, 1]])
+
+    arrows = {"grf": ForceArrow(frames.toe + [0.0, GRF_Y, 0.0], planar(frames.grf), GRF_RGB)}
+    if frames.seat is not None:
+        arrows["seat_force"] = ForceArrow(frames.seat_at + [0.0, GRF_Y, 0.0],
+                                          planar(frames.seat), SEAT_FORCE_RGB)
+    boxes: tuple[SceneBox, ...] = ()
+    if model.seat is not None:  # the chair seat: a board whose top is the seat surface
+        st = model.seat
+        boxes = (SceneBox("seat", (SEAT_DEPTH_M, 0.5, 0.04),
+                          (st.front_edge - 0.5 * SEAT_DEPTH_M, 0.0, st.height - 0.02),
+                          SEAT_RGB),)
+    return Scene(
+        t=frames.t, links=frames.links, visuals=visuals, muscles=frames.muscles,
+        activation=frames.activation,
+        muscle_styles=muscle_styles(model.muscle_names, model.muscles.F0),
+        a_min=float(model.activation.a_min), arrows=arrows,
+        com=np.column_stack([frames.com[:, 0], np.full(n, COM_Y), frames.com[:, 1]]),
+        body_weight=float(model.body_weight), ground_height=GROUND_TOP, boxes=boxes,
+        fit_points=np.array([[-0.3, 0.0, GROUND_TOP - 0.05]]))
+
+
 # --- camera ------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SagittalCamera:
@@ -301,6 +335,19 @@ class SagittalCamera:
         d = half / np.tan(np.radians(fov_deg) / 2)
         return cls(np.array([centre[0], 0.0, centre[2]]), float(d), fov_deg)
 
+    @classmethod
+    def fit_scene(cls, scene: Scene) -> SagittalCamera:
+        """Frame everything the animation of ``scene`` shows: every muscle point, the extent
+        of every visual at every frame, and the scene's ``fit_points``."""
+        pts = [np.concatenate([fr.reshape(-1, 3) for fr in scene.muscles.values()])
+               if scene.muscles else np.zeros((0, 3))]
+        for v in scene.visuals:
+            M = scene.links[v.link]
+            ext = np.c_[v.extent, np.ones(len(v.extent))]
+            pts.append(np.einsum("nij,kj->nki", M, ext)[..., :3].reshape(-1, 3))
+        pts.append(np.asarray(scene.fit_points, float).reshape(-1, 3))
+        return cls.fit(np.concatenate(pts))
+
     def project(self, points: np.ndarray, width: int, height: int) -> np.ndarray:
         """Pixel coordinates (k, 2) (column, row from the top-left) of world points (k, 3)."""
         rel = np.atleast_2d(points) - self.target
@@ -310,7 +357,7 @@ class SagittalCamera:
                                 height / 2 - f * rel[:, 2] / depth])
 
 
-# --- scene -------------------------------------------------------------------------------------
+# --- meshcat commands of a scene ----------------------------------------------------------------
 class _SetAnimation:
     """meshcat ``set_animation`` with its options and a chosen tree path (see module doc)."""
 
@@ -365,26 +412,36 @@ def _clip(tracks: list[AnimationTrack]) -> AnimationClip:
 
 @dataclass(frozen=True)
 class Replay:
-    """A replay scene: static meshcat commands plus the sampled frames they animate."""
+    """A replay: the :class:`Scene`, its camera and the static meshcat commands that draw it
+    (:func:`scene_replay`); :meth:`animation` moves them."""
 
-    frames: Frames
+    scene: Scene
     camera: SagittalCamera
     static: list               # meshcat commands (SetObject, SetTransform, SetProperty)
     muscle_paths: dict[str, list[str]]   # muscle → its segment mesh paths
-    muscle_styles: dict[str, MuscleStyle]
-    body_weight: float
-    a_min: float
     speed: float
     title: str
 
     @property
+    def muscle_styles(self) -> dict[str, MuscleStyle]:
+        return self.scene.muscle_styles
+
+    @property
+    def body_weight(self) -> float:
+        return self.scene.body_weight
+
+    @property
+    def a_min(self) -> float:
+        return self.scene.a_min
+
+    @property
     def duration(self) -> float:
         """Trajectory time covered, s."""
-        return float(self.frames.t[-1] - self.frames.t[0])
+        return float(self.scene.t[-1] - self.scene.t[0])
 
     def animation(self, *, time_scale: float = 1.0, repetitions: int = 1) -> _SetAnimation:
         """The ``set_animation`` command; key times are (t − t0) / ``time_scale`` s."""
-        f = self.frames
+        f = self.scene
         times = ((f.t - f.t[0]) / time_scale).tolist()
         clips: dict[str, AnimationClip] = {}
         for link, M in f.links.items():
@@ -406,27 +463,23 @@ class Replay:
                            _continuous(_y_to(d / length[:, None]))),
                     _track("scale", "vector3", times, scale),
                     _track("material.color", "color", times, rgb)])
-        self._arrow(clips, "grf", times, f.toe, f.grf)
-        if f.seat is not None:
-            self._arrow(clips, "seat_force", times, f.seat_at, f.seat)
-        com = np.column_stack([f.com[:, 0], np.full(len(f.t), COM_Y), f.com[:, 1]])
-        clips[f"{ROOT}/com"] = _clip([_track("position", "vector3", times, com)])
+        for name, arrow in f.arrows.items():
+            self._arrow(clips, name, times, arrow.at, arrow.F)
+        clips[f"{ROOT}/com"] = _clip([_track("position", "vector3", times, f.com)])
         return _SetAnimation(clips, play=True, repetitions=repetitions)
 
-    def _arrow(self, clips: dict, name: str, times: list, at: np.ndarray,
-               force: np.ndarray) -> None:
-        """The clips of the force arrow ``name``: (F_x, F_z) = ``force`` (n, 2) N drawn from
-        ``at`` (n, 3), :data:`GRF_M_PER_BODY_WEIGHT` long per body weight, hidden while
-        below :data:`GRF_MIN_BODY_WEIGHTS` or not pushing (F_z <= 0)."""
-        F = np.column_stack([force[:, 0], np.zeros(len(times)), force[:, 1]])
+    def _arrow(self, clips: dict, name: str, times: list, at: np.ndarray, F: np.ndarray) -> None:
+        """The clips of the force arrow ``name``: ``F`` (n, 3) N drawn from ``at`` (n, 3),
+        :data:`GRF_M_PER_BODY_WEIGHT` long per body weight, hidden while below
+        :data:`GRF_MIN_BODY_WEIGHTS` or not pushing (F_z <= 0)."""
         mag = np.linalg.norm(F, axis=1)
-        shown = (mag > GRF_MIN_BODY_WEIGHTS * self.body_weight) & (force[:, 1] > 0)
+        shown = (mag > GRF_MIN_BODY_WEIGHTS * self.body_weight) & (F[:, 2] > 0)
         direction = np.where(mag[:, None] > 1e-9, F / np.maximum(mag, 1e-9)[:, None],
                              [0.0, 0.0, 1.0])
         shaft = np.maximum(GRF_M_PER_BODY_WEIGHT * mag / self.body_weight - GRF_HEAD[0], 1e-4)
         ones, zero = np.ones_like(shaft), np.zeros_like(shaft)
         clips[f"{ROOT}/{name}"] = _clip([
-            _track("position", "vector3", times, at + [0.0, GRF_Y, 0.0]),
+            _track("position", "vector3", times, at),
             _track("quaternion", "quaternion", times, _continuous(_y_to(direction))),
             _track("visible", "boolean", times, [bool(v) for v in shown])])
         clips[f"{ROOT}/{name}/shaft/<object>"] = _clip([
@@ -441,29 +494,24 @@ class Replay:
         return [*self.static, self.animation(time_scale=time_scale, repetitions=repetitions)]
 
 
+@dataclass(frozen=True)
+class JumperReplay(Replay):
+    """The jumper's replay (:func:`build_replay`), with the :class:`Frames` it was made of."""
+
+    frames: Frames
+
+
 def _material(rgb, *, basic: bool = False) -> mg.Material:
     cls = mg.MeshBasicMaterial if basic else mg.MeshLambertMaterial
     return cls(color=_rgb_int(rgb))
 
 
-def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
-                 title: str = "musclesim replay") -> Replay:
-    """Build the scene for ``traj`` of ``model``: frames every ``speed / fps`` s of trajectory
-    time (so ``fps`` frames per second of playback at ``speed``)."""
-    if speed <= 0 or fps <= 0:
-        raise ValueError(f"speed and fps must be positive (got speed={speed}, fps={fps})")
-    frames = sample_frames(model, traj, step=speed / fps)
-    visuals = load_visuals(model.description.urdf)
-
-    # camera: frame everything the animation will show
-    pts = [np.concatenate([fr.reshape(-1, 3) for fr in frames.muscles.values()])]
-    for v in visuals:
-        M = frames.links[v.link]
-        ext = np.c_[v.extent, np.ones(len(v.extent))]
-        pts.append(np.einsum("nij,kj->nki", M, ext)[..., :3].reshape(-1, 3))
-    pts.append(np.array([[-0.3, 0.0, GROUND_TOP - 0.05]]))
-    camera = SagittalCamera.fit(np.concatenate(pts))
-
+def scene_replay(scene: Scene, *, speed: float = 1.0, title: str = "musclesim replay"
+                 ) -> Replay:
+    """The meshcat commands and camera of ``scene`` (played at ``speed`` in the page)."""
+    if speed <= 0:
+        raise ValueError(f"speed must be positive (got speed={speed})")
+    camera = SagittalCamera.fit_scene(scene)
     cmds: list = []
     cam = "/Cameras/default/rotated/<object>"
     cmds += [SetProperty("top_color", list(BACKGROUND[0]), _mp("/Background")),
@@ -474,41 +522,49 @@ def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60
              SetProperty("position", [0.0, 0.0, camera.distance], _mp(cam)),
              SetProperty("fov", camera.fov_deg, _mp(cam)),
              SetTransform(_translation(-camera.target), _mp(ROOT))]
-    ground = mg.Box([3.0, 0.8, 0.04])
+    x0, x1 = scene.ground_x
+    ground = mg.Box([x1 - x0, 0.8, 0.04])
     cmds += [SetObject(ground, _material(GROUND_RGB), _mp(f"{ROOT}/ground")),
-             SetTransform(_translation([0.0, 0.0, GROUND_TOP - 0.02]), _mp(f"{ROOT}/ground"))]
-    if model.seat is not None:  # the chair seat: a board whose top is the seat surface
-        st = model.seat
-        cmds += [SetObject(mg.Box([SEAT_DEPTH_M, 0.5, 0.04]), _material(SEAT_RGB),
-                           _mp(f"{ROOT}/seat")),
-                 SetTransform(_translation([st.front_edge - 0.5 * SEAT_DEPTH_M, 0.0,
-                                            st.height - 0.02]), _mp(f"{ROOT}/seat"))]
-    for v in visuals:
+             SetTransform(_translation([(x0 + x1) / 2, 0.0, scene.ground_height - 0.02]),
+                          _mp(f"{ROOT}/ground"))]
+    for box in scene.boxes:
+        cmds += [SetObject(mg.Box(list(box.size)), _material(box.rgb), _mp(f"{ROOT}/{box.name}")),
+                 SetTransform(_translation(list(box.centre)), _mp(f"{ROOT}/{box.name}"))]
+    for v in scene.visuals:
         p = f"{ROOT}/links/{v.link}/{v.name}"
         cmds += [SetObject(v.geometry, _material(v.rgba), _mp(p)), SetTransform(v.offset, _mp(p))]
-    for link, M in frames.links.items():
+    for link, M in scene.links.items():
         cmds.append(SetTransform(M[0], _mp(f"{ROOT}/links/{link}")))
     muscle_paths: dict[str, list[str]] = {}
-    styles = muscle_styles(model.muscle_names, model.muscles.F0)
-    rgb0 = activation_color(frames.activation[0], model.activation.a_min)
-    for j, (muscle, pts_m) in enumerate(frames.muscles.items()):
+    rgb0 = activation_color(scene.activation[0], scene.a_min)
+    for j, (muscle, pts_m) in enumerate(scene.muscles.items()):
         muscle_paths[muscle] = []
         for k in range(pts_m.shape[1] - 1):
             p = f"{ROOT}/muscles/{muscle}/{k}"
             muscle_paths[muscle].append(p)
-            radius = styles[muscle].radius
+            radius = scene.muscle_styles[muscle].radius
             cmds += [SetObject(mg.Cylinder(1.0, radius), _material(rgb0[j]), _mp(p)),
                      SetProperty("color", [*rgb0[j].tolist(), 1.0], _mp(f"{p}/<object>"))]
-    for name, rgb in (("grf", GRF_RGB), ("seat_force", SEAT_FORCE_RGB)):
-        if name == "seat_force" and frames.seat is None:
-            continue
-        cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(rgb),
+    for name, arrow in scene.arrows.items():
+        cmds += [SetObject(mg.Cylinder(1.0, GRF_SHAFT_RADIUS), _material(arrow.rgb),
                            _mp(f"{ROOT}/{name}/shaft")),
                  SetObject(mg.Cylinder(GRF_HEAD[0], radiusTop=0.0, radiusBottom=GRF_HEAD[1]),
-                           _material(rgb), _mp(f"{ROOT}/{name}/head"))]
+                           _material(arrow.rgb), _mp(f"{ROOT}/{name}/head"))]
     cmds.append(SetObject(mg.Sphere(COM_RADIUS), _material(COM_RGB), _mp(f"{ROOT}/com")))
-    return Replay(frames, camera, cmds, muscle_paths, styles, float(model.body_weight),
-                  float(model.activation.a_min), float(speed), title)
+    return Replay(scene, camera, cmds, muscle_paths, float(speed), title)
+
+
+def build_replay(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
+                 title: str = "musclesim replay") -> JumperReplay:
+    """Build the scene for ``traj`` of ``model``: frames every ``speed / fps`` s of trajectory
+    time (so ``fps`` frames per second of playback at ``speed``)."""
+    if speed <= 0 or fps <= 0:
+        raise ValueError(f"speed and fps must be positive (got speed={speed}, fps={fps})")
+    frames = sample_frames(model, traj, step=speed / fps)
+    visuals = load_visuals(model.description.urdf)
+    rep = scene_replay(jumper_scene(model, frames, visuals), speed=speed, title=title)
+    return JumperReplay(rep.scene, rep.camera, rep.static, rep.muscle_paths, rep.speed,
+                        rep.title, frames)
 
 
 # --- outputs -----------------------------------------------------------------------------------
@@ -536,7 +592,7 @@ body {{ margin: 0; overflow: hidden; }}
 <div id="meshcat-pane"></div>
 <div id="ms-overlay"><b>{title}</b><br><span id="ms-time">t = {t0:.3f} s</span><br>
 activation {a_min:g} <span id="ms-bar"></span> 1<br>
-force arrows (ground green, seat orange): {grf_len:g} m per body weight</div>
+{legend}: {grf_len:g} m per body weight</div>
 <script>
 /* meshcat viewer bundle (three.js, dat.gui, msgpack), inlined from the meshcat Python package */
 {viewer_js}
@@ -597,12 +653,23 @@ def html_page(replay: Replay) -> str:
     """The self-contained HTML text of ``replay`` (see the module doc for the URL fragment)."""
     encoded = [base64.b64encode(umsgpack.packb(c.lower(), force_float_precision="single"))
                .decode("ascii") for c in replay.commands(time_scale=1.0)]
-    info = {"t0": float(replay.frames.t[0]), "duration": replay.duration,
+    info = {"t0": float(replay.scene.t[0]), "duration": replay.duration,
             "speed": replay.speed, "hold": 1.0}
     return _PAGE.format(title=html.escape(replay.title), t0=info["t0"], a_min=replay.a_min,
+                        legend=html.escape(replay.scene.legend),
                         grf_len=GRF_M_PER_BODY_WEIGHT, viewer_js=_viewer_js(),
                         commands="[\n" + ",\n".join(f'"{c}"' for c in encoded) + "]",
                         info=json.dumps(info))
+
+
+def write_replay_html(replay: Replay, path: str | Path) -> Path:
+    """Write ``replay`` as a self-contained HTML page (:func:`html_page`) to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html_page(replay), encoding="utf-8")
+    log.info("wrote %s (%.0f kB, %d frames over %.3f s)", path, path.stat().st_size / 1e3,
+             len(replay.scene.t), replay.duration)
+    return path
 
 
 def write_html(model, traj: Trajectory, path: str | Path, *, speed: float = 1.0,
@@ -611,13 +678,7 @@ def write_html(model, traj: Trajectory, path: str | Path, *, speed: float = 1.0,
 
     Append ``#t=0.2`` to the URL to see t = 0.2 s paused, ``#speed=0.25`` for slow motion.
     """
-    replay = build_replay(model, traj, speed=speed, fps=fps, title=title)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html_page(replay), encoding="utf-8")
-    log.info("wrote %s (%.0f kB, %d frames over %.3f s)", path, path.stat().st_size / 1e3,
-             len(replay.frames.t), replay.duration)
-    return path
+    return write_replay_html(build_replay(model, traj, speed=speed, fps=fps, title=title), path)
 
 
 # The meshcat server, bound to 127.0.0.1. meshcat's own launcher (``meshcat.Visualizer()``)
@@ -700,22 +761,30 @@ def stop_server(vis: meshcat.Visualizer) -> None:
         _kill(proc)
 
 
-def serve(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
-          repetitions: int = 1, open_browser: bool = False,
-          visualizer: meshcat.Visualizer | None = None) -> meshcat.Visualizer:
-    """Send the replay to a meshcat server: ``visualizer``'s, or a new one on 127.0.0.1.
+def serve_replay(replay: Replay, *, repetitions: int = 1, open_browser: bool = False,
+                 visualizer: meshcat.Visualizer | None = None) -> meshcat.Visualizer:
+    """Send ``replay`` to a meshcat server: ``visualizer``'s, or a new one on 127.0.0.1.
 
     Returns the :class:`meshcat.Visualizer` (URL: ``vis.url()``); a server started here runs
     until :func:`stop_server` or interpreter exit. The animation plays ``repetitions`` times at
-    ``speed`` when a browser shows it (replay it from the viewer's Animations panel).
+    the replay's speed when a browser shows it (replay it from the viewer's Animations panel).
     """
-    replay = build_replay(model, traj, speed=speed, fps=fps)
     vis = visualizer if visualizer is not None else start_server()
     vis[ROOT].delete()
-    for cmd in replay.commands(time_scale=speed, repetitions=repetitions):
+    for cmd in replay.commands(time_scale=replay.speed, repetitions=repetitions):
         vis.window.send(cmd)
     log.info("meshcat replay at %s (%d frames over %.3f s, speed %g)", vis.url(),
-             len(replay.frames.t), replay.duration, speed)
+             len(replay.scene.t), replay.duration, replay.speed)
     if open_browser:
         vis.open()
     return vis
+
+
+def serve(model, traj: Trajectory, *, speed: float = 1.0, fps: float = 60.0,
+          repetitions: int = 1, open_browser: bool = False,
+          visualizer: meshcat.Visualizer | None = None) -> meshcat.Visualizer:
+    """Send the jumper's replay of ``traj`` to a meshcat server (:func:`serve_replay`):
+    ``visualizer``'s, or a new one on 127.0.0.1, playing ``repetitions`` times at ``speed``."""
+    return serve_replay(build_replay(model, traj, speed=speed, fps=fps),
+                        repetitions=repetitions, open_browser=open_browser,
+                        visualizer=visualizer)
