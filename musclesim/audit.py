@@ -178,7 +178,7 @@ def _fmt(v: Any, unit: str) -> str:
     return f"{scale * v:.4g} {u}"
 
 
-def _dt(t: np.ndarray) -> np.ndarray:
+def sample_durations(t: np.ndarray) -> np.ndarray:
     """Time each sample stands for (half the intervals on either side)."""
     if t.size < 2:
         return np.zeros_like(t)
@@ -186,7 +186,8 @@ def _dt(t: np.ndarray) -> np.ndarray:
     return 0.5 * (np.r_[0.0, d] + np.r_[d, 0.0])
 
 
-def _outside(name: str, t, dt, values, lo, hi, unit: str, tol: float, note: str = "") -> Check:
+def range_check(name: str, t, dt, values, lo, hi, unit: str, tol: float,
+                note: str = "") -> Check:
     """A range check of a sampled signal: value = [min, max], limit = [lo, hi]."""
     below, above = values < lo - tol, values > hi + tol
     bad = below | above
@@ -217,7 +218,7 @@ def friction_checks(t: np.ndarray, fh: np.ndarray, fv: np.ndarray, mu: float,
                     gravity: float) -> list[Check]:
     """``friction`` and ``friction_excess`` (module doc) of fore-aft and vertical ground forces
     ``fh``, ``fv`` in body weights sampled at ``t``; ``gravity`` converts BW·s to m/s."""
-    dt = _dt(t)
+    dt = sample_durations(t)
     loaded = fv >= FRICTION_MIN_FV_BW
     ratio = np.where(loaded, np.abs(fh) / np.maximum(fv, 1e-12), 0.0)
     k = int(np.argmax(ratio))
@@ -259,11 +260,11 @@ def audit(model, traj, *, radau: dict | None = None, intervals: dict | None = No
                          f"got t {t.shape}, x {X.shape}")
     if X.shape[1] != model.nx:
         raise ValueError(f"audit: x has {X.shape[1]} columns, the model has {model.nx} states")
-    dt = _dt(t)
+    dt = sample_durations(t)
     Q = X[:, :model.nq]
     lim = model.limits
-    checks = [_outside(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i], "rad",
-                       ANGLE_TOL) for i, j in enumerate(model.joint_names)]
+    checks = [range_check(f"joint_range/{j}", t, dt, Q[:, i], lim.lower[i], lim.upper[i], "rad",
+                          ANGLE_TOL) for i, j in enumerate(model.joint_names)]
     S = model.symbolic  # the exact model's twin (Model's Pinocchio evaluation to ~1e-13)
     G = _at_rows(S.grf, X) / model.body_weight  # F_h, F_v in BW (Model.ground_reaction)
     H = _at_rows(S.heel_force, X)[:, 0] / model.body_weight  # heel's share, BW
@@ -377,7 +378,7 @@ def _muscle_checks(model, t: np.ndarray, dt: np.ndarray, X: np.ndarray,
     diag = fibre_diagnostics(F, L, A, model.muscles)
     lo, hi = FIBRE_LENGTH_RANGE
     names = model.muscle_names
-    out = [_outside(f"fibre_length/{m}", t, dt, diag["l_norm"][:, i], lo, hi, "lM0", 0.0)
+    out = [range_check(f"fibre_length/{m}", t, dt, diag["l_norm"][:, i], lo, hi, "lM0", 0.0)
            for i, m in enumerate(names)]
     for i, m in enumerate(names):
         v = np.abs(diag["v_norm"][:, i])

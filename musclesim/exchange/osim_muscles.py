@@ -5,7 +5,9 @@ equilibrium at a musculotendon length (from :mod:`musclesim.exchange.osim_paths`
 What is read, per muscle (OpenSim 4.6 defaults where a property is absent):
 ``max_isometric_force`` F0, ``optimal_fiber_length`` lM0, ``tendon_slack_length`` lTs,
 ``pennation_angle_at_optimal`` α0, ``max_contraction_velocity``, ``ignore_tendon_compliance``
-(false), ``minimum_activation`` (0.01), ``maximum_pennation_angle`` (acos 0.1), ``appliesForce``;
+(false), ``minimum_activation`` (0.01), ``maximum_pennation_angle`` (acos 0.1), ``appliesForce``,
+``activation_time_constant`` and ``deactivation_time_constant`` (Millard 0.01 and 0.04 s,
+Thelen 0.015 and 0.05 s);
 for Millard2012EquilibriumMuscle ``fiber_damping`` (0.1) and the properties of its
 ``ActiveForceLengthCurve``, ``FiberForceLengthCurve``, ``ForceVelocityCurve`` and
 ``TendonForceLengthCurve``; for Thelen2003Muscle ``FmaxTendonStrain``, ``FmaxMuscleStrain``,
@@ -181,6 +183,10 @@ class OsimMuscle:
     minimum_activation: float = 0.01
     maximum_pennation_angle: float = math.acos(0.1)
     applies_force: bool = True
+    #: first-order activation dynamics (OpenSim 4.6 defaults: Millard 0.01/0.04 s, Thelen
+    #: 0.015/0.05 s)
+    activation_time_constant: float = 0.01
+    deactivation_time_constant: float = 0.04
     curve_parameters: dict[str, float | None] = field(default_factory=dict)
     line: int | None = None
 
@@ -411,6 +417,9 @@ def _check(m: OsimMuscle, r: _Reader | None, el: Any) -> None:
                  "max_contraction_velocity"):
         if not getattr(m, name) > 0.0:
             fail(f"{name} = {getattr(m, name)}", "> 0")
+    for name in ("activation_time_constant", "deactivation_time_constant"):
+        if not getattr(m, name) > 0.0:
+            fail(f"{name} = {getattr(m, name)} s", "> 0 s")
     if not 0.0 <= m.pennation_angle_at_optimal < math.pi / 2:
         fail(f"pennation_angle_at_optimal = {m.pennation_angle_at_optimal}", "[0, pi/2)")
     if not 0.0 <= m.maximum_pennation_angle <= math.pi / 2:
@@ -459,6 +468,10 @@ def _muscle(r: _Reader, el: Any) -> OsimMuscle:
         "minimum_activation": r.num(el, "minimum_activation", 0.01),
         "maximum_pennation_angle": r.num(el, "maximum_pennation_angle", math.acos(0.1)),
         "applies_force": r.flag(el, "appliesForce", True),
+        "activation_time_constant": r.num(el, "activation_time_constant",
+                                          0.015 if kind == "Thelen2003Muscle" else 0.01),
+        "deactivation_time_constant": r.num(el, "deactivation_time_constant",
+                                            0.05 if kind == "Thelen2003Muscle" else 0.04),
     }
     params: dict[str, float | None] = {}
     if kind == "Thelen2003Muscle":

@@ -91,6 +91,29 @@ def radau_reference(model, x0: np.ndarray, excitation: Callable[[float], np.ndar
                       extra={"nfev": np.array([nfev]), "njev": np.array([njev])}, events=events)
 
 
+def integrate_intervals(f: Callable, jac: Callable, t_nodes: np.ndarray, x_nodes: np.ndarray,
+                        *, rtol: float, atol: np.ndarray | float, samples: int
+                        ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """Integrate ẋ = f(t, x) (Jacobian ``jac(t, x)``) with Radau from each node's state
+    ``x_nodes[k]`` at ``t_nodes[k]`` to the next node's time. Returns the end states
+    (intervals, nx), and per interval ``samples`` times from its start and the states there
+    (dense output). Raises RuntimeError naming the interval where Radau fails."""
+    from scipy.integrate import solve_ivp
+
+    ends, ts, xs_out = [], [], []
+    for k in range(t_nodes.size - 1):
+        a, b = t_nodes[k], t_nodes[k + 1]
+        sol = solve_ivp(f, (a, b), x_nodes[k], method="Radau", jac=jac, rtol=rtol, atol=atol,
+                        dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"interval {k} [{a:.4f}, {b:.4f}] s: Radau failed: {sol.message}")
+        ends.append(sol.y[:, -1])
+        tk = np.linspace(a, b, samples + 1)[:-1]
+        ts.append(tk)
+        xs_out.append(sol.sol(tk).T)
+    return np.array(ends), ts, xs_out
+
+
 def interval_defects(model, t_nodes: np.ndarray, x_nodes: np.ndarray,
                      controls: Callable[[np.ndarray], np.ndarray], *, rtol: float = 1e-8,
                      samples: int = 4) -> dict:
@@ -107,25 +130,12 @@ def interval_defects(model, t_nodes: np.ndarray, x_nodes: np.ndarray,
     re-simulation (``samples`` points per interval, each interval's start included), on which
     a trajectory audit sees the exact model between the nodes.
     """
-    from scipy.integrate import solve_ivp
-
     S = model.symbolic
     f, jac, scale = exact_rhs(model, lambda t: controls(np.array([t]))[0])
     t_nodes = np.asarray(t_nodes, float)
     x_nodes = np.asarray(x_nodes, float)
-    atol = rtol * scale
-    ends, ts, xs_out = [], [], []
-    for k in range(t_nodes.size - 1):
-        a, b = t_nodes[k], t_nodes[k + 1]
-        sol = solve_ivp(f, (a, b), x_nodes[k], method="Radau", jac=jac, rtol=rtol, atol=atol,
-                        dense_output=True)
-        if not sol.success:
-            raise RuntimeError(f"interval {k} [{a:.4f}, {b:.4f}] s: Radau failed: {sol.message}")
-        ends.append(sol.y[:, -1])
-        tk = np.linspace(a, b, samples + 1)[:-1]
-        ts.append(tk)
-        xs_out.append(sol.sol(tk).T)
-    ends = np.array(ends)
+    ends, ts, xs_out = integrate_intervals(f, jac, t_nodes, x_nodes, rtol=rtol,
+                                           atol=rtol * scale, samples=samples)
     D = ends - x_nodes[1:]
     out: dict = {"intervals": int(D.shape[0]), "rtol": rtol, "defects": D}
     names = model.state_names

@@ -1,0 +1,540 @@
+"""The equations of motion of a real OpenSim model: its skeleton, muscle paths, muscles,
+contact spheres and coordinate actuators assembled into ``xdot = f(x, u)`` (Eq. 1) for the
+optimal-control stack (:class:`~musclesim.ocp.problem.Problem`, any transcription).
+
+An :class:`OsimSystem` is built from one ``.osim`` file by the readers of this package
+(:func:`~musclesim.exchange.osim_skeleton.read_osim_skeleton`,
+:func:`~musclesim.exchange.osim_paths.read_osim_paths`,
+:func:`~musclesim.exchange.osim_muscles.read_osim_muscles`, each checked against OpenSim 4.6 in
+its own tests), plus what a model file often lacks and a study adds: contact spheres
+(:class:`~musclesim.exchange.osim_contact.SphereContact`, OpenSim's
+``SmoothSphereHalfSpaceForce`` law) and :class:`CoordinateActuator` s (ideal torques on
+coordinates no muscle crosses, e.g. gait10dof18musc's lumbar joint).
+
+State and control (names as the jumper's, :class:`~musclesim.trajectory.Trajectory` columns)::
+
+    x = [ q/<c> (independent coordinates c) | qdot/<c> | activation/<muscle> ]
+    u = [ excitation/<muscle> | torque/<coordinate of each actuator> ]
+
+Dynamics, per part:
+
+* **Skeleton** (Eq. 29's A, B, C on the tree): M(q) qdd + h(q, qdot) = tau, with M, h by
+  Featherstone's algorithms on the coupled tree (:class:`~musclesim.multibody.CoupledMultibody`:
+  the knee translations are splines of the knee angle), tau the sum of the parts below.
+* **Muscles** (rigid tendon, the formulation Moco's published 2-D walking study uses on this
+  model, ``ModOpIgnoreTendonCompliance``): with l_MT(q) the path length and v_MT = dl_MT/dq
+  qdot, the fibre of constant thickness h = l_M0 sin alpha_0 spans l_M = sqrt(h^2 + (l_MT -
+  l_Ts)^2) (not below the muscle's minimum fibre length), cos alpha = (l_MT - l_Ts)/l_M, and its
+  speed is v_M = cos alpha v_MT. The tendon force (= the fibre force along it) is
+
+      F_T = F0 (a f_L(l_M/l_M0) f_V(v_n) + f_PE(l_M/l_M0) + beta v_n) cos alpha,
+      v_n = v_M / (v_max l_M0)   (lengthening positive),
+
+  with beta the file's ``fiber_damping`` (0.1 in gait10dof18musc) and the curves of
+  ``curves``: ``"degroote2016"`` (default; :class:`~musclesim.model.curve_sets.DeGroote2016Curves`,
+  closed forms, smooth: what Moco's ``ModOpReplaceMusclesWithDeGrooteFregly2016`` does before
+  solving), or ``"file"``: the file's own class (Millard 2012 / Thelen 2003 with the file's curve
+  properties, :attr:`~musclesim.exchange.osim_muscles.OsimMuscle.curves`). The joint torques are
+  tau_muscle = R(q)^T F_T with R = -dl_MT/dq the moment arms (checked against OpenSim to 7e-16 m).
+  A compliant tendon (fibre length as a state) is not built yet.
+* **Activation**: OpenSim's first-order law (Millard's and Thelen's activation model; the file's
+  ``activation_time_constant`` tau_a and ``deactivation_time_constant`` tau_d), with its switch
+  between the two rates made smooth as De Groote et al. (2016) do::
+
+      da/dt = (e - a) [ s / (tau_a (0.5 + 1.5 a)) + (1 - s) (0.5 + 1.5 a) / tau_d ],
+      s = (1 + tanh(b (e - a))) / 2,   b = ``activation_smoothing`` (10, De Groote's value).
+
+* **Contact spheres**: tau_contact = sum J_P^T F (osim_contact; 1.4e-13 from OpenSim).
+* **Coordinate actuators**: tau_k = F_opt,k u_k on their coordinate (OpenSim's
+  ``CoordinateActuator``; control in [-1, 1] by default).
+
+The whole right-hand side is one casadi ``SX`` function of (x, u) (:meth:`OsimSystem.rhs_function`),
+so a transcription gets exact derivatives and can compile it; :meth:`OsimSystem.rhs` evaluates
+it on numbers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..errors import UsageError, closest
+from ..model.backend import CA
+from ..model.curve_sets import DeGroote2016Curves
+from ..trajectory import Trajectory
+from .osim_contact import SphereContact, sphere_contact_forces_casadi
+from .osim_muscles import OsimMuscle, read_osim_muscles
+from .osim_paths import read_osim_paths
+from .osim_skeleton import read_osim_skeleton
+
+#: the muscle curve choices (module doc)
+MUSCLE_CURVES = ("degroote2016", "file")
+#: De Groote et al. (2016)'s steepness b of the activation switch (module doc)
+ACTIVATION_SMOOTHING = 10.0
+
+
+@dataclass(frozen=True)
+class CoordinateActuator:
+    """An ideal actuator on one coordinate: generalised force ``optimal_force`` x control
+    (N m for a rotation, N for a translation), the control in [``min_control``,
+    ``max_control``] (OpenSim's ``CoordinateActuator``)."""
+
+    coordinate: str
+    optimal_force: float
+    min_control: float = -1.0
+    max_control: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.optimal_force) and self.optimal_force > 0.0):
+            raise UsageError(f"CoordinateActuator '{self.coordinate}': optimal_force must be "
+                             f"finite and > 0, got {self.optimal_force}")
+        if not self.min_control < self.max_control:
+            raise UsageError(f"CoordinateActuator '{self.coordinate}': need min_control < "
+                             f"max_control, got {self.min_control} and {self.max_control}")
+
+    @property
+    def control_name(self) -> str:
+        return f"torque/{self.coordinate}"
+
+
+class OsimSystem:
+    """The dynamics of an OpenSim model file with added contacts and actuators (module doc).
+
+    Parameters:
+        path: the ``.osim`` file.
+        contacts: contact spheres on the model's bodies (``SphereContact``), besides any the
+            file has (read with :func:`~musclesim.exchange.osim_contact.read_osim_contacts`).
+        actuators: coordinate actuators.
+        curves: ``"degroote2016"`` or ``"file"`` (module doc).
+        passive_fiber_forces: include f_PE (Moco's 2-D walking study leaves it out; default in).
+        activation_smoothing: b of the activation switch (module doc), > 0.
+    """
+
+    def __init__(self, path: str | Path, *, contacts: Sequence[SphereContact] = (),
+                 actuators: Sequence[CoordinateActuator] = (), curves: str = "degroote2016",
+                 passive_fiber_forces: bool = True,
+                 activation_smoothing: float = ACTIVATION_SMOOTHING) -> None:
+        from .osim_contact import read_osim_contacts
+
+        self.path = Path(path)
+        if curves not in MUSCLE_CURVES:
+            raise UsageError(f"OsimSystem: curves='{curves}' is not one of "
+                             f"{', '.join(MUSCLE_CURVES)} ({closest(curves, MUSCLE_CURVES)})")
+        if not (math.isfinite(activation_smoothing) and activation_smoothing > 0.0):
+            raise UsageError("OsimSystem: activation_smoothing must be finite and > 0, got "
+                             f"{activation_smoothing}")
+        self.curves = curves
+        self.passive_fiber_forces = bool(passive_fiber_forces)
+        self.activation_smoothing = float(activation_smoothing)
+        self.skeleton = read_osim_skeleton(self.path)
+        self.paths = read_osim_paths(self.path, self.skeleton)
+        read = read_osim_muscles(self.path)
+        self.muscles: list[OsimMuscle] = [m for m in read.muscles if m.applies_force]
+        by_path = self.paths.names
+        missing = [m.name for m in self.muscles if m.name not in by_path]
+        if missing:
+            raise UsageError(f"OsimSystem: muscles without a path in {self.path}: {missing}")
+        self._path_rows = [by_path.index(m.name) for m in self.muscles]
+        self.contacts: list[SphereContact] = [*read_osim_contacts(self.path), *contacts]
+        coords = self.skeleton.coordinate_names
+        for c in self.contacts:
+            if c.sphere.frame not in self.skeleton.body_frames:
+                raise UsageError(f"OsimSystem: contact '{c.name}' is on body "
+                                 f"'{c.sphere.frame}', not a body of {self.path.name}; valid: "
+                                 f"{', '.join(self.skeleton.body_frames)} "
+                                 f"({closest(c.sphere.frame, list(self.skeleton.body_frames))})")
+        self.actuators = list(actuators)
+        for a in self.actuators:
+            if a.coordinate not in coords:
+                raise UsageError(f"OsimSystem: actuator on unknown coordinate "
+                                 f"'{a.coordinate}'; valid: {', '.join(coords)} "
+                                 f"({closest(a.coordinate, coords)})")
+        names = [a.coordinate for a in self.actuators]
+        if len(set(names)) != len(names):
+            raise UsageError(f"OsimSystem: two actuators on one coordinate: {names}")
+
+    # --- names and sizes ------------------------------------------------------------------------
+    @property
+    def coordinate_names(self) -> list[str]:
+        return list(self.skeleton.coordinate_names)
+
+    @property
+    def muscle_names(self) -> list[str]:
+        return [m.name for m in self.muscles]
+
+    @property
+    def nq(self) -> int:
+        return len(self.coordinate_names)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        c = self.coordinate_names
+        return (*(f"q/{n}" for n in c), *(f"qdot/{n}" for n in c),
+                *(f"activation/{m}" for m in self.muscle_names))
+
+    @property
+    def control_names(self) -> tuple[str, ...]:
+        return (*(f"excitation/{m}" for m in self.muscle_names),
+                *(a.control_name for a in self.actuators))
+
+    @property
+    def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Excitations in [0, 1]; actuator controls in their own ranges."""
+        lo = [0.0] * len(self.muscles) + [a.min_control for a in self.actuators]
+        up = [1.0] * len(self.muscles) + [a.max_control for a in self.actuators]
+        return np.array(lo), np.array(up)
+
+    @property
+    def mass(self) -> float:
+        return float(sum(inertia.mass for inertia in self.skeleton.model.inertias))
+
+    @property
+    def weight(self) -> float:
+        return self.mass * float(np.linalg.norm(self.skeleton.gravity))
+
+    def split(self, x) -> tuple[Any, Any, Any]:
+        """(q, qdot, a) of a state vector (numpy or casadi)."""
+        n, m = self.nq, len(self.muscles)
+        return x[:n], x[n:2 * n], x[2 * n:2 * n + m]
+
+    def state(self, q: Sequence[float], qdot: Sequence[float] | None = None,
+              activation: float | Sequence[float] = 0.01) -> np.ndarray:
+        """A state vector from coordinates, speeds (default 0) and activations."""
+        q = np.asarray(q, float).reshape(-1)
+        if q.size != self.nq:
+            raise UsageError(f"OsimSystem.state: {q.size} coordinates given, the model has "
+                             f"{self.nq} ({', '.join(self.coordinate_names)})")
+        v = np.zeros(self.nq) if qdot is None else np.asarray(qdot, float).reshape(-1)
+        a = np.broadcast_to(np.asarray(activation, float), (len(self.muscles),))
+        return np.concatenate([q, v, a])
+
+    # --- the parts, on casadi symbols ------------------------------------------------------------
+    def _curves(self, m: OsimMuscle):
+        return DeGroote2016Curves() if self.curves == "degroote2016" else m.curves
+
+    def muscle_forces(self, q, qdot, a) -> tuple[Any, Any, Any]:
+        """(tendon forces F_T (n_muscles,), moment arms R (n_muscles, nq), normalised fibre
+        lengths l_M/l_M0) at casadi (q, qdot, a) (module doc: rigid tendon)."""
+        lengths = self.paths.casadi_lengths(q)
+        rows = self._path_rows
+        lmt = ca.vertcat(*[lengths[k] for k in rows])
+        R = -ca.jacobian(lmt, q)
+        vmt = -(R @ qdot)
+        out, lengths_n = [], []
+        for k, m in enumerate(self.muscles):
+            c = self._curves(m)
+            h = m.parallelogram_height
+            lmin = m.minimum_fiber_length
+            along_min = math.sqrt(max(lmin * lmin - h * h, 0.0))
+            along = ca.fmax(lmt[k] - m.tendon_slack_length, along_min)
+            lm = ca.sqrt(h * h + along * along)
+            cos_a = along / lm
+            vm = cos_a * vmt[k] * ca.if_else(lmt[k] - m.tendon_slack_length > along_min, 1, 0)
+            ln = lm / m.optimal_fiber_length
+            vn = vm / (m.max_contraction_velocity * m.optimal_fiber_length)
+            fv = c.force_velocity(vn, CA)
+            fibre = a[k] * c.active_force_length(ln, CA) * fv + m.fiber_damping * vn
+            if self.passive_fiber_forces:
+                fibre = fibre + c.passive_force_length(ln, CA)
+            out.append(m.max_isometric_force * fibre * cos_a)
+            lengths_n.append(ln)
+        return ca.vertcat(*out), R, ca.vertcat(*lengths_n)
+
+    def activation_rate(self, a, e) -> Any:
+        """da/dt of the smoothed first-order law (module doc), element-wise."""
+        ta = ca.DM([m.activation_time_constant for m in self.muscles])
+        td = ca.DM([m.deactivation_time_constant for m in self.muscles])
+        s = 0.5 + 0.5 * ca.tanh(self.activation_smoothing * (e - a))
+        g = 0.5 + 1.5 * a
+        return (e - a) * (s / (ta * g) + (1 - s) * g / td)
+
+    def generalized_forces(self, q, qdot, a, u_act) -> dict[str, Any]:
+        """The generalised forces of every part at casadi symbols: ``muscles``, ``contact``,
+        ``actuators`` (each nq x 1), and ``tendon_forces``, ``contact_forces`` (n x 3),
+        ``fiber_lengths`` (normalised)."""
+        F, R, ln = self.muscle_forces(q, qdot, a)
+        forces, tau_c = sphere_contact_forces_casadi(self.skeleton, self.contacts, q, qdot)
+        tau_a = ca.DM.zeros(self.nq, 1)
+        coords = self.coordinate_names
+        for k, act in enumerate(self.actuators):
+            e = ca.DM.zeros(self.nq, 1)
+            e[coords.index(act.coordinate)] = act.optimal_force
+            tau_a = tau_a + e * u_act[k]
+        return {"muscles": R.T @ F, "contact": tau_c, "actuators": tau_a,
+                "tendon_forces": F, "contact_forces": forces, "fiber_lengths": ln}
+
+    def _symbols(self) -> tuple[Any, Any]:
+        return ca.SX.sym("x", len(self.state_names)), ca.SX.sym("u", len(self.control_names))
+
+    @cached_property
+    def rhs_function(self) -> ca.Function:
+        """casadi Function (x, u) -> xdot (module doc)."""
+        x, u = self._symbols()
+        q, v, a = self.split(x)
+        nm = len(self.muscles)
+        parts = self.generalized_forces(q, v, a, u[nm:])
+        tau = parts["muscles"] + parts["contact"] + parts["actuators"]
+        qdd = self.skeleton.coupled().aba(q, v, tau)
+        xdot = ca.vertcat(v, qdd, self.activation_rate(a, u[:nm]))
+        return ca.Function("osim_rhs", [x, u], [xdot], ["x", "u"], ["xdot"], {"cse": True})
+
+    @cached_property
+    def outputs_function(self) -> ca.Function:
+        """casadi Function (x, u) -> (tendon forces, contact forces (n x 3), COM (3), the
+        residual generalised force at rest r = h(q, 0) - tau(q, 0, a) (zero at a static
+        equilibrium), normalised fibre lengths)."""
+        x, u = self._symbols()
+        q, v, a = self.split(x)
+        nm = len(self.muscles)
+        parts = self.generalized_forces(q, v, a, u[nm:])
+        cm = self.skeleton.coupled()
+        static = self.generalized_forces(q, ca.DM.zeros(self.nq, 1), a, u[nm:])
+        residual = cm.rnea(q, ca.DM.zeros(self.nq, 1), ca.DM.zeros(self.nq, 1)) - (
+            static["muscles"] + static["contact"] + static["actuators"])
+        return ca.Function("osim_outputs", [x, u],
+                           [parts["tendon_forces"], parts["contact_forces"], cm.com(q),
+                            residual, parts["fiber_lengths"]],
+                           ["x", "u"], ["tendon_forces", "contact_forces", "com", "residual",
+                                        "fiber_lengths"],
+                           {"cse": True})
+
+    # --- numbers ---------------------------------------------------------------------------------
+    def rhs(self, x: Sequence[float], u: Sequence[float]) -> np.ndarray:
+        """xdot at numbers."""
+        return np.asarray(self.rhs_function(np.asarray(x, float), np.asarray(u, float)),
+                          float).reshape(-1)
+
+    def outputs(self, x: Sequence[float], u: Sequence[float] | None = None
+                ) -> dict[str, np.ndarray]:
+        """Tendon forces (N), contact forces (n_contacts, 3) N, COM (3) m, the static
+        residual (nq) and the normalised fibre lengths at numbers (``u`` only enters through
+        the actuators)."""
+        u = np.zeros(len(self.control_names)) if u is None else np.asarray(u, float)
+        out = self.outputs_function(np.asarray(x, float), u)
+        return {"tendon_forces": np.asarray(out[0], float).reshape(-1),
+                "contact_forces": np.asarray(out[1], float).reshape(-1, 3),
+                "com": np.asarray(out[2], float).reshape(-1),
+                "residual": np.asarray(out[3], float).reshape(-1),
+                "fiber_lengths": np.asarray(out[4], float).reshape(-1)}
+
+    def interval_defects(self, t_nodes: Sequence[float], x_nodes: np.ndarray, controls, *,
+                         rtol: float = 1e-8, samples: int = 4) -> dict[str, Any]:
+        """Verify a motion node by node: from each node's state integrate xdot = f(x, u(t))
+        with Radau (scipy, ``rtol``, the exact Jacobian) under ``controls(t) -> u`` to the
+        next node and compare with the next node's state
+        (:func:`musclesim.integrate.reference.integrate_intervals`). Returns ``defects``
+        (intervals, nx), the largest per group (``max_q`` rad or m, ``max_qdot`` rad/s or m/s,
+        ``max_activation``) with the state and time where each is, and ``trajectory`` (the
+        piecewise re-simulation, ``samples`` points per interval)."""
+        from ..integrate.reference import integrate_intervals
+
+        t_nodes = np.asarray(t_nodes, float)
+        x_nodes = np.asarray(x_nodes, float)
+        f, jac = self.rhs_function, self.jacobian_function
+
+        def rhs(t, x):
+            return np.asarray(f(x, controls(t)), float).reshape(-1)
+
+        def jacobian(t, x):
+            return np.asarray(jac(x, controls(t)), float)
+
+        scale = np.maximum(np.abs(x_nodes).max(axis=0), 1e-2)
+        ends, ts, xs = integrate_intervals(rhs, jacobian, t_nodes, x_nodes, rtol=rtol,
+                                           atol=rtol * scale, samples=samples)
+        D = ends - x_nodes[1:]
+        n, names = self.nq, self.state_names
+        out: dict[str, Any] = {"intervals": int(D.shape[0]), "rtol": rtol, "defects": D}
+        for group, sl in (("q", slice(0, n)), ("qdot", slice(n, 2 * n)),
+                          ("activation", slice(2 * n, len(names)))):
+            block = np.abs(D[:, sl])
+            k, i = np.unravel_index(int(np.argmax(block)), block.shape)
+            out[f"max_{group}"] = float(block[k, i])
+            out[f"worst_{group}"] = {"state": names[sl][i], "interval": int(k),
+                                     "t": float(t_nodes[k])}
+        t = np.concatenate([*ts, t_nodes[-1:]])
+        X = np.vstack([*xs, ends[-1:]])
+        U = np.array([controls(tk) for tk in t])
+        out["trajectory"] = Trajectory(t, X, U, self.state_names, self.control_names)
+        return out
+
+    @cached_property
+    def jacobian_function(self) -> ca.Function:
+        """casadi Function (x, u) -> d xdot / dx."""
+        x, u = self._symbols()
+        J = ca.jacobian(self.rhs_function(x, u), x)
+        return ca.Function("osim_rhs_jac", [x, u], [J], ["x", "u"], ["dxdot_dx"], {"cse": True})
+
+    def simulate(self, x0: Sequence[float], control, duration: float, *,
+                 samples: int = 201, rtol: float = 1e-8, atol: float = 1e-9,
+                 name: str = "simulation") -> Trajectory:
+        """Integrate xdot = f(x, u(t)) from ``x0`` over [0, ``duration``] s with Radau IIA
+        (scipy's ``solve_ivp``, order 5, adaptive; the exact Jacobian from casadi): stiff
+        contact and activation dynamics need an implicit method. ``control`` is a constant
+        control vector or a callable u(t). Returns a Trajectory on ``samples`` equally spaced
+        times with the tendon forces, contact forces (``contact/<name>/F{x,y,z}``) and COM as
+        extras; raises UsageError if the integrator fails."""
+        from scipy.integrate import solve_ivp
+
+        x0 = np.asarray(x0, float).reshape(-1)
+        if x0.size != len(self.state_names):
+            raise UsageError(f"simulate: x0 has {x0.size} entries, the state has "
+                             f"{len(self.state_names)}")
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise UsageError(f"simulate: duration must be finite and > 0 s, got {duration}")
+        nu = len(self.control_names)
+        if callable(control):
+            u_of = control
+        else:
+            u_const = np.broadcast_to(np.asarray(control, float), (nu,)).copy()
+
+            def u_of(t: float) -> np.ndarray:
+                return u_const
+        f, jac = self.rhs_function, self.jacobian_function
+
+        def rhs(t, x):
+            return np.asarray(f(x, u_of(t)), float).reshape(-1)
+
+        def jacobian(t, x):
+            return np.asarray(jac(x, u_of(t)), float)
+
+        t_eval = np.linspace(0.0, duration, samples)
+        sol = solve_ivp(rhs, (0.0, duration), x0, method="Radau", jac=jacobian, rtol=rtol,
+                        atol=atol, t_eval=t_eval)
+        if not sol.success:
+            raise UsageError(f"simulate: Radau failed at t = {sol.t[-1]:.4g} s: {sol.message}")
+        X = sol.y.T
+        U = np.array([u_of(t) for t in sol.t])
+        return Trajectory(sol.t, X, U, self.state_names, self.control_names,
+                          extra=self.extras(X, U), events={})
+
+    def extras(self, X: np.ndarray, U: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-sample tendon forces (``tendon_force/<muscle>``, N), normalised fibre lengths
+        (``fiber_length/<muscle>``), contact forces (``contact/<name>/F{x,y,z}``, N) and COM
+        (``com/{x,y,z}``, m) of states X (N, nx) and controls U (N, nu)."""
+        out: dict[str, list] = {}
+        for xk, uk in zip(X, U, strict=True):
+            o = self.outputs(xk, uk)
+            for m, F, ln in zip(self.muscle_names, o["tendon_forces"], o["fiber_lengths"],
+                                strict=True):
+                out.setdefault(f"tendon_force/{m}", []).append(F)
+                out.setdefault(f"fiber_length/{m}", []).append(ln)
+            for c, F in zip(self.contacts, o["contact_forces"], strict=True):
+                for axis, value in zip("xyz", F, strict=True):
+                    out.setdefault(f"contact/{c.name}/F{axis}", []).append(value)
+            for axis, value in zip("xyz", o["com"], strict=True):
+                out.setdefault(f"com/{axis}", []).append(value)
+        return {k: np.array(v) for k, v in out.items()}
+
+    def mirror_pairs(self, right: str = "_r", left: str = "_l") -> list[tuple[str, str]]:
+        """Every (right, left) pair of coordinate names and of muscle names that differ only
+        by the suffixes ``right`` and ``left``."""
+        names = [*self.coordinate_names, *self.muscle_names]
+        return [(n, n[:-len(right)] + left) for n in names
+                if n.endswith(right) and n[:-len(right)] + left in names]
+
+    def static_equilibrium(self, q_guess: Sequence[float], *,
+                           fixed: dict[str, float] | None = None,
+                           equal: Sequence[tuple[str, str]] = (),
+                           bounds: dict[str, tuple[float, float]] | None = None,
+                           posture_weight: float = 1e-2, tol: float = 1e-10
+                           ) -> StaticEquilibrium:
+        """A posture at rest with the least muscle effort that holds it: q, a, u_act solving
+
+            min  sum a_k^2 + sum u_act^2 + posture_weight sum (q - q_guess)^2
+            s.t. h(q, 0) = tau_muscles(q, 0, a) + tau_contact(q, 0) + tau_act(u_act)
+
+        (every generalised force balanced at zero speed: qdd = 0, and with e = a the
+        activations stay put), q in the coordinates' ranges, a in [minimum_activation, 1],
+        ``fixed`` coordinates held at their values, each pair of names in ``equal`` (two
+        coordinates, or two muscles' activations; :meth:`mirror_pairs` gives the left-right
+        pairs) held equal, ``bounds`` narrowing coordinates' ranges (e.g. to anatomical
+        ones: a file's ranges can be wide, and the least effort may then hang on passive
+        forces at an end). The posture term picks one posture of the
+        family the constraints leave (the pelvis may otherwise slide along the ground; keep it
+        small). Solved by IPOPT on the casadi functions (exact derivatives). Raises UsageError
+        if IPOPT does not converge."""
+        q_guess = np.asarray(q_guess, float).reshape(-1)
+        coords = self.coordinate_names
+        if q_guess.size != self.nq:
+            raise UsageError(f"static_equilibrium: q_guess has {q_guess.size} entries, the "
+                             f"model has {self.nq} coordinates ({', '.join(coords)})")
+        fixed = dict(fixed or {})
+        for name in fixed:
+            if name not in coords:
+                raise UsageError(f"static_equilibrium: fixed names unknown coordinate "
+                                 f"'{name}' ({closest(name, coords)})")
+        nm, na = len(self.muscles), len(self.actuators)
+        w = ca.SX.sym("w", self.nq + nm + na)
+        q, a, ua = w[:self.nq], w[self.nq:self.nq + nm], w[self.nq + nm:]
+        x = ca.vertcat(q, ca.DM.zeros(self.nq, 1), a)
+        u = ca.vertcat(ca.DM.zeros(nm, 1), ua)
+        residual = self.outputs_function(x, u)[3]
+        index = {**{c: k for k, c in enumerate(coords)},
+                 **{m: self.nq + k for k, m in enumerate(self.muscle_names)}}
+        ties = []
+        for pair in equal:
+            bad = [n for n in pair if n not in index]
+            if bad or len(pair) != 2:
+                hint = closest(bad[0], list(index)) if bad else "two names"
+                raise UsageError(f"static_equilibrium: equal pair {pair!r} must name two "
+                                 f"coordinates or muscles ({hint})")
+            ties.append(w[index[pair[0]]] - w[index[pair[1]]])
+        g = ca.vertcat(residual / max(self.weight, 1.0), *ties)
+        cost = ca.sumsqr(a) + ca.sumsqr(ua) + posture_weight * ca.sumsqr(q - q_guess)
+        lo = [self.skeleton.coordinates[c].range[0] for c in coords]
+        up = [self.skeleton.coordinates[c].range[1] for c in coords]
+        for name, (b_lo, b_up) in (bounds or {}).items():
+            if name not in coords:
+                raise UsageError(f"static_equilibrium: bounds names unknown coordinate "
+                                 f"'{name}' ({closest(name, coords)})")
+            k = coords.index(name)
+            lo[k], up[k] = max(lo[k], float(b_lo)), min(up[k], float(b_up))
+        for name, value in fixed.items():
+            k = coords.index(name)
+            lo[k] = up[k] = float(value)
+        lo += [m.minimum_activation for m in self.muscles] + [act.min_control
+                                                              for act in self.actuators]
+        up += [1.0] * nm + [act.max_control for act in self.actuators]
+        scale = max(self.weight, 1.0)
+        solver = ca.nlpsol("static_equilibrium", "ipopt", {"x": w, "f": cost, "g": g},
+                           {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,
+                            "ipopt.constr_viol_tol": tol})
+        w0 = np.concatenate([q_guess, np.full(nm, 0.05), np.zeros(na)])
+        for name, value in fixed.items():
+            w0[coords.index(name)] = float(value)
+        sol = solver(x0=w0, lbx=lo, ubx=up, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+        wk = np.asarray(sol["x"], float).reshape(-1)
+        res = np.asarray(sol["g"], float).reshape(-1)[:self.nq] * scale
+        if not stats["success"]:
+            raise UsageError(f"static_equilibrium: IPOPT did not converge "
+                             f"({stats['return_status']}); the largest residual is "
+                             f"{np.max(np.abs(res)):.3g} N or N m. Try another q_guess "
+                             "or fewer fixed coordinates.")
+        qk, ak, uk = wk[:self.nq], wk[self.nq:self.nq + nm], wk[self.nq + nm:]
+        return StaticEquilibrium(state=self.state(qk, None, ak),
+                                 control=np.concatenate([ak, uk]), residual=res,
+                                 iterations=int(stats["iter_count"]))
+
+
+@dataclass(frozen=True)
+class StaticEquilibrium:
+    """A posture at rest (:meth:`OsimSystem.static_equilibrium`): the state (zero speeds), the
+    control that holds it (excitations = activations, the actuators' controls) and the
+    residual generalised forces (N, N m) left by the solver."""
+
+    state: np.ndarray
+    control: np.ndarray
+    residual: np.ndarray
+    iterations: int
+
+
+__all__ = ["ACTIVATION_SMOOTHING", "MUSCLE_CURVES", "CoordinateActuator", "OsimSystem",
+           "StaticEquilibrium"]
