@@ -1,0 +1,147 @@
+"""musclesim.exchange.osim_system (a real OpenSim model as xdot = f(x, u)) against oracles:
+the readers that are verified against OpenSim 4.6 (paths: moment arms; muscles: the rigid-tendon
+equilibrium), Newton's laws at a static equilibrium, ABA against RNEA, OpenSim's activation law
+away from its switch, and the Radau interval check on an exact simulation."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from musclesim.errors import UsageError
+from musclesim.exchange.osim_system import CoordinateActuator, OsimSystem
+from musclesim.tasks.gait_model.model import MODEL_FILE, foot_contacts, gait_system
+from musclesim.tasks.gait_model.squat import standing
+
+
+@pytest.fixture(scope="module")
+def system() -> OsimSystem:
+    return gait_system()
+
+
+@pytest.fixture(scope="module")
+def stand(system):
+    return standing(system)
+
+
+def _postures(system, seed: int, n: int = 4) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        q = np.zeros(system.nq)
+        for k, c in enumerate(system.coordinate_names):
+            if c == "pelvis_ty":
+                q[k] = 0.9
+            elif c != "pelvis_tx":
+                q[k] = rng.uniform(-0.5, 0.5) if not c.startswith("knee") else \
+                    rng.uniform(-1.2, 0.0)
+        out.append(q)
+    return out
+
+
+def test_muscle_torques_are_moment_arms_times_the_readers_rigid_tendon_force(system):
+    """At rest (v = 0) each tendon force equals the reader's rigid-tendon equilibrium (the
+    OpenSim-checked Millard model with ignore_tendon_compliance) with the file's curves, and
+    the generalised muscle forces equal Rᵀ F with the reader's moment arms."""
+    file_curves = OsimSystem(MODEL_FILE, curves="file")
+    x, u = ca.SX.sym("x", len(file_curves.state_names)), ca.SX.sym("u", 18)
+    q, v, a = file_curves.split(x)
+    parts = file_curves.generalized_forces(q, v, a, u[18:])
+    fn = ca.Function("f", [x], [parts["tendon_forces"], parts["muscles"]])
+    rng = np.random.default_rng(3)
+    for qk in _postures(system, 11):
+        act = rng.uniform(0.02, 0.9, 18)
+        F, tau = (np.asarray(o, float).ravel() for o in fn(file_curves.state(qk, None, act)))
+        lmt = file_curves.paths.lengths(qk)
+        arms = file_curves.paths.moment_arms(qk)
+        for k, m in enumerate(file_curves.muscles):
+            eq = m.variant(ignore_tendon_compliance=True).equilibrium(lmt[k], act[k])
+            assert F[k] == pytest.approx(float(eq.tendon_force), rel=1e-10, abs=1e-9)
+        np.testing.assert_allclose(tau, arms.T @ F, rtol=1e-10, atol=1e-8)
+
+
+def test_static_equilibrium_obeys_newton(system, stand):
+    """At the standing equilibrium the spheres carry the body weight (no other vertical
+    external force), the horizontal forces vanish, ABA gives qdd = 0 where the residual was
+    taken by RNEA, and both sides are equal."""
+    assert np.abs(stand.residual).max() < 1e-6
+    o = system.outputs(stand.state, stand.control)
+    F = o["contact_forces"]
+    assert F[:, 1].sum() == pytest.approx(system.weight, rel=1e-9)
+    assert np.abs(F[:, 0]).max() < 1e-9 * system.weight
+    xdot = system.rhs(stand.state, stand.control)
+    assert np.abs(xdot[system.nq:2 * system.nq]).max() < 1e-7
+    for right, left in system.mirror_pairs():
+        i = [*system.coordinate_names, *system.muscle_names].index(right)
+        j = [*system.coordinate_names, *system.muscle_names].index(left)
+        vals = np.r_[stand.state[:system.nq], stand.control[:18]]
+        assert vals[i] == pytest.approx(vals[j], abs=1e-8)
+
+
+def test_equilibrium_stays_put_in_a_simulation(system, stand):
+    traj = system.simulate(stand.state, stand.control, 0.2, samples=21)
+    assert np.abs(traj.x - stand.state).max() < 1e-7
+
+
+def test_aba_accelerations_balance_rnea(system):
+    """xdot's accelerations solve M qdd = tau - h: RNEA at (q, v, qdd) gives back tau."""
+    cm = system.skeleton.coupled()
+    rng = np.random.default_rng(5)
+    x = ca.SX.sym("x", len(system.state_names))
+    q, v, a = system.split(x)
+    parts = system.generalized_forces(q, v, a, ca.DM.zeros(1, 1))
+    tau_fn = ca.Function("tau", [x], [parts["muscles"] + parts["contact"]])
+    for qk in _postures(system, 7, 3):
+        xk = system.state(qk, rng.normal(0, 0.5, system.nq), rng.uniform(0, 1, 18))
+        qdd = system.rhs(xk, np.zeros(19))[system.nq:2 * system.nq]
+        tau = np.asarray(tau_fn(xk), float).ravel()
+        back = np.asarray(cm.rnea(qk, xk[system.nq:2 * system.nq], qdd), float).ravel()
+        np.testing.assert_allclose(back, tau, rtol=1e-9, atol=1e-7 * np.abs(tau).max())
+
+
+@pytest.mark.parametrize("e, a", [(0.9, 0.2), (0.6, 0.05), (0.05, 0.7), (0.1, 0.8)])
+def test_activation_law_is_opensims_away_from_the_switch(system, e, a):
+    """|e - a| >= 0.5: tanh(10 |e - a|) = 1 - 9e-5, so the smoothed law is OpenSim's first-order
+    law (Millard/Thelen: tau_a (0.5 + 1.5 a) rising, tau_d / (0.5 + 1.5 a) falling)."""
+    m = system.muscles[0]
+    rate = float(system.activation_rate(ca.DM([a] * 18), ca.DM([e] * 18))[0])
+    g = 0.5 + 1.5 * a
+    exact = (e - a) / (m.activation_time_constant * g) if e > a else \
+        (e - a) * g / m.deactivation_time_constant
+    assert rate == pytest.approx(exact, rel=2e-4)
+
+
+def test_interval_defects_of_an_exact_simulation_vanish_and_see_a_kick(system, stand):
+    x0 = stand.state.copy()
+    x0[system.nq] = 0.03  # pelvis forward speed
+    traj = system.simulate(x0, stand.control, 0.1, samples=11, rtol=1e-10, atol=1e-12)
+    iv = system.interval_defects(traj.t, traj.x, lambda t: stand.control, rtol=1e-10)
+    assert iv["max_q"] < 1e-7 and iv["max_qdot"] < 1e-6
+    X = traj.x.copy()
+    X[5, system.coordinate_names.index("knee_angle_r")] += 1e-3
+    iv = system.interval_defects(traj.t, X, lambda t: stand.control, rtol=1e-10)
+    k = system.coordinate_names.index("knee_angle_r")
+    D = iv["defects"]
+    assert D[4, k] == pytest.approx(-1e-3, abs=1e-7)  # the interval that ends at the kick
+    assert np.abs(np.delete(D, [4, 5], axis=0)[:, :system.nq]).max() < 1e-7
+    assert iv["worst_q"]["state"] == "q/knee_angle_r" and iv["max_q"] >= 1e-3 - 1e-7
+
+
+def test_bad_input_names_what_is_valid():
+    with pytest.raises(UsageError, match="degroote2016, file"):
+        OsimSystem(MODEL_FILE, curves="millard")
+    with pytest.raises(UsageError, match="lumbar_extension"):
+        OsimSystem(MODEL_FILE, actuators=[CoordinateActuator("lumbar_extensoin", 100.0)])
+    bad = foot_contacts()[0]
+    from dataclasses import replace
+    sphere = replace(bad.sphere, frame="calcaneus_r")
+    with pytest.raises(UsageError, match="calcn_r"):
+        OsimSystem(MODEL_FILE, contacts=[replace(bad, sphere=sphere)])
+    with pytest.raises(UsageError, match="optimal_force"):
+        CoordinateActuator("lumbar_extension", -1.0)
+    with pytest.raises(UsageError, match="coordinates"):
+        gait_system().static_equilibrium(np.zeros(3))
+    assert math.isfinite(gait_system().mass)
