@@ -53,6 +53,7 @@ def test_a_published_model_gets_one_error_listing_every_unread_component(file):
     assert err.__cause__ is None
     # the error points to the readers that do read such a file; they read this one
     assert "read_osim_skeleton" in str(err) and "read_osim_muscles" in str(err)
+    assert "OsimSystem" in str(err) and "examples/gait_model.py" in str(err)
     from musclesim.exchange import read_osim_muscles
 
     assert len(read_osim_muscles(path).muscles) == sum(

@@ -10,7 +10,10 @@
   path on it (path, conditional and moving points: lengths and moment arms, :mod:`.osim_paths`);
   :func:`read_osim_muscles`: Millard2012 and Thelen2003 muscles with their static equilibrium
   (:mod:`.osim_muscles`); :func:`read_osim_contacts` / :func:`sphere_contact_forces`: contact
-  spheres on its bodies and their generalised forces (:mod:`.osim_contact`).
+  spheres on its bodies and their generalised forces (:mod:`.osim_contact`);
+  :class:`OsimSystem`: all of these (plus added spheres and :class:`CoordinateActuator` s) as
+  the model's equations of motion xdot = f(x, u) for any ``musclesim.ocp.Problem``
+  (:mod:`.osim_system`).
 * :func:`write_motion`, :func:`write_states`: a trajectory as an OpenSim motion file (degrees)
   and an OpenSim 4 states file (:mod:`.osim_files`); :func:`write_moco_trajectory`: its states
   and controls as a file ``opensim.MocoTrajectory`` reads (:mod:`.moco`).
@@ -32,8 +35,10 @@ from .osim_import import convert_osim, load_osim
 from .osim_muscles import OsimMuscles, read_osim_muscles
 from .osim_paths import OsimPaths, read_osim_paths
 from .osim_skeleton import OsimSkeleton, read_osim_skeleton
+from .osim_system import CoordinateActuator, OsimSystem, StaticEquilibrium
 
-__all__ = ["OsimMuscles", "OsimPaths", "OsimSkeleton", "SphereContact", "convert_osim",
+__all__ = ["CoordinateActuator", "OsimMuscles", "OsimPaths", "OsimSkeleton", "OsimSystem",
+           "SphereContact", "StaticEquilibrium", "convert_osim",
            "export_osim", "load_osim", "read_osim_contacts", "read_osim_muscles",
            "read_osim_paths", "read_osim_skeleton", "sphere_contact_forces", "state_labels",
            "write_moco_trajectory", "write_motion", "write_states"]

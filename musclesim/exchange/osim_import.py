@@ -202,9 +202,11 @@ def _refuse_unread(reader: _Reader) -> None:
             "importer" if n == 1 else f"{n} components are not supported by musclesim's "
             "OpenSim importer (in file order):\n  " + "\n  ".join(u.describe() for u in unread)
             + "\n")
-    head += ("\n(what can be read of such a model today: its skeleton with coupled coordinates, "
-             "musclesim.exchange.read_osim_skeleton; its muscle paths, read_osim_paths; its "
-             "Millard and Thelen muscles at equilibrium, read_osim_muscles — docs/opensim.md)")
+    head += ("\n(such a model is not converted into the jumper's model files; its equations of "
+             "motion, with contact spheres and actuators, are musclesim.exchange.OsimSystem("
+             "file), which any musclesim.ocp.Problem can use — examples/gait_model.py; its "
+             "parts: read_osim_skeleton, read_osim_paths, read_osim_muscles, "
+             "read_osim_contacts — docs/opensim.md)")
     raise ModelFileError(reader.fname, head, row=unread[0].line, field=unread[0].path,
                          valid=SUPPORTED)
 

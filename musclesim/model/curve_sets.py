@@ -12,7 +12,8 @@ Each set gives, element-wise and for either array namespace ``xp`` (``NP`` numpy
 - ``tendon_force_length(lt)``: tendon force [F0] as a function of the normalised tendon length
   lt = lT/lTs (strain lt - 1).
 
-Pick one with :func:`curve_set` (names in :data:`CURVE_SETS`). Nothing in the Model uses them yet.
+Pick one with :func:`curve_set` (names in :data:`CURVE_SETS`). The jumper's Model does not use them;
+:class:`musclesim.exchange.osim_system.OsimSystem` (real OpenSim models) does.
 
 The sets
 --------
