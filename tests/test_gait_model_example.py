@@ -54,12 +54,12 @@ def test_summary_is_physical(run):
 
 def test_files(run):
     out, _ = run
-    for name in ("summary.json", "squat.sto", "squat.csv", "push.sto", "standing_still.sto",
-                 "squat_signals.png", "squat.html", "push.html"):
+    for name in ("summary.json", "trajectories.sto", "trajectories.csv", "push.sto",
+                 "standing_still.sto", "squat_signals.png", "replay.html", "push.html"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
-    traj = read_sto(out / "squat.sto")
+    traj = read_sto(out / "trajectories.sto")
     assert np.degrees(traj["q/knee_angle_r"]).min() < -30.0  # read back in radians
-    html = (out / "squat.html").read_text()
+    html = (out / "replay.html").read_text()
     assert "http://" not in html.split("<script")[0] and len(html) > 100_000
 
 

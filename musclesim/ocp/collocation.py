@@ -834,14 +834,16 @@ def solve_meshes(problem: Problem, method: DirectCollocation,
     """Solve ``problem`` on each mesh of ``meshes`` (interval counts; ``method``'s other
     settings) in turn: the first from ``guess``, each next one warm-started from the previous
     solution; with ``stop_on_failure``, stops after the first mesh that does not converge.
-    Returns the solutions, coarsest first."""
+    Returns the solutions, coarsest first. Each stage is the front door,
+    ``musclesim.ocp.solve(problem, method on N intervals, start)``."""
     from dataclasses import replace
+
+    from .solve import solve
 
     out: list[Solution] = []
     start = guess
     for N in meshes:
-        tr = RadauCollocation(problem, replace(method, intervals=int(N)))
-        sol = tr.solve(tr.guess_from(start), warm=isinstance(start, Solution))
+        sol = solve(problem, replace(method, intervals=int(N)), start)
         out.append(sol)
         log.info("%s on %d intervals: %s, J = %.6g", problem.name, N, sol.message, sol.J)
         if stop_on_failure and not sol.success:

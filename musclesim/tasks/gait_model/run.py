@@ -15,9 +15,10 @@ Steps (each prints a line as it goes):
    the last), checked interval by interval with Radau and audited
    (:func:`~.audit.audit_motion`).
 
-Outputs in ``--out``: ``summary.json``, each motion as ``.sto`` (OpenSim Storage, angles in
-degrees) and ``.csv`` (SI), ``squat_signals.png``, and ``squat.html``/``push.html`` replays
-(meshcat, self-contained). Exit status 0 when every solve converged and every audit passed,
+Outputs in ``--out``: ``summary.json``; the squat as ``trajectories.sto`` (OpenSim Storage,
+angles in degrees) and ``trajectories.csv`` (SI), the simulations as ``standing_still`` and
+``push`` ``.sto``/``.csv``; ``squat_signals.png``; the replays ``replay.html`` (the squat) and
+``push.html`` (meshcat, self-contained). Exit status 0 when every solve converged and every audit passed,
 3 otherwise, 2 for bad arguments.
 """
 
@@ -50,7 +51,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--meshes", default="50,100", help="collocation intervals, coarse to fine")
     p.add_argument("--depth", type=float, default=DEPTH, help="pelvis drop of the squat, m")
     p.add_argument("--duration", type=float, default=DURATION, help="squat duration, s")
-    p.add_argument("--push", type=float, default=0.2, help="forward pelvis speed of the push, m/s")
+    p.add_argument("--push", type=float, default=0.05, help="forward pelvis speed of the push, m/s")
     p.add_argument("--no-replay", action="store_true", help="skip the HTML replays")
     return p
 
@@ -198,10 +199,10 @@ def run(args: argparse.Namespace) -> int:
                    for n, s in zip(meshes, stages, strict=False)],
         "interval_defects": {k: v for k, v in iv.items() if k not in ("defects", "trajectory")},
         "measures": measures, "audit": aud.to_dict()}
-    files["squat"] = _write_motion(out, "squat", traj, system)
+    files["squat"] = _write_motion(out, "trajectories", traj, system)
     files["figure"] = _figure(out, system, traj)
     if not args.no_replay:
-        files["replay_squat"] = _replay(out, "squat", traj, system, "gait10dof18musc squat")
+        files["replay_squat"] = _replay(out, "replay", traj, system, "gait10dof18musc squat")
         files["replay_push"] = _replay(out, "push", push, system, "gait10dof18musc push")
     summary["files"] = files
     summary["wall_time_s"] = time.perf_counter() - t0
