@@ -145,3 +145,70 @@ def test_bad_input_names_what_is_valid():
     with pytest.raises(UsageError, match="coordinates"):
         gait_system().static_equilibrium(np.zeros(3))
     assert math.isfinite(gait_system().mass)
+
+
+@pytest.fixture(scope="module")
+def compliant_file() -> OsimSystem:
+    return OsimSystem(MODEL_FILE, curves="file", tendon="compliant")
+
+
+def test_compliant_fibres_at_rest_are_the_readers_equilibrium(compliant_file, system):
+    """tendon='compliant' with the file's Millard curves: the fibre lengths at which every
+    fibre rate vanishes (q fixed, speeds 0) are OsimMuscle.equilibrium's (checked against
+    OpenSim's equilibrateMuscles to its 1e-8 F0 tolerance), and so are the tendon forces."""
+    s = compliant_file
+    rng = np.random.default_rng(17)
+    for qk in _postures(system, 23, 2):
+        act = rng.uniform(0.02, 0.9, 18)
+        lm = s.fiber_equilibrium(qk, act)
+        lmt = s.paths.lengths(qk)
+        out = s.outputs(s.state(qk, None, act, lm))
+        for k, m in enumerate(s.muscles):
+            eq = m.equilibrium(lmt[k], act[k])
+            assert lm[k] == pytest.approx(float(eq.normalized_fiber_length), abs=1e-12)
+            assert out["tendon_forces"][k] == pytest.approx(float(eq.tendon_force), rel=1e-9,
+                                                            abs=1e-9)
+        assert np.abs(out["static_fiber_rates"]).max() < 1e-9
+
+
+def test_compliant_fibre_rate_balances_tendon_and_fibre(system):
+    """Off equilibrium the fibre velocity v solves F_T(l_T) = F0 (a f_L f_V(v) + f_PE + beta
+    v) cos(alpha): evaluated here in numpy from the curves (De Groote set), independently of
+    the casadi root-finder."""
+    from musclesim.model.curve_sets import DeGroote2016Curves
+
+    s = OsimSystem(MODEL_FILE, tendon="compliant")
+    c = DeGroote2016Curves()
+    rng = np.random.default_rng(29)
+    for qk in _postures(system, 31, 2):
+        act = rng.uniform(0.05, 0.9, 18)
+        lm = s.fiber_equilibrium(qk, act) * rng.uniform(0.97, 1.03, 18)
+        x = s.state(qk, None, act, lm)
+        rates = s.rhs(x, np.r_[act])[2 * s.nq + 18:]
+        lmt = s.paths.lengths(qk)
+        checked = 0
+        for k, m in enumerate(s.muscles):
+            l_m = lm[k] * m.optimal_fiber_length
+            if l_m <= m.minimum_fiber_length * (1 + 1e-6):
+                continue  # held at the minimum length: no balance to check
+            cos_a = math.sqrt(1 - (m.parallelogram_height / l_m) ** 2)
+            ft = float(c.tendon_force_length((lmt[k] - l_m * cos_a) / m.tendon_slack_length))
+            v = rates[k] / m.max_contraction_velocity
+            fibre = (act[k] * float(c.active_force_length(lm[k])) * float(c.force_velocity(v))
+                     + float(c.passive_force_length(lm[k])) + m.fiber_damping * v) * cos_a
+            assert abs(v) > 1e-4  # off equilibrium the fibre moves
+            assert fibre == pytest.approx(ft, abs=1e-10)
+            checked += 1
+        assert checked >= 12
+
+
+def test_compliant_standing_equilibrium_holds():
+    s = gait_system(tendon="compliant")
+    eq = standing(s)
+    assert np.abs(eq.residual).max() < 1e-6
+    assert s.outputs(eq.state, eq.control)["contact_forces"][:, 1].sum() == pytest.approx(
+        s.weight, rel=1e-9)
+    traj = s.simulate(eq.state, eq.control, 0.1, samples=11)
+    assert np.abs(traj.x - eq.state).max() < 1e-7
+    with pytest.raises(UsageError, match="rigid, compliant"):
+        OsimSystem(MODEL_FILE, tendon="elastic")

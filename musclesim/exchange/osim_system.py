@@ -13,7 +13,8 @@ coordinates no muscle crosses, e.g. gait10dof18musc's lumbar joint).
 
 State and control (names as the jumper's, :class:`~musclesim.trajectory.Trajectory` columns)::
 
-    x = [ q/<c> (independent coordinates c) | qdot/<c> | activation/<muscle> ]
+    x = [ q/<c> (independent coordinates c) | qdot/<c> | activation/<muscle>
+          | norm_fiber_length/<muscle> (compliant tendons only) ]
     u = [ excitation/<muscle> | torque/<coordinate of each actuator> ]
 
 Dynamics, per part:
@@ -36,7 +37,15 @@ Dynamics, per part:
   solving), or ``"file"``: the file's own class (Millard 2012 / Thelen 2003 with the file's curve
   properties, :attr:`~musclesim.exchange.osim_muscles.OsimMuscle.curves`). The joint torques are
   tau_muscle = R(q)^T F_T with R = -dl_MT/dq the moment arms (checked against OpenSim to 7e-16 m).
-  A compliant tendon (fibre length as a state) is not built yet.
+  ``tendon="compliant"`` makes each normalised fibre length l_M/l_M0 a state
+  (``norm_fiber_length/<muscle>``, as Millard's elastic-tendon model): the tendon force is
+  F0 f_T(l_T/l_Ts) with l_T = l_MT - l_M cos alpha (sin alpha = h/l_M), and the fibre velocity
+  v_n solves a f_L f_V(v_n) + beta v_n = f_T / cos alpha - f_PE, unique because the damping
+  beta > 0 makes the left side strictly rising (16 bisection steps and 3 Newton steps in the
+  expression, :meth:`OsimSystem._fiber_velocity`; the fibre is held at its minimum length as
+  OpenSim holds it). With the De Groote curves the right-hand side is ~17k casadi
+  instructions; with the file's Millard curves, whose Bezier curves are themselves inverted by
+  bisection, ~1.1M (fine for a simulation, heavy for an NLP).
 * **Activation**: OpenSim's first-order law (Millard's and Thelen's activation model; the file's
   ``activation_time_constant`` tau_a and ``deactivation_time_constant`` tau_d), with its switch
   between the two rates made smooth as De Groote et al. (2016) do::
@@ -78,6 +87,13 @@ from .osim_skeleton import read_osim_skeleton
 MUSCLE_CURVES = ("degroote2016", "file")
 #: De Groote et al. (2016)'s steepness b of the activation switch (module doc)
 ACTIVATION_SMOOTHING = 10.0
+#: tendon models (module doc)
+TENDONS = ("rigid", "compliant")
+#: the compliant tendon's fibre-velocity solve: bisection steps on [-V, V] (normalised to
+#: v_max l_M0), then Newton steps (:meth:`OsimSystem._fiber_velocity`); 2V/2^16 = 2.4e-4
+FIBER_SPEED_BOUND = 8.0
+BISECTIONS = 16
+NEWTON_STEPS = 3
 
 
 @dataclass(frozen=True)
@@ -113,13 +129,14 @@ class OsimSystem:
             file has (read with :func:`~musclesim.exchange.osim_contact.read_osim_contacts`).
         actuators: coordinate actuators.
         curves: ``"degroote2016"`` or ``"file"`` (module doc).
+        tendon: ``"rigid"`` (default) or ``"compliant"`` (module doc).
         passive_fiber_forces: include f_PE (Moco's 2-D walking study leaves it out; default in).
         activation_smoothing: b of the activation switch (module doc), > 0.
     """
 
     def __init__(self, path: str | Path, *, contacts: Sequence[SphereContact] = (),
                  actuators: Sequence[CoordinateActuator] = (), curves: str = "degroote2016",
-                 passive_fiber_forces: bool = True,
+                 tendon: str = "rigid", passive_fiber_forces: bool = True,
                  activation_smoothing: float = ACTIVATION_SMOOTHING) -> None:
         from .osim_contact import read_osim_contacts
 
@@ -130,7 +147,11 @@ class OsimSystem:
         if not (math.isfinite(activation_smoothing) and activation_smoothing > 0.0):
             raise UsageError("OsimSystem: activation_smoothing must be finite and > 0, got "
                              f"{activation_smoothing}")
+        if tendon not in TENDONS:
+            raise UsageError(f"OsimSystem: tendon='{tendon}' is not one of "
+                             f"{', '.join(TENDONS)} ({closest(tendon, TENDONS)})")
         self.curves = curves
+        self.tendon = tendon
         self.passive_fiber_forces = bool(passive_fiber_forces)
         self.activation_smoothing = float(activation_smoothing)
         self.skeleton = read_osim_skeleton(self.path)
@@ -142,6 +163,12 @@ class OsimSystem:
         if missing:
             raise UsageError(f"OsimSystem: muscles without a path in {self.path}: {missing}")
         self._path_rows = [by_path.index(m.name) for m in self.muscles]
+        if tendon == "compliant":
+            undamped = [m.name for m in self.muscles if not m.fiber_damping > 0.0]
+            if undamped:
+                raise UsageError(f"OsimSystem: tendon='compliant' needs fibre damping > 0 "
+                                 f"(the fibre-velocity solve is unique only then); undamped: "
+                                 f"{', '.join(undamped)}")
         self.contacts: list[SphereContact] = [*read_osim_contacts(self.path), *contacts]
         coords = self.skeleton.coordinate_names
         for c in self.contacts:
@@ -176,8 +203,10 @@ class OsimSystem:
     @property
     def state_names(self) -> tuple[str, ...]:
         c = self.coordinate_names
+        fibers = (f"norm_fiber_length/{m}" for m in self.muscle_names) \
+            if self.tendon == "compliant" else ()
         return (*(f"q/{n}" for n in c), *(f"qdot/{n}" for n in c),
-                *(f"activation/{m}" for m in self.muscle_names))
+                *(f"activation/{m}" for m in self.muscle_names), *fibers)
 
     @property
     def control_names(self) -> tuple[str, ...]:
@@ -204,48 +233,138 @@ class OsimSystem:
         n, m = self.nq, len(self.muscles)
         return x[:n], x[n:2 * n], x[2 * n:2 * n + m]
 
+    def fibers(self, x) -> Any:
+        """The normalised fibre lengths of a state vector (compliant tendon), else None."""
+        if self.tendon != "compliant":
+            return None
+        start = 2 * self.nq + len(self.muscles)
+        return x[start:start + len(self.muscles)]
+
     def state(self, q: Sequence[float], qdot: Sequence[float] | None = None,
-              activation: float | Sequence[float] = 0.01) -> np.ndarray:
-        """A state vector from coordinates, speeds (default 0) and activations."""
+              activation: float | Sequence[float] = 0.01,
+              fiber_lengths: Sequence[float] | None = None) -> np.ndarray:
+        """A state vector from coordinates, speeds (default 0), activations and, with a
+        compliant tendon, normalised fibre lengths (default: each muscle's static
+        equilibrium at q and its activation, :meth:`fiber_equilibrium`)."""
         q = np.asarray(q, float).reshape(-1)
         if q.size != self.nq:
             raise UsageError(f"OsimSystem.state: {q.size} coordinates given, the model has "
                              f"{self.nq} ({', '.join(self.coordinate_names)})")
         v = np.zeros(self.nq) if qdot is None else np.asarray(qdot, float).reshape(-1)
         a = np.broadcast_to(np.asarray(activation, float), (len(self.muscles),))
-        return np.concatenate([q, v, a])
+        if self.tendon != "compliant":
+            return np.concatenate([q, v, a])
+        lm = self.fiber_equilibrium(q, a) if fiber_lengths is None else np.broadcast_to(
+            np.asarray(fiber_lengths, float), (len(self.muscles),))
+        return np.concatenate([q, v, a, lm])
+
+    @cached_property
+    def _fiber_rate_function(self) -> ca.Function:
+        q = ca.SX.sym("q", self.nq)
+        a = ca.SX.sym("a", len(self.muscles))
+        lm = ca.SX.sym("lm", len(self.muscles))
+        rates = self.muscle_forces(q, ca.DM.zeros(self.nq, 1), a, lm)["fiber_rates"]
+        return ca.Function("fiber_rates", [q, a, lm], [rates])
+
+    def fiber_equilibrium(self, q: Sequence[float], activation: Sequence[float]) -> np.ndarray:
+        """Normalised fibre lengths at which every compliant-tendon muscle is at rest (zero
+        fibre velocity) at coordinates q, speeds 0 and the given activations: the root of the
+        fibre rate, which falls strictly as the fibre lengthens, by bisection between the
+        minimum fibre length and the length at which the tendon is slack; a fibre that would
+        shorten even at the minimum length is held there (as OpenSim and
+        :meth:`OsimMuscle.equilibrium` hold it)."""
+        if self.tendon != "compliant":
+            raise UsageError("fiber_equilibrium: only for tendon='compliant'")
+        q = np.asarray(q, float).reshape(-1)
+        a = np.broadcast_to(np.asarray(activation, float), (len(self.muscles),))
+        lmt = self.paths.lengths(q)[self._path_rows]
+        lo = np.array([m.minimum_fiber_length / m.optimal_fiber_length for m in self.muscles])
+        hi = np.array([math.hypot(m.parallelogram_height, max(l - m.tendon_slack_length, 0.0))
+                       / m.optimal_fiber_length for m, l in zip(self.muscles, lmt,
+                                                                strict=True)])
+        hi = np.maximum(hi, lo) + 1e-9
+        f = self._fiber_rate_function
+        held = np.asarray(f(q, a, lo), float).ravel() <= 0.0  # pulled below the minimum
+        floor = lo.copy()
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            r = np.asarray(f(q, a, mid), float).ravel()
+            lo, hi = np.where(r > 0, mid, lo), np.where(r > 0, hi, mid)
+        return np.where(held, floor, 0.5 * (lo + hi))
 
     # --- the parts, on casadi symbols ------------------------------------------------------------
     def _curves(self, m: OsimMuscle):
         return DeGroote2016Curves() if self.curves == "degroote2016" else m.curves
 
-    def muscle_forces(self, q, qdot, a) -> tuple[Any, Any, Any]:
-        """(tendon forces F_T (n_muscles,), moment arms R (n_muscles, nq), normalised fibre
-        lengths l_M/l_M0) at casadi (q, qdot, a) (module doc: rigid tendon)."""
+    def muscle_forces(self, q, qdot, a, fiber=None) -> dict[str, Any]:
+        """Every muscle at casadi (q, qdot, a) and, with a compliant tendon, normalised fibre
+        lengths ``fiber`` (module doc): ``tendon_forces`` F_T (n_muscles,), ``moment_arms`` R
+        (n_muscles x nq), ``fiber_lengths`` l_M/l_M0 and ``fiber_rates`` d(l_M/l_M0)/dt (the
+        compliant tendon's state derivative; for a rigid tendon the fibre's own rate)."""
         lengths = self.paths.casadi_lengths(q)
         rows = self._path_rows
         lmt = ca.vertcat(*[lengths[k] for k in rows])
         R = -ca.jacobian(lmt, q)
         vmt = -(R @ qdot)
-        out, lengths_n = [], []
+        forces, lengths_n, rates = [], [], []
         for k, m in enumerate(self.muscles):
             c = self._curves(m)
-            h = m.parallelogram_height
+            h, lm0 = m.parallelogram_height, m.optimal_fiber_length
+            vmax = m.max_contraction_velocity * lm0
             lmin = m.minimum_fiber_length
-            along_min = math.sqrt(max(lmin * lmin - h * h, 0.0))
-            along = ca.fmax(lmt[k] - m.tendon_slack_length, along_min)
-            lm = ca.sqrt(h * h + along * along)
-            cos_a = along / lm
-            vm = cos_a * vmt[k] * ca.if_else(lmt[k] - m.tendon_slack_length > along_min, 1, 0)
-            ln = lm / m.optimal_fiber_length
-            vn = vm / (m.max_contraction_velocity * m.optimal_fiber_length)
-            fv = c.force_velocity(vn, CA)
-            fibre = a[k] * c.active_force_length(ln, CA) * fv + m.fiber_damping * vn
-            if self.passive_fiber_forces:
-                fibre = fibre + c.passive_force_length(ln, CA)
-            out.append(m.max_isometric_force * fibre * cos_a)
+            if self.tendon == "rigid":
+                along_min = math.sqrt(max(lmin * lmin - h * h, 0.0))
+                along = ca.fmax(lmt[k] - m.tendon_slack_length, along_min)
+                lm = ca.sqrt(h * h + along * along)
+                cos_a = along / lm
+                moving = ca.if_else(lmt[k] - m.tendon_slack_length > along_min, 1, 0)
+                vn = cos_a * vmt[k] * moving / vmax
+                ln = lm / lm0
+                fibre = a[k] * c.active_force_length(ln, CA) * c.force_velocity(vn, CA) \
+                    + m.fiber_damping * vn
+                if self.passive_fiber_forces:
+                    fibre = fibre + c.passive_force_length(ln, CA)
+                forces.append(m.max_isometric_force * fibre * cos_a)
+                rates.append(vn * vmax / lm0)
+            else:
+                lm = ca.fmax(fiber[k] * lm0, lmin)
+                ln = lm / lm0
+                cos_a = ca.sqrt(1.0 - (h / lm) ** 2) if h > 0.0 else 1.0
+                lt = lmt[k] - lm * cos_a
+                ft = c.tendon_force_length(lt / m.tendon_slack_length, CA)
+                passive = c.passive_force_length(ln, CA) if self.passive_fiber_forces else 0.0
+                vn = self._fiber_velocity(c, m, a[k] * c.active_force_length(ln, CA),
+                                          ft / cos_a - passive)
+                # held at the minimum fibre length (OpenSim's clamp): no further shortening
+                vn = ca.if_else(ca.logic_and(fiber[k] * lm0 <= lmin, vn < 0), 0.0, vn)
+                forces.append(m.max_isometric_force * ft)
+                rates.append(vn * vmax / lm0)
             lengths_n.append(ln)
-        return ca.vertcat(*out), R, ca.vertcat(*lengths_n)
+        return {"tendon_forces": ca.vertcat(*forces), "moment_arms": R,
+                "fiber_lengths": ca.vertcat(*lengths_n), "fiber_rates": ca.vertcat(*rates)}
+
+    def _fiber_velocity(self, c, m: OsimMuscle, active, target) -> Any:
+        """The normalised fibre velocity v solving g(v) = active f_V(v) + beta v = target
+        (the compliant tendon's force balance along the fibre, module doc). g rises strictly
+        when beta > 0 (every damped model), so the root is unique: :data:`BISECTIONS`
+        bisection steps on [-V, V] (V = :data:`FIBER_SPEED_BOUND`), then :data:`NEWTON_STEPS`
+        Newton steps, which carry the derivatives of the converged root (the pattern of the
+        Millard curves' Bezier inversion, :mod:`musclesim.model.curve_sets`)."""
+        beta = m.fiber_damping
+        vs = ca.SX.sym("v")
+        gs = active * c.force_velocity(vs, CA) + beta * vs - target
+        dgs = ca.jacobian(gs, vs)
+        lo, hi = -FIBER_SPEED_BOUND, FIBER_SPEED_BOUND
+        lo_v, hi_v = ca.SX(lo), ca.SX(hi)
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo_v + hi_v)
+            above = ca.substitute(gs, vs, mid) > 0
+            hi_v = ca.if_else(above, mid, hi_v)
+            lo_v = ca.if_else(above, lo_v, mid)
+        v = 0.5 * (lo_v + hi_v)
+        for _ in range(NEWTON_STEPS):
+            v = v - ca.substitute(gs, vs, v) / ca.substitute(dgs, vs, v)
+        return ca.fmin(ca.fmax(v, lo), hi)
 
     def activation_rate(self, a, e) -> Any:
         """da/dt of the smoothed first-order law (module doc), element-wise."""
@@ -255,11 +374,12 @@ class OsimSystem:
         g = 0.5 + 1.5 * a
         return (e - a) * (s / (ta * g) + (1 - s) * g / td)
 
-    def generalized_forces(self, q, qdot, a, u_act) -> dict[str, Any]:
+    def generalized_forces(self, q, qdot, a, u_act, fiber=None) -> dict[str, Any]:
         """The generalised forces of every part at casadi symbols: ``muscles``, ``contact``,
         ``actuators`` (each nq x 1), and ``tendon_forces``, ``contact_forces`` (n x 3),
-        ``fiber_lengths`` (normalised)."""
-        F, R, ln = self.muscle_forces(q, qdot, a)
+        ``fiber_lengths`` (normalised), ``fiber_rates`` (muscle_forces)."""
+        mus = self.muscle_forces(q, qdot, a, fiber)
+        F, R = mus["tendon_forces"], mus["moment_arms"]
         forces, tau_c = sphere_contact_forces_casadi(self.skeleton, self.contacts, q, qdot)
         tau_a = ca.DM.zeros(self.nq, 1)
         coords = self.coordinate_names
@@ -268,7 +388,8 @@ class OsimSystem:
             e[coords.index(act.coordinate)] = act.optimal_force
             tau_a = tau_a + e * u_act[k]
         return {"muscles": R.T @ F, "contact": tau_c, "actuators": tau_a,
-                "tendon_forces": F, "contact_forces": forces, "fiber_lengths": ln}
+                "tendon_forces": F, "contact_forces": forces,
+                "fiber_lengths": mus["fiber_lengths"], "fiber_rates": mus["fiber_rates"]}
 
     def _symbols(self) -> tuple[Any, Any]:
         return ca.SX.sym("x", len(self.state_names)), ca.SX.sym("u", len(self.control_names))
@@ -279,10 +400,13 @@ class OsimSystem:
         x, u = self._symbols()
         q, v, a = self.split(x)
         nm = len(self.muscles)
-        parts = self.generalized_forces(q, v, a, u[nm:])
+        fiber = self.fibers(x)
+        parts = self.generalized_forces(q, v, a, u[nm:], fiber)
         tau = parts["muscles"] + parts["contact"] + parts["actuators"]
         qdd = self.skeleton.coupled().aba(q, v, tau)
         xdot = ca.vertcat(v, qdd, self.activation_rate(a, u[:nm]))
+        if fiber is not None:
+            xdot = ca.vertcat(xdot, parts["fiber_rates"])
         return ca.Function("osim_rhs", [x, u], [xdot], ["x", "u"], ["xdot"], {"cse": True})
 
     @cached_property
@@ -293,16 +417,17 @@ class OsimSystem:
         x, u = self._symbols()
         q, v, a = self.split(x)
         nm = len(self.muscles)
-        parts = self.generalized_forces(q, v, a, u[nm:])
+        fiber = self.fibers(x)
+        parts = self.generalized_forces(q, v, a, u[nm:], fiber)
         cm = self.skeleton.coupled()
-        static = self.generalized_forces(q, ca.DM.zeros(self.nq, 1), a, u[nm:])
+        static = self.generalized_forces(q, ca.DM.zeros(self.nq, 1), a, u[nm:], fiber)
         residual = cm.rnea(q, ca.DM.zeros(self.nq, 1), ca.DM.zeros(self.nq, 1)) - (
             static["muscles"] + static["contact"] + static["actuators"])
         return ca.Function("osim_outputs", [x, u],
                            [parts["tendon_forces"], parts["contact_forces"], cm.com(q),
-                            residual, parts["fiber_lengths"]],
+                            residual, parts["fiber_lengths"], static["fiber_rates"]],
                            ["x", "u"], ["tendon_forces", "contact_forces", "com", "residual",
-                                        "fiber_lengths"],
+                                        "fiber_lengths", "static_fiber_rates"],
                            {"cse": True})
 
     # --- numbers ---------------------------------------------------------------------------------
@@ -322,7 +447,8 @@ class OsimSystem:
                 "contact_forces": np.asarray(out[1], float).reshape(-1, 3),
                 "com": np.asarray(out[2], float).reshape(-1),
                 "residual": np.asarray(out[3], float).reshape(-1),
-                "fiber_lengths": np.asarray(out[4], float).reshape(-1)}
+                "fiber_lengths": np.asarray(out[4], float).reshape(-1),
+                "static_fiber_rates": np.asarray(out[5], float).reshape(-1)}
 
     def interval_defects(self, t_nodes: Sequence[float], x_nodes: np.ndarray, controls, *,
                          rtol: float = 1e-8, samples: int = 4) -> dict[str, Any]:
@@ -351,8 +477,12 @@ class OsimSystem:
         D = ends - x_nodes[1:]
         n, names = self.nq, self.state_names
         out: dict[str, Any] = {"intervals": int(D.shape[0]), "rtol": rtol, "defects": D}
-        for group, sl in (("q", slice(0, n)), ("qdot", slice(n, 2 * n)),
-                          ("activation", slice(2 * n, len(names)))):
+        nm = len(self.muscles)
+        groups = [("q", slice(0, n)), ("qdot", slice(n, 2 * n)),
+                  ("activation", slice(2 * n, 2 * n + nm))]
+        if self.tendon == "compliant":
+            groups.append(("fiber", slice(2 * n + nm, len(names))))
+        for group, sl in groups:
             block = np.abs(D[:, sl])
             k, i = np.unravel_index(int(np.argmax(block)), block.shape)
             out[f"max_{group}"] = float(block[k, i])
@@ -471,11 +601,14 @@ class OsimSystem:
                 raise UsageError(f"static_equilibrium: fixed names unknown coordinate "
                                  f"'{name}' ({closest(name, coords)})")
         nm, na = len(self.muscles), len(self.actuators)
-        w = ca.SX.sym("w", self.nq + nm + na)
-        q, a, ua = w[:self.nq], w[self.nq:self.nq + nm], w[self.nq + nm:]
-        x = ca.vertcat(q, ca.DM.zeros(self.nq, 1), a)
+        nf = nm if self.tendon == "compliant" else 0
+        w = ca.SX.sym("w", self.nq + nm + na + nf)
+        q, a = w[:self.nq], w[self.nq:self.nq + nm]
+        ua, lm = w[self.nq + nm:self.nq + nm + na], w[self.nq + nm + na:]
+        x = ca.vertcat(q, ca.DM.zeros(self.nq, 1), a, lm)
         u = ca.vertcat(ca.DM.zeros(nm, 1), ua)
-        residual = self.outputs_function(x, u)[3]
+        outs = self.outputs_function(x, u)
+        residual = outs[3]
         index = {**{c: k for k, c in enumerate(coords)},
                  **{m: self.nq + k for k, m in enumerate(self.muscle_names)}}
         ties = []
@@ -486,7 +619,8 @@ class OsimSystem:
                 raise UsageError(f"static_equilibrium: equal pair {pair!r} must name two "
                                  f"coordinates or muscles ({hint})")
             ties.append(w[index[pair[0]]] - w[index[pair[1]]])
-        g = ca.vertcat(residual / max(self.weight, 1.0), *ties)
+        g = ca.vertcat(residual / max(self.weight, 1.0), *ties,
+                       *([outs[5]] if nf else []))  # compliant: every fibre at rest
         cost = ca.sumsqr(a) + ca.sumsqr(ua) + posture_weight * ca.sumsqr(q - q_guess)
         lo = [self.skeleton.coordinates[c].range[0] for c in coords]
         up = [self.skeleton.coordinates[c].range[1] for c in coords]
@@ -502,11 +636,14 @@ class OsimSystem:
         lo += [m.minimum_activation for m in self.muscles] + [act.min_control
                                                               for act in self.actuators]
         up += [1.0] * nm + [act.max_control for act in self.actuators]
+        lo += [m.minimum_fiber_length / m.optimal_fiber_length for m in self.muscles][:nf]
+        up += [2.0] * nf
         scale = max(self.weight, 1.0)
         solver = ca.nlpsol("static_equilibrium", "ipopt", {"x": w, "f": cost, "g": g},
                            {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,
                             "ipopt.constr_viol_tol": tol})
-        w0 = np.concatenate([q_guess, np.full(nm, 0.05), np.zeros(na)])
+        w0 = np.concatenate([q_guess, np.full(nm, 0.05), np.zeros(na),
+                             self.fiber_equilibrium(q_guess, np.full(nm, 0.05)) if nf else []])
         for name, value in fixed.items():
             w0[coords.index(name)] = float(value)
         sol = solver(x0=w0, lbx=lo, ubx=up, lbg=0.0, ubg=0.0)
@@ -518,8 +655,9 @@ class OsimSystem:
                              f"({stats['return_status']}); the largest residual is "
                              f"{np.max(np.abs(res)):.3g} N or N m. Try another q_guess "
                              "or fewer fixed coordinates.")
-        qk, ak, uk = wk[:self.nq], wk[self.nq:self.nq + nm], wk[self.nq + nm:]
-        return StaticEquilibrium(state=self.state(qk, None, ak),
+        qk, ak = wk[:self.nq], wk[self.nq:self.nq + nm]
+        uk, lk = wk[self.nq + nm:self.nq + nm + na], wk[self.nq + nm + na:]
+        return StaticEquilibrium(state=self.state(qk, None, ak, lk if nf else None),
                                  control=np.concatenate([ak, uk]), residual=res,
                                  iterations=int(stats["iter_count"]))
 

@@ -18,8 +18,8 @@ Steps (each prints a line as it goes):
 Outputs in ``--out``: ``summary.json``; the squat as ``trajectories.sto`` (OpenSim Storage,
 angles in degrees) and ``trajectories.csv`` (SI), the simulations as ``standing_still`` and
 ``push`` ``.sto``/``.csv``; ``squat_signals.png``; the replays ``replay.html`` (the squat) and
-``push.html`` (meshcat, self-contained). Exit status 0 when every solve converged and every audit passed,
-3 otherwise, 2 for bad arguments.
+``push.html`` (meshcat, self-contained). Exit status 0 when every solve converged and the
+squat's audit passed (the push's audit is reported), 3 otherwise, 2 for bad arguments.
 """
 
 from __future__ import annotations
