@@ -212,3 +212,40 @@ def test_compliant_standing_equilibrium_holds():
     assert np.abs(traj.x - eq.state).max() < 1e-7
     with pytest.raises(UsageError, match="rigid, compliant"):
         OsimSystem(MODEL_FILE, tendon="elastic")
+
+
+def test_leg6dof9musc_thelen_muscles_and_the_coupled_patella():
+    """The other published model: one leg, 9 Thelen2003Muscles, the patella coupled to the knee
+    by a CoordinateCouplerConstraint (6 independent coordinates). With the file's curves the
+    rigid-tendon forces at rest are F0 (a f_L + f_PE) cos(alpha) of the file's Thelen curves
+    (f_V(0) = 1 whatever the activation); at speed they change; ABA balances RNEA."""
+    from musclesim.model.curve_sets import Thelen2003Curves
+
+    file = MODEL_FILE.parent / "leg6dof9musc.osim"
+    s = OsimSystem(file, curves="file")
+    assert s.nq == 6 and len(s.muscles) == 9
+    rng = np.random.default_rng(41)
+    q = np.array([0.0, 0.9, 0.05, 0.4, -0.7, 0.1])
+    act = rng.uniform(0.05, 0.9, 9)
+    x = ca.SX.sym("x", len(s.state_names))
+    qs, vs, a_s = s.split(x)
+    fn = ca.Function("f", [x], [s.muscle_forces(qs, vs, a_s)["tendon_forces"]])
+    F = np.asarray(fn(s.state(q, None, act)), float).ravel()
+    lmt = s.paths.lengths(q)
+    for k, m in enumerate(s.muscles):  # rigid tendon at rest, from the file's curves
+        along = lmt[k] - m.tendon_slack_length
+        lm = float(np.hypot(m.parallelogram_height, along))
+        ln = lm / m.optimal_fiber_length
+        expected = m.max_isometric_force * (act[k] * float(m.curves.active_force_length(ln))
+                                            + float(m.curves.passive_force_length(ln))) * (
+            along / lm)
+        assert F[k] == pytest.approx(expected, rel=1e-10)
+    v = rng.normal(0, 1.0, 6)
+    Fv = np.asarray(fn(s.state(q, v, act)), float).ravel()
+    c = s.muscles[0].curves
+    assert isinstance(c, Thelen2003Curves)
+    assert not np.allclose(Fv, F)  # the speeds matter through f_V and the activation
+    qdd = s.rhs(s.state(q, v, act), act)[6:12]
+    tau = np.asarray(s.paths.moment_arms(q), float).T @ Fv
+    back = np.asarray(s.skeleton.coupled().rnea(q, v, qdd), float).ravel()
+    np.testing.assert_allclose(back, tau, rtol=1e-9, atol=1e-7 * np.abs(tau).max())

@@ -76,7 +76,7 @@ import numpy as np
 
 from ..errors import UsageError, closest
 from ..model.backend import CA
-from ..model.curve_sets import DeGroote2016Curves
+from ..model.curve_sets import DeGroote2016Curves, Thelen2003Curves
 from ..trajectory import Trajectory
 from .osim_contact import SphereContact, sphere_contact_forces_casadi
 from .osim_muscles import OsimMuscle, read_osim_muscles
@@ -320,7 +320,7 @@ class OsimSystem:
                 moving = ca.if_else(lmt[k] - m.tendon_slack_length > along_min, 1, 0)
                 vn = cos_a * vmt[k] * moving / vmax
                 ln = lm / lm0
-                fibre = a[k] * c.active_force_length(ln, CA) * c.force_velocity(vn, CA) \
+                fibre = a[k] * c.active_force_length(ln, CA) * self._fv(c, vn, a[k]) \
                     + m.fiber_damping * vn
                 if self.passive_fiber_forces:
                     fibre = fibre + c.passive_force_length(ln, CA)
@@ -342,6 +342,13 @@ class OsimSystem:
             lengths_n.append(ln)
         return {"tendon_forces": ca.vertcat(*forces), "moment_arms": R,
                 "fiber_lengths": ca.vertcat(*lengths_n), "fiber_rates": ca.vertcat(*rates)}
+
+    @staticmethod
+    def _fv(c, v, a) -> Any:
+        """f_V(v); Thelen's depends on the activation too (v_max scaled by 0.25 + 0.75 a)."""
+        if isinstance(c, Thelen2003Curves):
+            return c.force_velocity(v, CA, activation=a)
+        return c.force_velocity(v, CA)
 
     def _fiber_velocity(self, c, m: OsimMuscle, active, target) -> Any:
         """The normalised fibre velocity v solving g(v) = active f_V(v) + beta v = target
