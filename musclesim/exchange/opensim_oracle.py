@@ -23,7 +23,13 @@ Request (all optional but ``model``)::
      "muscle_equilibrium": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
                  "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}},
      "sphere_contacts": {"spheres": [...], "half_space": {...}, "forces": [...],
-                         "save": "with_contact.osim", "states": [{"q": {...}, "u": {...}}]}}
+                         "save": "with_contact.osim", "states": [{"q": {...}, "u": {...}}]},
+     "system_derivatives": {"ignore_tendon_compliance": true,
+                 "spheres": [...], "half_space": {...}, "forces": [...],   # optional
+                 "coordinate_actuators": [{"name": ..., "coordinate": ..., "optimal_force": ...}],
+                 "states": [{"q": {...}, "u": {...}, "activations": {...},
+                             "excitations": {...}, "controls": {...},
+                             "fiber_lengths": {...}}]}}   # fibre lengths: compliant only
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -78,6 +84,16 @@ every activation a of ``activations``: every muscle's ``setActivation(a)``,
 For ``sphere_contacts`` (contact spheres added to a copy of the model, :func:`_sphere_contacts`):
 per state each SmoothSphereHalfSpaceForce's record values, the spheres' kinematics and the
 generalised forces of the contact forces in Simbody's mobilities.
+
+For ``system_derivatives`` (the whole right-hand side, :func:`_system_derivatives`; in a copy of
+the model whose muscles get ``ignore_tendon_compliance`` (default true), with the contacts of
+``sphere_contacts``' form (same keys, shared helper :func:`_add_sphere_contacts`) and
+CoordinateActuators added): per state and controls (activations, excitations, actuator controls
+set, ``realizeAcceleration``) every coordinate's acceleration, every state variable's
+derivative, per muscle its activation and excitation as OpenSim reads them, activation rate,
+length, lengthening speed, fibre length, pennation, fibre velocity, tendon and fibre force and
+force multipliers, per actuator its control and actuation, and the contact forces' record
+values.
 """
 
 from __future__ import annotations
@@ -227,6 +243,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
 
     if request.get("sphere_contacts"):  # a unique key: contact spheres added to a copy
         out["sphere_contacts"] = _sphere_contacts(osim, om, request["sphere_contacts"])
+
+    if request.get("system_derivatives"):  # a unique key: a copy with rigid tendons etc.
+        out["system_derivatives"] = _system_derivatives(osim, om, request["system_derivatives"])
 
     if request.get("muscle_equilibrium"):  # not "muscles": the states request's muscle names
         out["muscles_equilibrium"] = _muscles(osim, om, request["muscle_equilibrium"])
@@ -445,29 +464,11 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     forces = om.updForceSet()
     for i in range(forces.getSize()):
         forces.get(i).set_appliesForce(False)
-    spheres = {}
-    for sp in job["spheres"]:
-        body = om.getBodySet().get(sp["body"])
-        g = osim.ContactSphere(float(sp["radius"]), osim.Vec3(*sp["location"]), body,
-                               sp["name"])
-        om.addContactGeometry(g)
-        spheres[sp["name"]] = g
-    hs = job["half_space"]
-    floor = osim.ContactHalfSpace(osim.Vec3(*hs["location"]), osim.Vec3(*hs["orientation"]),
-                                  om.getGround(), hs["name"])
-    om.addContactGeometry(floor)
-    contact = []
-    for fj in job["forces"]:
-        f = osim.SmoothSphereHalfSpaceForce(fj["name"], spheres[fj["sphere"]], floor)
-        for key, value in fj.get("params", {}).items():
-            getattr(f, "set_" + key)(float(value))
-        om.addForce(f)
-        contact.append(f)
+    spheres = _add_sphere_contacts(osim, om, job)
     s = om.initSystem()
     if job.get("save"):
         om.printToXML(str(job["save"]))
-    contact = [osim.SmoothSphereHalfSpaceForce.safeDownCast(om.getForceSet().get(fj["name"]))
-               for fj in job["forces"]]
+    contact = _contact_forces(osim, om, job)
     coords = om.getCoordinateSet()
     cs = [coords.get(i) for i in range(coords.getSize())]
     nu = s.getNU()
@@ -534,6 +535,150 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     return {"u_index": u_index, "nu": nu,
             "labels": [] if labels is None else [labels.get(i) for i in range(labels.size())],
             "states": rows}
+
+
+def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """The ``system_derivatives`` request (module doc): the whole right-hand side of a model's
+    equations of motion at given states and controls.
+
+    In a copy of the model: every muscle's ``ignore_tendon_compliance`` set to
+    ``job.get("ignore_tendon_compliance", True)``; the contacts of ``job`` added by
+    :func:`_add_sphere_contacts` when ``job["spheres"]`` is given; one CoordinateActuator per
+    entry of ``job["coordinate_actuators"]`` (name, coordinate, optimal_force). Per state
+    (``{"q": {coordinate: value}, "u": {coordinate: speed}, "activations": {muscle: a},
+    "excitations": {muscle: e}, "controls": {actuator: u}, "fiber_lengths": {muscle: l_M}}``;
+    values set without enforcing constraints, fibre lengths only for compliant tendons; a
+    control not given is 0): the controls go into the model's control vector
+    (``Actuator.setControls``, ``Model.setControls`` after ``realizeVelocity``), then
+    ``realizeAcceleration``. Answered per state: every coordinate's ``getAccelerationValue``
+    (``udot``, by name), every state variable's derivative (``state_derivatives``, by path,
+    ``Model.getStateVariableDerivativeValue``), per muscle (``getActivation``,
+    ``getExcitation``, the derivative of its ``activation`` state, ``getLength``,
+    ``getLengtheningSpeed``, ``getFiberLength``, ``getPennationAngle``, ``getFiberVelocity``,
+    ``getTendonForce``, the force multipliers and ``getFiberForce``), per actuator its
+    ``getControl`` and ``getActuation``, and each contact force's ``getRecordValues``
+    (``contact``: the first three are the force on the sphere in ground)."""
+    om = osim.Model(om)  # a copy: the muscles' properties and the added components
+    rigid = bool(job.get("ignore_tendon_compliance", True))
+    for i in range(om.getMuscles().getSize()):
+        om.updMuscles().get(i).set_ignore_tendon_compliance(rigid)
+    if job.get("spheres"):
+        _add_sphere_contacts(osim, om, job)
+    for aj in job.get("coordinate_actuators", []):
+        act = osim.CoordinateActuator(str(aj["coordinate"]))
+        act.setName(str(aj["name"]))
+        act.setOptimalForce(float(aj["optimal_force"]))
+        om.addForce(act)
+    s = om.initSystem()
+    contact = _contact_forces(osim, om, job) if job.get("spheres") else []
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    muscles = om.getMuscles()
+    ms = [muscles.get(i) for i in range(muscles.getSize())]
+    acts = [osim.ScalarActuator.safeDownCast(om.getForceSet().get(str(aj["name"])))
+            for aj in job.get("coordinate_actuators", [])]
+    names = [om.getStateVariableNames().get(i) for i in range(om.getNumStateVariables())]
+    rows = []
+    for st in job.get("states", []):
+        _set_coordinates(cs, s, st)
+        for m in ms:
+            if m.getName() in st.get("activations", {}):
+                m.setActivation(s, float(st["activations"][m.getName()]))
+            if m.getName() in st.get("fiber_lengths", {}):
+                _with_fiber_length(osim, m).setFiberLength(
+                    s, float(st["fiber_lengths"][m.getName()]))
+        om.realizeVelocity(s)
+        controls = osim.Vector(om.getNumControls(), 0.0)
+        for m in ms:
+            e = float(st.get("excitations", {}).get(m.getName(), 0.0))
+            m.setControls(osim.Vector(1, e), controls)
+        for a in acts:
+            a.setControls(osim.Vector(1, float(st.get("controls", {}).get(a.getName(), 0.0))),
+                          controls)
+        om.setControls(s, controls)
+        om.realizeAcceleration(s)
+        out_m = {}
+        for m in ms:
+            out_m[m.getName()] = {
+                "activation": m.getActivation(s), "excitation": m.getExcitation(s),
+                "activation_rate": m.getStateVariableDerivativeValue(s, "activation"),
+                "length": m.getLength(s), "lengthening_speed": m.getLengtheningSpeed(s),
+                "fiber_length": m.getFiberLength(s),
+                "pennation_angle": m.getPennationAngle(s),
+                "fiber_velocity": m.getFiberVelocity(s),
+                "tendon_force": m.getTendonForce(s), "fiber_force": m.getFiberForce(s),
+                "active_force_length": m.getActiveForceLengthMultiplier(s),
+                "force_velocity": m.getForceVelocityMultiplier(s),
+                "passive_force": m.getPassiveForceMultiplier(s)}
+        record = {}
+        for f in contact:
+            v = f.getRecordValues(s)
+            record[f.getName()] = [v.get(i) for i in range(v.size())]
+        rows.append({
+            "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
+            "state_derivatives": {n: om.getStateVariableDerivativeValue(s, n) for n in names},
+            "muscles": out_m,
+            "actuators": {a.getName(): {"control": a.getControl(s),
+                                        "actuation": a.getActuation(s)} for a in acts},
+            "contact": record})
+    return {"coordinates": [c.getName() for c in cs], "muscles": [m.getName() for m in ms],
+            "classes": [m.getConcreteClassName() for m in ms],
+            "ignore_tendon_compliance": [bool(m.get_ignore_tendon_compliance()) for m in ms],
+            "minimum_activation": [_minimum_activation(osim, m) for m in ms],
+            "state_variables": names, "states": rows}
+
+
+def _with_fiber_length(osim, m) -> Any:
+    """The muscle ``m`` as its class that has ``setFiberLength`` (Millard2012EquilibriumMuscle,
+    or an ActivationFiberLengthMuscle such as Thelen2003Muscle)."""
+    for cls in (osim.Millard2012EquilibriumMuscle, osim.ActivationFiberLengthMuscle):
+        d = cls.safeDownCast(m)
+        if d is not None:
+            return d
+    raise ValueError(f"system_derivatives: cannot set the fibre length of {m.getName()} "
+                     f"({m.getConcreteClassName()})")
+
+
+def _minimum_activation(osim, m) -> float | None:
+    """A Millard2012EquilibriumMuscle's or Thelen2003Muscle's ``getMinimumActivation``."""
+    for cls in (osim.Millard2012EquilibriumMuscle, osim.Thelen2003Muscle):
+        d = cls.safeDownCast(m)
+        if d is not None:
+            return float(d.getMinimumActivation())
+    return None
+
+
+def _add_sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """Add to ``om`` (before its ``initSystem``) the ContactSpheres of ``job["spheres"]``
+    (name, body, location in the body, radius), one ContactHalfSpace on ground
+    (``job["half_space"]``: name, location, orientation) and one SmoothSphereHalfSpaceForce
+    per entry of ``job["forces"]`` (name, sphere, ``params``: property name -> value, set by
+    ``set_<name>``). Returns the spheres by name. After ``initSystem`` take the forces from
+    :func:`_contact_forces`."""
+    spheres = {}
+    for sp in job["spheres"]:
+        body = om.getBodySet().get(sp["body"])
+        g = osim.ContactSphere(float(sp["radius"]), osim.Vec3(*sp["location"]), body,
+                               sp["name"])
+        om.addContactGeometry(g)
+        spheres[sp["name"]] = g
+    hs = job["half_space"]
+    floor = osim.ContactHalfSpace(osim.Vec3(*hs["location"]), osim.Vec3(*hs["orientation"]),
+                                  om.getGround(), hs["name"])
+    om.addContactGeometry(floor)
+    for fj in job["forces"]:
+        f = osim.SmoothSphereHalfSpaceForce(fj["name"], spheres[fj["sphere"]], floor)
+        for key, value in fj.get("params", {}).items():
+            getattr(f, "set_" + key)(float(value))
+        om.addForce(f)
+    return spheres
+
+
+def _contact_forces(osim, om, job: dict[str, Any]) -> list[Any]:
+    """The SmoothSphereHalfSpaceForces :func:`_add_sphere_contacts` added for ``job``, taken
+    from the initialised model's ForceSet (in ``job["forces"]`` order)."""
+    return [osim.SmoothSphereHalfSpaceForce.safeDownCast(om.getForceSet().get(fj["name"]))
+            for fj in job.get("forces", [])]
 
 
 def _set_coordinates(cs, s, st: dict[str, Any]) -> None:
