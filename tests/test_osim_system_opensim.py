@@ -25,13 +25,11 @@ force on each sphere), the coordinate accelerations (xdot's qdd against OpenSim'
 ``getAccelerationValue``), the activation rates, the actuator's generalised force. Measured
 errors are printed with ``-s``; the tolerances and why they hold are in each test.
 
-Where OpenSim differs (each cause shown exactly by a passing test, the difference kept as a
-strict xfail that asserts OpenSim's value):
-
-- a fibre force a f_L f_V + f_PE + beta v_n < 0 (fast shortening, state 7): OpenSim's
-  rigid-tendon Millard saturates it at 0, OsimSystem lets the muscle push;
-- activations below minimum_activation: OpenSim uses max(a, minimum_activation) in the force
-  and in da/dt, OsimSystem a.
+Two differences this test found are fixed in OsimSystem and asserted here: a fibre force
+a f_L f_V + f_PE + beta v_n < 0 (fast shortening, state 7) is saturated at 0 as OpenSim's
+rigid-tendon Millard does (before, the muscle pushed: up to 8e-2 F0, accelerations 0.39
+relative off); an activation below minimum_activation counts as that minimum in the force and
+in da/dt, as OpenSim reads it (before: up to 1e-2 F0).
 
 The activation rates differ by OsimSystem's smooth switch (tanh(10 (e - a))), which is
 accounted for exactly.
@@ -206,26 +204,6 @@ def _muscle_values(system: OsimSystem, row: dict, key: str) -> np.ndarray:
     return np.array([row["muscles"][m][key] for m in system.muscle_names])
 
 
-def pushing(system: OsimSystem, st: dict) -> np.ndarray:
-    """Which muscles OsimSystem gives a compressive tendon force at the state (fibre force
-    a f_L f_V + f_PE + beta v_n < 0: fast shortening, where the damping term outweighs the
-    active force), beyond round-off (1e-12 F0)."""
-    f0 = np.array([m.max_isometric_force for m in system.muscles])
-    return system.outputs(st["x"], st["u"])["tendon_forces"] < -1e-12 * f0
-
-
-def saturated_accelerations(system: OsimSystem, st: dict) -> np.ndarray:
-    """OsimSystem's accelerations with every tendon force F replaced by max(F, 0): qdd +
-    M^-1 R^T (max(F, 0) - F), M the mass matrix and R the moment arms (of the readers)."""
-    n = system.nq
-    qdd = system.rhs(st["x"], st["u"])[n:2 * n]
-    F = system.outputs(st["x"], st["u"])["tendon_forces"]
-    rows = [system.paths.names.index(m.name) for m in system.muscles]
-    R = system.paths.moment_arms(st["qi"])[rows]
-    M = np.asarray(system.skeleton.coupled().crba(st["qi"]), float)
-    return qdd + np.linalg.solve(M, R.T @ (np.maximum(F, 0.0) - F))
-
-
 def test_oracle_model_is_ours(case):
     """OpenSim's copy has the same coordinates and muscles, rigid tendons, a minimum
     activation below every compared activation, and reads back the activations, excitations
@@ -260,9 +238,14 @@ def test_states_touch_and_leave_the_ground(case):
         else:
             assert st["gap"] > 0 and largest < 1e-2
     assert len(case["states"][-2]["clamped"]) >= 2
-    push = [list(np.array(system.muscle_names)[pushing(system, st)]) for st in case["states"]]
-    print(f"muscles OsimSystem makes push, per state: {push}")
-    assert not any(push[:-1]) and len(push[-1]) >= 2
+    # the fast state exercises OpenSim's floor: fibres it saturates at 0 (not at the minimum
+    # length), where the unfloored law would push
+    st, row = case["states"][-1], case["rows"][-1]
+    theirs = _muscle_values(system, row, "tendon_force")
+    floored = [m for m, f in zip(system.muscle_names, theirs, strict=True)
+               if f == 0.0 and m not in st["clamped"]]
+    print(f"muscles OpenSim floors at 0 in the fast state: {floored}")
+    assert len(floored) >= 2
 
 
 def test_path_lengths_and_speeds(case):
@@ -314,21 +297,16 @@ def test_tendon_forces(case):
     f_PE + beta v_n) cos(alpha), and the same curves (the file's quintic Bezier curves,
     inverted by Newton in both: equal to 2e-14, tests/test_curve_sets.py), so round-off;
     asserted 1e-12 F0 and 1e-12 relative to the largest of a state; except where that fibre
-    force is negative (:func:`pushing`, the fast state): there OpenSim's rigid-tendon Millard
-    saturates it at 0 (Millard2012EquilibriumMuscle::calcMuscleDynamicsInfo: "we must enforce
-    that the fiber generates only tensile forces by saturating the damping force"), asserted
-    exactly; OsimSystem does not (xfail test below)."""
+    force is negative (the fast state): there both saturate it at 0
+    (Millard2012EquilibriumMuscle::calcMuscleDynamicsInfo: "we must enforce that the fiber
+    generates only tensile forces by saturating the damping force")."""
     system = case["system"]
     f0 = np.array([m.max_isometric_force for m in system.muscles])
     errs, rels = [], []
     for st, row in zip(case["states"], case["rows"], strict=True):
         mine = system.outputs(st["x"], st["u"])["tendon_forces"]
         theirs = _muscle_values(system, row, "tendon_force")
-        push = pushing(system, st)
-        assert np.all(theirs[push] == 0.0)
-        for k in np.flatnonzero(push):
-            print(f"  {system.muscle_names[k]}: OsimSystem {mine[k]:.2f} N, OpenSim 0")
-        ok = ~push
+        ok = np.ones(len(f0), bool)
         errs.append(float(np.max(np.abs(mine[ok] - theirs[ok]) / f0[ok])))
         rels.append(rel(mine[ok], theirs[ok]))
     _report("tendon forces / F0 (pulling)", errs, 1e-12)
@@ -375,30 +353,20 @@ def test_accelerations(case):
     """xdot's coordinate accelerations against OpenSim's getAccelerationValue (gait10dof18musc
     has no constraint, its speeds are the coordinates' derivatives): every generalised force
     above plus gravity and the velocity terms through M^-1; the skeleton alone agrees to 3e-14
-    (docs/opensim.md); asserted 1e-12 relative to the state's largest, at the states where no
-    muscle pushes; at every state, with OpenSim's saturation max(F_T, 0) put into ours
-    (:func:`saturated_accelerations`), the same."""
+    (docs/opensim.md); asserted 1e-12 relative to the state's largest, at every state (the
+    fast one included, where both floor the fibre force at 0)."""
     system = case["system"]
     sk, n = system.skeleton, system.nq
     assert sk.mobility_names == system.coordinate_names
-    errs, saturated = [], []
+    errs = []
     for st, row in zip(case["states"], case["rows"], strict=True):
         q, _ = sk.mobility_state(st["qi"], st["vi"])
         assert np.array_equal(sk.opensim_speed_matrix(q), np.eye(n))
         theirs = [row["udot"][c] for c in system.coordinate_names]
-        if not pushing(system, st).any():
-            errs.append(rel(system.rhs(st["x"], st["u"])[n:2 * n], theirs))
-        saturated.append(rel(saturated_accelerations(system, st), theirs))
-    _report("accelerations (no muscle pushing)", errs, 1e-12)
-    _report("accelerations with max(F_T, 0)", saturated, 1e-12)
+        errs.append(rel(system.rhs(st["x"], st["u"])[n:2 * n], theirs))
+    _report("accelerations", errs, 1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "OsimSystem's rigid-tendon fibre force F0 (a f_L f_V + f_PE + beta v_n) goes negative when "
-    "the fibre shortens fast (beta v_n outweighs a f_L f_V; here v_n < -0.5 at a ~ 0.3-0.8), "
-    "so the muscle pushes; OpenSim's Millard2012EquilibriumMuscle with "
-    "ignore_tendon_compliance saturates the fibre force at 0 "
-    "(calcMuscleDynamicsInfo: if (fm < 0) fm = 0). Fix: F_T = F0 max(0, ...) cos(alpha)."))
 def test_muscles_do_not_push(case):
     """At the fast state (some fibre forces negative in OsimSystem), OsimSystem's tendon
     forces and accelerations equal OpenSim's, as at the others: 1e-12 F0, 1e-12 relative."""
@@ -473,11 +441,6 @@ def test_opensim_holds_activation_at_its_minimum(case):
                                    rtol=1e-14)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "OsimSystem uses the activation a as it is in the force a f_L f_V and in da/dt; OpenSim's "
-    "Millard2012EquilibriumMuscle uses max(a, minimum_activation) (0.01 in gait10dof18musc) "
-    "in both. Equal where a >= minimum_activation; the gait squat's activation bounds are "
-    "[0, 1] and its solution goes down to 1e-4 (results/gait_model)."))
 def test_forces_below_the_minimum_activation(case):
     """Tendon forces at activations under minimum_activation, against OpenSim's (which uses
     the minimum), ours saturated at 0 as OpenSim's are (so that only the activation floor is

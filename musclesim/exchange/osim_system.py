@@ -28,8 +28,13 @@ Dynamics, per part:
   l_Ts)^2) (not below the muscle's minimum fibre length), cos alpha = (l_MT - l_Ts)/l_M, and its
   speed is v_M = cos alpha v_MT. The tendon force (= the fibre force along it) is
 
-      F_T = F0 (a f_L(l_M/l_M0) f_V(v_n) + f_PE(l_M/l_M0) + beta v_n) cos alpha,
+      F_T = F0 max(0, a f_L(l_M/l_M0) f_V(v_n) + f_PE(l_M/l_M0) + beta v_n) cos alpha,
       v_n = v_M / (v_max l_M0)   (lengthening positive),
+
+  (the fibre pulls, never pushes: OpenSim's rigid-tendon Millard saturates a negative fibre
+  force, which fast shortening with damping gives, at 0), with a read as max(a,
+  minimum_activation) here and in the activation law, as OpenSim reads it (both measured
+  against OpenSim 4.6 in tests/test_osim_system_opensim.py),
 
   with beta the file's ``fiber_damping`` (0.1 in gait10dof18musc) and the curves of
   ``curves``: ``"degroote2016"`` (default; :class:`~musclesim.model.curve_sets.DeGroote2016Curves`,
@@ -215,8 +220,10 @@ class OsimSystem:
 
     @property
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Excitations in [0, 1]; actuator controls in their own ranges."""
-        lo = [0.0] * len(self.muscles) + [a.min_control for a in self.actuators]
+        """Excitations in [minimum_activation, 1] (below it they would drive the activation
+        under the minimum OpenSim clamps it to); actuator controls in their own ranges."""
+        lo = [m.minimum_activation for m in self.muscles] + [a.min_control
+                                                               for a in self.actuators]
         up = [1.0] * len(self.muscles) + [a.max_control for a in self.actuators]
         return np.array(lo), np.array(up)
 
@@ -309,6 +316,7 @@ class OsimSystem:
         forces, lengths_n, rates = [], [], []
         for k, m in enumerate(self.muscles):
             c = self._curves(m)
+            a_k = ca.fmax(a[k], m.minimum_activation)  # OpenSim's clamp
             h, lm0 = m.parallelogram_height, m.optimal_fiber_length
             vmax = m.max_contraction_velocity * lm0
             lmin = m.minimum_fiber_length
@@ -320,11 +328,12 @@ class OsimSystem:
                 moving = ca.if_else(lmt[k] - m.tendon_slack_length > along_min, 1, 0)
                 vn = cos_a * vmt[k] * moving / vmax
                 ln = lm / lm0
-                fibre = a[k] * c.active_force_length(ln, CA) * self._fv(c, vn, a[k]) \
+                fibre = a_k * c.active_force_length(ln, CA) * self._fv(c, vn, a_k) \
                     + m.fiber_damping * vn
                 if self.passive_fiber_forces:
                     fibre = fibre + c.passive_force_length(ln, CA)
-                forces.append(m.max_isometric_force * fibre * cos_a)
+                # a fibre pulls, never pushes (OpenSim's rigid-tendon Millard: fm = max(fm, 0))
+                forces.append(m.max_isometric_force * ca.fmax(fibre, 0.0) * cos_a)
                 rates.append(vn * vmax / lm0)
             else:
                 lm = ca.fmax(fiber[k] * lm0, lmin)
@@ -333,7 +342,7 @@ class OsimSystem:
                 lt = lmt[k] - lm * cos_a
                 ft = c.tendon_force_length(lt / m.tendon_slack_length, CA)
                 passive = c.passive_force_length(ln, CA) if self.passive_fiber_forces else 0.0
-                vn = self._fiber_velocity(c, m, a[k] * c.active_force_length(ln, CA),
+                vn = self._fiber_velocity(c, m, a_k * c.active_force_length(ln, CA),
                                           ft / cos_a - passive)
                 # held at the minimum fibre length (OpenSim's clamp): no further shortening
                 vn = ca.if_else(ca.logic_and(fiber[k] * lm0 <= lmin, vn < 0), 0.0, vn)
@@ -374,9 +383,11 @@ class OsimSystem:
         return ca.fmin(ca.fmax(v, lo), hi)
 
     def activation_rate(self, a, e) -> Any:
-        """da/dt of the smoothed first-order law (module doc), element-wise."""
+        """da/dt of the smoothed first-order law (module doc), element-wise; a below a
+        muscle's minimum_activation counts as that minimum (OpenSim's clamp)."""
         ta = ca.DM([m.activation_time_constant for m in self.muscles])
         td = ca.DM([m.deactivation_time_constant for m in self.muscles])
+        a = ca.fmax(a, ca.DM([m.minimum_activation for m in self.muscles]))
         s = 0.5 + 0.5 * ca.tanh(self.activation_smoothing * (e - a))
         g = 0.5 + 1.5 * a
         return (e - a) * (s / (ta * g) + (1 - s) * g / td)

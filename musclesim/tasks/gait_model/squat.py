@@ -21,7 +21,8 @@ The squat (:func:`squat_problem`), a :class:`~musclesim.ocp.problem.Problem` (Eq
   tau_d = 0.04 s), so a pulsed excitation holds a mean activation for less ∫ e² than a steady
   one (in the linearised law, a duty cycle of 1/3 costs 25 % less);
 * the dynamics are the system's (rigid-tendon muscles, smoothed first-order activation,
-  contact spheres): already C², so no separate smoothed model is needed for the NLP.
+  contact spheres): smooth but for OpenSim's own kinks (a fibre force floored at 0, the
+  minimum fibre length), which the NLP meets rarely; no separate smoothed model.
 
 :func:`squat_guess` is the straight line between the standing equilibrium and a squatting one
 (the same equilibrium with the pelvis ``depth`` lower), its speeds the line's slope.
@@ -129,11 +130,11 @@ def squat_guess(system: OsimSystem, start: StaticEquilibrium, end: StaticEquilib
 
 def state_bounds(system: OsimSystem) -> dict[str, tuple[float, float]]:
     """Boxes that keep IPOPT's trial points where the model is defined: the file's coordinate
-    ranges, speeds within ±20 rad/s (m/s), activations in [0, 1]."""
+    ranges, speeds within ±20 rad/s (m/s), activations in [minimum_activation, 1]."""
     out: dict[str, tuple[float, float]] = {}
     for c in system.coordinate_names:
         out[f"q/{c}"] = tuple(float(v) for v in system.skeleton.coordinates[c].range)
         out[f"qdot/{c}"] = (-20.0, 20.0)
-    for m in system.muscle_names:
-        out[f"activation/{m}"] = (0.0, 1.0)
+    for m in system.muscles:
+        out[f"activation/{m.name}"] = (m.minimum_activation, 1.0)
     return out
