@@ -249,3 +249,22 @@ def test_leg6dof9musc_thelen_muscles_and_the_coupled_patella():
     tau = np.asarray(s.paths.moment_arms(q), float).T @ Fv
     back = np.asarray(s.skeleton.coupled().rnea(q, v, qdd), float).ravel()
     np.testing.assert_allclose(back, tau, rtol=1e-9, atol=1e-7 * np.abs(tau).max())
+
+
+def test_smoothed_force_floor_converges_to_opensims_max(system):
+    """The NLP's fibre-force floor (f + sqrt(f² + w²))/2 lies above max(f, 0) by at most w/2
+    F0 (at f = 0) and tends to it as w → 0, at a fast-shortening state where some fibres are
+    floored; w = 0 is the exact system."""
+    x0 = system.state(_postures(system, 5, 1)[0], np.full(system.nq, 0.0), 0.3)
+    x0[system.nq:2 * system.nq] = np.random.default_rng(4).normal(0, 5.0, system.nq)
+    exact = system.outputs(x0)["tendon_forces"]
+    assert (exact == 0.0).sum() >= 2  # fibres floored by the fast shortening
+    f0 = np.array([m.max_isometric_force for m in system.muscles])
+    gaps = []
+    for w in (1e-2, 1e-3, 1e-4):
+        F = system.smoothed(w).outputs(x0)["tendon_forces"]
+        gap = float(np.max((F - exact) / f0))
+        assert 0.0 <= np.min(F - exact) + 1e-12 and gap <= w / 2 + 1e-12
+        gaps.append(gap)
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert system.smoothed(0.0).outputs(x0)["tendon_forces"] == pytest.approx(exact, abs=1e-9)

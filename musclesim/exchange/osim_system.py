@@ -32,7 +32,8 @@ Dynamics, per part:
       v_n = v_M / (v_max l_M0)   (lengthening positive),
 
   (the fibre pulls, never pushes: OpenSim's rigid-tendon Millard saturates a negative fibre
-  force, which fast shortening with damping gives, at 0), with a read as max(a,
+  force, which fast shortening with damping gives, at 0; ``force_smoothing`` w > 0, for an
+  NLP, makes the floor (f + sqrt(f^2 + w^2))/2, :meth:`OsimSystem.smoothed`), with a read as max(a,
   minimum_activation) here and in the activation law, as OpenSim reads it (both measured
   against OpenSim 4.6 in tests/test_osim_system_opensim.py),
 
@@ -137,12 +138,15 @@ class OsimSystem:
         tendon: ``"rigid"`` (default) or ``"compliant"`` (module doc).
         passive_fiber_forces: include f_PE (Moco's 2-D walking study leaves it out; default in).
         activation_smoothing: b of the activation switch (module doc), > 0.
+        force_smoothing: width w (F0 units) of the smooth fibre-force floor; 0 (default) is
+            OpenSim's exact max(f, 0).
     """
 
     def __init__(self, path: str | Path, *, contacts: Sequence[SphereContact] = (),
                  actuators: Sequence[CoordinateActuator] = (), curves: str = "degroote2016",
                  tendon: str = "rigid", passive_fiber_forces: bool = True,
-                 activation_smoothing: float = ACTIVATION_SMOOTHING) -> None:
+                 activation_smoothing: float = ACTIVATION_SMOOTHING,
+                 force_smoothing: float = 0.0) -> None:
         from .osim_contact import read_osim_contacts
 
         self.path = Path(path)
@@ -155,8 +159,16 @@ class OsimSystem:
         if tendon not in TENDONS:
             raise UsageError(f"OsimSystem: tendon='{tendon}' is not one of "
                              f"{', '.join(TENDONS)} ({closest(tendon, TENDONS)})")
+        if not (math.isfinite(force_smoothing) and force_smoothing >= 0.0):
+            raise UsageError("OsimSystem: force_smoothing must be finite and >= 0, got "
+                             f"{force_smoothing}")
         self.curves = curves
         self.tendon = tendon
+        self.force_smoothing = float(force_smoothing)
+        self._options = {"contacts": tuple(contacts), "actuators": tuple(actuators),
+                         "curves": curves, "tendon": tendon,
+                         "passive_fiber_forces": passive_fiber_forces,
+                         "activation_smoothing": activation_smoothing}
         self.passive_fiber_forces = bool(passive_fiber_forces)
         self.activation_smoothing = float(activation_smoothing)
         self.skeleton = read_osim_skeleton(self.path)
@@ -333,7 +345,7 @@ class OsimSystem:
                 if self.passive_fiber_forces:
                     fibre = fibre + c.passive_force_length(ln, CA)
                 # a fibre pulls, never pushes (OpenSim's rigid-tendon Millard: fm = max(fm, 0))
-                forces.append(m.max_isometric_force * ca.fmax(fibre, 0.0) * cos_a)
+                forces.append(m.max_isometric_force * self._floor(fibre) * cos_a)
                 rates.append(vn * vmax / lm0)
             else:
                 lm = ca.fmax(fiber[k] * lm0, lmin)
@@ -351,6 +363,19 @@ class OsimSystem:
             lengths_n.append(ln)
         return {"tendon_forces": ca.vertcat(*forces), "moment_arms": R,
                 "fiber_lengths": ca.vertcat(*lengths_n), "fiber_rates": ca.vertcat(*rates)}
+
+    def _floor(self, f) -> Any:
+        """max(f, 0), or with ``force_smoothing`` w > 0 the smooth (f + sqrt(f^2 + w^2))/2,
+        above max(f, 0) by at most w/2 (at f = 0) and by w^2/(4 |f|) away from it."""
+        w = self.force_smoothing
+        if w == 0.0:
+            return ca.fmax(f, 0.0)
+        return 0.5 * (f + ca.sqrt(f * f + w * w))
+
+    def smoothed(self, force_smoothing: float) -> OsimSystem:
+        """The same system with the fibre-force floor smoothed over ``force_smoothing`` (F0
+        units; module doc), for an NLP; 0 is OpenSim's exact max."""
+        return OsimSystem(self.path, **self._options, force_smoothing=force_smoothing)
 
     @staticmethod
     def _fv(c, v, a) -> Any:

@@ -21,8 +21,10 @@ The squat (:func:`squat_problem`), a :class:`~musclesim.ocp.problem.Problem` (Eq
   tau_d = 0.04 s), so a pulsed excitation holds a mean activation for less ∫ e² than a steady
   one (in the linearised law, a duty cycle of 1/3 costs 25 % less);
 * the dynamics are the system's (rigid-tendon muscles, smoothed first-order activation,
-  contact spheres): smooth but for OpenSim's own kinks (a fibre force floored at 0, the
-  minimum fibre length), which the NLP meets rarely; no separate smoothed model.
+  contact spheres) with OpenSim's fibre-force floor max(f, 0) smoothed over
+  :data:`FORCE_SMOOTHING` (:meth:`OsimSystem.smoothed`): with the exact floor IPOPT did not
+  converge in 1000 iterations on 50 intervals (violation 1.4e-3); the run checks the solution
+  interval by interval on the exact system.
 
 :func:`squat_guess` is the straight line between the standing equilibrium and a squatting one
 (the same equilibrium with the pelvis ``depth`` lower), its speeds the line's slope.
@@ -50,6 +52,10 @@ DEPTH = 0.10  #: m, how much lower the pelvis ends
 DURATION = 1.0  #: s
 #: weight of Σ e² beside Σ a² in the effort (module doc); *ours*
 EXCITATION_WEIGHT = 0.01
+#: width of the smoothed fibre-force floor in the NLP (F0 units); *ours*: a pulling fibre of
+#: 0.01 F0 (minimum activation) is raised by w^2/(4 f) = 2.5e-5 F0, a fibre at zero force by
+#: w/2 = 5e-4 F0 (2.5 N for the soleus)
+FORCE_SMOOTHING = 1e-3
 
 
 def _posture(system: OsimSystem, values: dict[str, float]) -> np.ndarray:
@@ -87,7 +93,8 @@ def _range_rows(system: OsimSystem):
 
 def squat_problem(system: OsimSystem, start: StaticEquilibrium, end: StaticEquilibrium, *,
                   duration: float = DURATION) -> Problem:
-    """The minimum-effort squat (module doc) from the equilibrium ``start`` to ``end``."""
+    """The minimum-effort squat (module doc) from the equilibrium ``start`` to ``end`` (both
+    of ``system``, the exact one), on the smoothed system."""
     if not (math.isfinite(duration) and duration > 0.0):
         raise UsageError(f"squat: duration must be > 0 s, got {duration}")
     coords = system.coordinate_names
@@ -95,7 +102,7 @@ def squat_problem(system: OsimSystem, start: StaticEquilibrium, end: StaticEquil
     held = [k for k, c in enumerate(coords) if c != "pelvis_tx"] + list(
         range(n, len(system.state_names)))
     target = ca.DM(end.state[held])
-    f = system.rhs_function
+    f = system.smoothed(FORCE_SMOOTHING).rhs_function
     lo, up = system.control_bounds
 
     def end_at_rest(tf, x):
