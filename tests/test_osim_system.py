@@ -268,3 +268,48 @@ def test_smoothed_force_floor_converges_to_opensims_max(system):
         gaps.append(gap)
     assert gaps[0] > gaps[1] > gaps[2]
     assert system.smoothed(0.0).outputs(x0)["tendon_forces"] == pytest.approx(exact, abs=1e-9)
+
+
+def _with_forces(tmp_path, forces_xml: str):
+    """gait10dof18musc with extra ForceSet entries."""
+    text = MODEL_FILE.read_text()
+    i = text.index("<ForceSet")
+    j = text.index("<objects>", i) + len("<objects>")
+    out = tmp_path / "model.osim"
+    out.write_text(text[:j] + forces_xml + text[j:])
+    return out
+
+
+def test_the_files_coordinate_actuators_are_read(tmp_path):
+    f = _with_forces(tmp_path, """
+        <CoordinateActuator name="lumbar_act">
+            <coordinate>lumbar_extension</coordinate>
+            <optimal_force>150</optimal_force>
+            <min_control>-Inf</min_control>
+            <max_control>0.5</max_control>
+        </CoordinateActuator>""")
+    s = OsimSystem(f)
+    (act,) = s.actuators
+    assert (act.coordinate, act.optimal_force, act.min_control, act.max_control) == (
+        "lumbar_extension", 150.0, -math.inf, 0.5)
+    x = s.state(_postures(s, 3, 1)[0])
+    du = s.rhs(x, np.r_[np.full(18, 0.01), 1.0]) - s.rhs(x, np.r_[np.full(18, 0.01), 0.0])
+    M = np.asarray(s.skeleton.coupled().crba(x[:s.nq]), float)
+    e = np.zeros(s.nq)
+    e[s.coordinate_names.index("lumbar_extension")] = 150.0
+    np.testing.assert_allclose(du[s.nq:2 * s.nq], np.linalg.solve(M, e), rtol=1e-9)
+
+
+def test_forces_it_does_not_model_are_named_not_dropped(tmp_path):
+    from musclesim.errors import ModelFileError
+
+    f = _with_forces(tmp_path, """
+        <CoordinateLimitForce name="knee_limit"><coordinate>knee_angle_r</coordinate>
+        </CoordinateLimitForce>
+        <HuntCrossleyForce name="foot_floor"></HuntCrossleyForce>""")
+    with pytest.raises(ModelFileError) as err:
+        OsimSystem(f)
+    text = str(err.value)
+    assert "2 force(s)" in text and "knee_limit" in text and "foot_floor" in text
+    assert text.index("knee_limit") < text.index("foot_floor")  # file order
+    assert "SmoothSphereHalfSpaceForce" in text  # what is valid

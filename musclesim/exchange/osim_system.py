@@ -61,7 +61,12 @@ Dynamics, per part:
 
 * **Contact spheres**: tau_contact = sum J_P^T F (osim_contact; 1.4e-13 from OpenSim).
 * **Coordinate actuators**: tau_k = F_opt,k u_k on their coordinate (OpenSim's
-  ``CoordinateActuator``; control in [-1, 1] by default).
+  ``CoordinateActuator``; control in [-1, 1] by default): the file's own (with their
+  optimal force and control limits) and any added.
+
+Any other force in the file's ForceSet (a ``HuntCrossleyForce``, ``CoordinateLimitForce``,
+``ExpressionBasedCoordinateForce``, another muscle class, ...) raises one ModelFileError naming
+each with its line, in file order, rather than being left out of the dynamics.
 
 The whole right-hand side is one casadi ``SX`` function of (x, u) (:meth:`OsimSystem.rhs_function`),
 so a transcription gets exact derivatives and can compile it; :meth:`OsimSystem.rhs` evaluates
@@ -186,6 +191,7 @@ class OsimSystem:
                 raise UsageError(f"OsimSystem: tendon='compliant' needs fibre damping > 0 "
                                  f"(the fibre-velocity solve is unique only then); undamped: "
                                  f"{', '.join(undamped)}")
+        file_actuators = _file_forces(self.path)
         self.contacts: list[SphereContact] = [*read_osim_contacts(self.path), *contacts]
         coords = self.skeleton.coordinate_names
         for c in self.contacts:
@@ -194,7 +200,7 @@ class OsimSystem:
                                  f"'{c.sphere.frame}', not a body of {self.path.name}; valid: "
                                  f"{', '.join(self.skeleton.body_frames)} "
                                  f"({closest(c.sphere.frame, list(self.skeleton.body_frames))})")
-        self.actuators = list(actuators)
+        self.actuators = [*file_actuators, *actuators]
         for a in self.actuators:
             if a.coordinate not in coords:
                 raise UsageError(f"OsimSystem: actuator on unknown coordinate "
@@ -703,6 +709,45 @@ class OsimSystem:
         return StaticEquilibrium(state=self.state(qk, None, ak, lk if nf else None),
                                  control=np.concatenate([ak, uk]), residual=res,
                                  iterations=int(stats["iter_count"]))
+
+
+#: the ForceSet classes OsimSystem models (module doc); any other force is refused by name
+MODELLED_FORCES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle",
+                   "SmoothSphereHalfSpaceForce", "CoordinateActuator")
+
+
+def _file_forces(path: Path) -> list[CoordinateActuator]:
+    """The file's CoordinateActuators; one ModelFileError naming every other force of its
+    ForceSet that OsimSystem would otherwise leave out silently (HuntCrossleyForce,
+    CoordinateLimitForce, ExpressionBasedCoordinateForce, ...), with its line, in file order."""
+    from .osim_xml import OsimReader, _objects, _text
+
+    r = OsimReader(path)
+    actuators, unread = [], []
+    for fs in r.model.findall("ForceSet"):
+        for force in _objects(r, fs):
+            if force.tag not in MODELLED_FORCES:
+                unread.append(force)
+            elif force.tag == "CoordinateActuator" and r.flag(force, "appliesForce", True):
+                coordinate = (_text(force, "coordinate") or "").strip()
+
+                def limit(tag: str, default: float, force=force) -> float:
+                    text = (_text(force, tag) or "").strip()
+                    try:  # OpenSim writes the unbounded defaults as -Inf / Inf
+                        return float(text) if text else default
+                    except ValueError:
+                        raise r.error(force, f"<{tag}> = '{text}' is not a number",
+                                      valid="a number, -Inf or Inf") from None
+                actuators.append(CoordinateActuator(
+                    coordinate, r.num(force, "optimal_force", 1.0),
+                    limit("min_control", -math.inf), limit("max_control", math.inf)))
+    if unread:
+        rows = "\n  ".join(f"line {f.sourceline}: <{f.tag} name='{f.get('name')}'> "
+                           f"({r.where(f)})" for f in unread)
+        raise r.error(unread[0], f"{len(unread)} force(s) that OsimSystem does not model "
+                      f"(they would be left out of the dynamics):\n  {rows}\n",
+                      valid=", ".join(MODELLED_FORCES))
+    return actuators
 
 
 @dataclass(frozen=True)
