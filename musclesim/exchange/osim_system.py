@@ -668,7 +668,8 @@ class OsimSystem:
                 raise UsageError(f"static_equilibrium: equal pair {pair!r} must name two "
                                  f"coordinates or muscles ({hint})")
             ties.append(w[index[pair[0]]] - w[index[pair[1]]])
-        g = ca.vertcat(residual / max(self.weight, 1.0), *ties,
+        scale = max(self.weight, 1.0)  # residuals in body weights
+        g = ca.vertcat(residual / scale, *ties,
                        *([outs[5]] if nf else []))  # compliant: every fibre at rest
         cost = ca.sumsqr(a) + ca.sumsqr(ua) + posture_weight * ca.sumsqr(q - q_guess)
         lo = [self.skeleton.coordinates[c].range[0] for c in coords]
@@ -687,7 +688,6 @@ class OsimSystem:
         up += [1.0] * nm + [act.max_control for act in self.actuators]
         lo += [m.minimum_fiber_length / m.optimal_fiber_length for m in self.muscles][:nf]
         up += [2.0] * nf
-        scale = max(self.weight, 1.0)
         solver = ca.nlpsol("static_equilibrium", "ipopt", {"x": w, "f": cost, "g": g},
                            {"ipopt.print_level": 0, "print_time": False, "ipopt.tol": tol,
                             "ipopt.constr_viol_tol": tol})

@@ -61,11 +61,13 @@ def _say(text: str) -> None:
 
 
 def _posture(system, x: np.ndarray) -> dict[str, float]:
+    """Coordinates by name: translations in m, rotations in degrees (``<name>_deg``)."""
     out = {}
     for k, c in enumerate(system.coordinate_names):
-        v = float(x[k])
-        out[c if c.startswith(("pelvis_tx", "pelvis_ty")) else f"{c}_deg"] = (
-            v if c.startswith(("pelvis_tx", "pelvis_ty")) else float(np.degrees(v)))
+        if system.skeleton.coordinates[c].kind == "translational":
+            out[c] = float(x[k])
+        else:
+            out[f"{c}_deg"] = float(np.degrees(x[k]))
     return out
 
 
