@@ -20,6 +20,7 @@ Request (all optional but ``model``)::
      "log_level": "warn",             # OpenSim console log level (no opensim.log is written)
      "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
      "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]},
+     "jumper_hunt_crossley": {"states": [{"q": {...}, "u": {...}}, ...]},  # the file's own
      "muscle_equilibrium": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
                  "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}},
      "sphere_contacts": {"spheres": [...], "half_space": {...}, "forces": [...],
@@ -84,6 +85,15 @@ every activation a of ``activations``: every muscle's ``setActivation(a)``,
 For ``sphere_contacts`` (contact spheres added to a copy of the model, :func:`_sphere_contacts`):
 per state each SmoothSphereHalfSpaceForce's record values, the spheres' kinematics and the
 generalised forces of the contact forces in Simbody's mobilities.
+
+For ``jumper_hunt_crossley`` (the model file's own HuntCrossleyForces,
+:func:`_jumper_hunt_crossley`): the coordinates' Simbody u slots (``u_index``), each force's
+record labels, and per state (coordinate values and speeds set without enforcing constraints)
+each HuntCrossleyForce's ``getRecordValues`` after ``realizeDynamics`` (per geometry: the force
+and then the torque about its body's origin, in ground, that the force puts on that body) and
+the generalised forces of all of them in the u order: M (udot_on - udot_off) with every
+HuntCrossleyForce on and off (``setAppliesForce`` in the state; every other force stays as the
+file has it), ``mass_udot``.
 
 For ``system_derivatives`` (the whole right-hand side, :func:`_system_derivatives`; in a copy of
 the model whose muscles get ``ignore_tendon_compliance`` (default true), with the contacts of
@@ -243,6 +253,10 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
 
     if request.get("sphere_contacts"):  # a unique key: contact spheres added to a copy
         out["sphere_contacts"] = _sphere_contacts(osim, om, request["sphere_contacts"])
+
+    if request.get("jumper_hunt_crossley"):  # the file's HuntCrossleyForces, as they are
+        out["jumper_hunt_crossley"] = _jumper_hunt_crossley(osim, om, osim.State(s),
+                                                            request["jumper_hunt_crossley"])
 
     if request.get("system_derivatives"):  # a unique key: a copy with rigid tendons etc.
         out["system_derivatives"] = _system_derivatives(osim, om, request["system_derivatives"])
@@ -535,6 +549,52 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     return {"u_index": u_index, "nu": nu,
             "labels": [] if labels is None else [labels.get(i) for i in range(labels.size())],
             "states": rows}
+
+
+def _jumper_hunt_crossley(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
+    """The ``jumper_hunt_crossley`` request (module doc): the file's HuntCrossleyForces' record
+    values and generalised forces at ``job["states"]``."""
+    forces = om.getForceSet()
+    hcs = [f for f in (osim.HuntCrossleyForce.safeDownCast(forces.get(i))
+                       for i in range(forces.getSize())) if f is not None]
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    nu = s.getNU()
+    matter = om.getMatterSubsystem()
+    probe = osim.State(s)
+    u_index = {}
+    for c in cs:
+        probe.setU(osim.Vector(nu, 0.0))
+        c.setSpeedValue(probe, 1.0)
+        u = [probe.getU().get(i) for i in range(nu)]
+        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+
+    def udot(on: bool) -> list[float]:
+        for f in hcs:
+            f.setAppliesForce(s, on)
+        om.realizeAcceleration(s)
+        return [s.getUDot().get(i) for i in range(nu)]
+
+    rows = []
+    for st in job.get("states", []):
+        _set_coordinates(cs, s, st)
+        off, on = udot(False), udot(True)
+        om.realizeDynamics(s)
+        M = osim.Matrix()
+        matter.calcM(s, M)
+        du = [on[i] - off[i] for i in range(nu)]
+        record = {}
+        for f in hcs:
+            v = f.getRecordValues(s)
+            record[f.getName()] = [v.get(i) for i in range(v.size())]
+        rows.append({"record": record,
+                     "mass_udot": [sum(M.get(i, j) * du[j] for j in range(nu))
+                                   for i in range(nu)]})
+    labels = {}
+    for f in hcs:
+        lab = f.getRecordLabels()
+        labels[f.getName()] = [lab.get(i) for i in range(lab.size())]
+    return {"u_index": u_index, "nu": nu, "labels": labels, "states": rows}
 
 
 def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:

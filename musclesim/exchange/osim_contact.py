@@ -31,6 +31,38 @@ to ground; the solid is the +x side of its frame, so the plane's outward normal 
 forces and tau from casadi symbols (for a casadi Function of (q_i, v_i)).
 
 Checked against OpenSim 4.6 in tests/test_osim_contact.py.
+
+OpenSim's older, non-smooth ``HuntCrossleyForce`` (what DynamicJumperModel.osim's feet use):
+:func:`read_osim_hunt_crossley` reads each one as a list of :class:`HuntCrossleyContact` (every
+``ContactHalfSpace`` × ``ContactSphere`` pair of the geometry its ``ContactParameters`` name);
+:func:`hunt_crossley_force` is Simbody's force law for one pair (SimTK::HuntCrossleyForce on
+the GeneralContactSubsystem's half-space/sphere contact, as Simbody 3.7/4.x computes it) and
+:func:`hunt_crossley_contact_forces` the generalised forces on the skeleton. With surface 1 the
+half space and surface 2 the sphere (OpenSim's stiffness k_j, dissipation c_j, friction
+coefficients of each surface; n the plane's outward normal, c and R the sphere's centre and
+radius, v_c and ω its body's velocity there and angular velocity):
+
+    depth            d = R - (c - p0)·n;     no contact (zero force) unless d > 0
+    stiffness        k_j' = k_j^(2/3),  s1 = k_2'/(k_1' + k_2'),  s2 = 1 - s1
+                     k = k_1' s1 = k_1' k_2'/(k_1' + k_2'),   c = c_1 s1 + c_2 s2
+    contact point    P = c - (R - d/2) n + d (0.5 - s1) n   (half-way into the overlap, moved
+                     towards the softer surface)
+    Hertz            f_H = 4/3 k d sqrt(R k d)      (= 4/3 k^(3/2) sqrt(R) d^(3/2))
+    relative speed   v = v_ground(P) - v_sphere(P) = -(v_c + ω × (P - c)),  v_n = v·n,
+                     v_t = v - v_n n   (v_n > 0: the sphere approaches the plane)
+    Hunt-Crossley    f = f_H (1 + 1.5 c v_n);  no force at all unless f > 0, else
+    normal           f n
+    friction         if |v_t| > 0:  μ_s, μ_d, μ_v the harmonic means 2 a b/(a + b) of the
+                     surfaces' (0 when both are 0), r = |v_t| / v_tr (transition_velocity),
+                     F_t = f (min(r, 1) (μ_d + 2 (μ_s - μ_d)/(1 + r²)) + μ_v |v_t|) v_t/|v_t|
+
+The force on the sphere is F = f n + F_t at P (the ground gets -F). μ(r) peaks at μ_s at
+r = 1, not at r = 0 (Simbody's curve). A sphere leaving the plane faster than 1/(1.5 c) inside
+the overlap (f <= 0) gets neither a normal nor a friction force: that is what OpenSim 4.6 (its
+bundled Simbody 3.9) computes, measured in tests/test_osim_jumper_contact.py; the Simbody
+sources of HuntCrossleyForce.cpp in public repositories multiply the friction by f whatever its
+sign, which would give a friction force along the sphere's own slip there. No smoothing: the
+law has kinks at d = 0, f = 0 and r = 1 and is not for gradient-based optimisation as it stands.
 """
 
 from __future__ import annotations
@@ -235,6 +267,198 @@ def read_osim_contacts(path: str | Path, *, stribeck_smoothing: float = 0.0
     return out
 
 
-__all__ = ["FORCE_PARAMETERS", "ContactState", "SphereContact", "body_point_kinematics",
-           "read_osim_contacts", "sphere_contact_forces",
+# --- OpenSim's HuntCrossleyForce (non-smooth) ----------------------------------------------
+
+#: the properties of a HuntCrossleyForce::ContactParameters, with OpenSim 4.6's defaults
+HUNT_CROSSLEY_PARAMETERS = {"stiffness": 0.0, "dissipation": 0.0, "static_friction": 0.0,
+                            "dynamic_friction": 0.0, "viscous_friction": 0.0}
+#: OpenSim 4.6's default HuntCrossleyForce transition_velocity [m/s]
+HUNT_CROSSLEY_TRANSITION_VELOCITY = 0.01
+
+
+@dataclass(frozen=True)
+class HuntCrossleySurface:
+    """One contact geometry's material in a HuntCrossleyForce (its ContactParameters):
+    stiffness k [N/m^2], dissipation c [s/m], friction coefficients μ_s, μ_d, μ_v [s/m]."""
+
+    stiffness: float
+    dissipation: float = 0.0
+    static_friction: float = 0.0
+    dynamic_friction: float = 0.0
+    viscous_friction: float = 0.0
+
+
+@dataclass(frozen=True)
+class HuntCrossleyContact:
+    """One half-space/sphere pair of a HuntCrossleyForce ``name``: the sphere (``sphere``
+    its geometry name, ``body`` and ``location`` its centre in that body's frame, ``radius``)
+    against the ground ``plane`` (``half_space`` its geometry name), each surface's material,
+    the force's ``transition_velocity`` and ``appliesForce``."""
+
+    name: str
+    sphere: str
+    body: str
+    location: tuple[float, float, float]
+    radius: float
+    half_space: str
+    plane: GroundPlane
+    plane_material: HuntCrossleySurface
+    sphere_material: HuntCrossleySurface
+    transition_velocity: float = HUNT_CROSSLEY_TRANSITION_VELOCITY
+    applies_force: bool = True
+
+
+def _harmonic(a: float, b: float) -> float:
+    """Simbody's combination of two friction coefficients (0 when both are 0)."""
+    return 0.0 if a == 0.0 and b == 0.0 else 2.0 * a * b / (a + b)
+
+
+def hunt_crossley_force(centre, velocity, omega, radius: float, plane: GroundPlane,
+                        plane_material: HuntCrossleySurface,
+                        sphere_material: HuntCrossleySurface,
+                        transition_velocity: float) -> tuple[np.ndarray, np.ndarray]:
+    """(F, P): the force on a sphere of ``radius`` centred at ``centre`` (world) whose body
+    point there moves at ``velocity`` with angular velocity ``omega``, and its point of
+    application, against a fixed ``plane``: Simbody's HuntCrossleyForce (module docstring).
+    Numpy, one contact (3-vectors). Without contact F = 0 and P is the sphere's point nearest
+    the plane."""
+    c = np.asarray(centre, float)
+    vc = np.asarray(velocity, float)
+    w = np.zeros(3) if omega is None else np.asarray(omega, float)
+    n = np.asarray(plane.normal, float)
+    depth = radius - float((c - np.asarray(plane.point, float)) @ n)
+    if not depth > 0.0:
+        return np.zeros(3), c - radius * n
+    k1 = plane_material.stiffness ** (2.0 / 3.0)
+    k2 = sphere_material.stiffness ** (2.0 / 3.0)
+    s1 = k2 / (k1 + k2)
+    s2 = 1.0 - s1
+    P = c - (radius - 0.5 * depth) * n + depth * (0.5 - s1) * n
+    k = k1 * s1
+    damping = plane_material.dissipation * s1 + sphere_material.dissipation * s2
+    f_hertz = (4.0 / 3.0) * k * depth * np.sqrt(radius * k * depth)
+    v = -(vc + np.cross(w, P - c))  # the plane's point (at rest) relative to the sphere's
+    v_n = float(v @ n)
+    v_t = v - v_n * n
+    f = f_hertz * (1.0 + 1.5 * damping * v_n)
+    if not f > 0.0:  # OpenSim 4.6: no normal and no friction force (module docstring)
+        return np.zeros(3), P
+    F = f * n
+    slip = float(np.linalg.norm(v_t))
+    if slip != 0.0:
+        mu_s = _harmonic(plane_material.static_friction, sphere_material.static_friction)
+        mu_d = _harmonic(plane_material.dynamic_friction, sphere_material.dynamic_friction)
+        mu_v = _harmonic(plane_material.viscous_friction, sphere_material.viscous_friction)
+        r = slip / transition_velocity
+        mu = min(r, 1.0) * (mu_d + 2.0 * (mu_s - mu_d) / (1.0 + r * r)) + mu_v * slip
+        F = F + f * mu * v_t / slip
+    return F, P
+
+
+def hunt_crossley_contact_forces(skeleton: OsimSkeleton, contacts: list[HuntCrossleyContact],
+                                 q_i, v_i, *, only_applied: bool = True) -> ContactState:
+    """Every pair's sphere kinematics, force, contact point and generalised forces at
+    (q_i, v_i) in the independent coordinates (numpy; the same kinematics and tau = J_Pᵀ F as
+    :func:`sphere_contact_forces`, the force of :func:`hunt_crossley_force`). Pairs whose force
+    does not apply count zero in ``tau`` unless ``only_applied`` is False."""
+    vi = np.asarray(v_i, float)
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("c", "v", "w", "F", "P", "tau")}
+    for contact in contacts:
+        c, _, Jc, Jw = body_point_kinematics(skeleton, q_i, contact.body, contact.location)
+        vc, w = Jc @ vi, Jw @ vi
+        F, P = hunt_crossley_force(c, vc, w, contact.radius, contact.plane,
+                                   contact.plane_material, contact.sphere_material,
+                                   contact.transition_velocity)
+        tau = Jc.T @ F + Jw.T @ np.cross(P - c, F)
+        if only_applied and not contact.applies_force:
+            tau = np.zeros_like(tau)
+        for key, val in zip(("c", "v", "w", "F", "P", "tau"), (c, vc, w, F, P, tau),
+                            strict=True):
+            rows[key].append(val)
+    nv = skeleton.coupled().nv
+
+    def stack(key: str, width: int) -> np.ndarray:
+        return np.array(rows[key]) if rows[key] else np.zeros((0, width))
+
+    taus = stack("tau", nv)
+    return ContactState(stack("c", 3), stack("v", 3), stack("w", 3), stack("F", 3),
+                        stack("P", 3), taus, taus.sum(axis=0))
+
+
+def _geometry(r: _Reader, owner, name: str):
+    """A contact geometry a HuntCrossleyForce names: in the ContactGeometrySet, or by path."""
+    el = r.paths.get(f"/contactgeometryset/{name}")
+    if el is None:
+        el = r.paths.get(name if name.startswith("/") else f"/{name}")
+    if el is None:
+        raise r.error(owner, f"contact geometry '{name}' is not in the ContactGeometrySet",
+                      valid="the name of a ContactHalfSpace or ContactSphere of the model")
+    return el
+
+
+def read_osim_hunt_crossley(path: str | Path) -> list[HuntCrossleyContact]:
+    """Every HuntCrossleyForce of the OpenSim 4 file ``path`` (file order) as its
+    half-space/sphere pairs (file order of the ContactParameters' geometry names): the
+    geometry each ContactParameters lists gets that entry's material; every ContactHalfSpace
+    (fixed to ground) meets every ContactSphere (on a moving body) of the same force. Other
+    geometry classes raise ModelFileError; contacts between two spheres of one force (which
+    Simbody would also compute for spheres on different bodies) are not modelled."""
+    r = _Reader(Path(path))
+    out: list[HuntCrossleyContact] = []
+    seen: set[int] = set()
+    for el in r.paths.values():
+        if el.tag != "HuntCrossleyForce" or id(el) in seen:
+            continue
+        seen.add(id(el))
+        name = el.get("name") or "HuntCrossleyForce"
+        materials: dict[str, tuple[Any, HuntCrossleySurface]] = {}
+        for pset in el:
+            if not isinstance(pset.tag, str) or not pset.tag.endswith("ContactParametersSet"):
+                continue
+            for params in pset.iter():
+                if not (isinstance(params.tag, str)
+                        and params.tag.endswith("ContactParameters")):
+                    continue
+                values = {k: r.num(params, k, d, rule="nonneg")
+                          for k, d in HUNT_CROSSLEY_PARAMETERS.items()}
+                if not values["stiffness"] > 0.0:
+                    raise r.error(params, f"HuntCrossleyForce '{name}': stiffness "
+                                  f"{values['stiffness']:g}", valid="a stiffness > 0")
+                for geo in (_text_of(params, "geometry") or "").split():
+                    materials[geo] = (params, HuntCrossleySurface(**values))
+        planes, spheres = [], []
+        for geo, (params, material) in materials.items():
+            g = _geometry(r, params, geo)
+            body, X_BF = _frame_in(r, g)
+            X = X_BF * pin.SE3(_euler_xyz(r.vec(g, "orientation", 3, (0.0, 0.0, 0.0))),
+                               r.vec(g, "location", 3, (0.0, 0.0, 0.0)))
+            if g.tag == "ContactHalfSpace":
+                if body != "ground":
+                    raise r.error(g, f"ContactHalfSpace '{geo}' is fixed to body '{body}'",
+                                  valid="a half space fixed to ground")
+                plane = GroundPlane(point=tuple(X.translation),
+                                    normal=tuple(-X.rotation[:, 0]))
+                planes.append((geo, plane, material))
+            elif g.tag == "ContactSphere":
+                if body == "ground":
+                    raise r.error(g, f"ContactSphere '{geo}' is fixed to ground",
+                                  valid="a sphere on a moving body")
+                spheres.append((geo, body, tuple(float(x) for x in X.translation),
+                                r.num(g, "radius", rule="pos"), material))
+            else:
+                raise r.unsupported(g, f"in HuntCrossleyForce '{name}'",
+                                    "ContactHalfSpace, ContactSphere")
+        v_tr = r.num(el, "transition_velocity", HUNT_CROSSLEY_TRANSITION_VELOCITY, rule="pos")
+        applies = r.flag(el, "appliesForce", True)
+        for hname, plane, hmat in planes:
+            for sname, body, centre, radius, smat in spheres:
+                out.append(HuntCrossleyContact(name, sname, body, centre, radius, hname, plane,
+                                               hmat, smat, v_tr, applies))
+    return out
+
+
+__all__ = ["FORCE_PARAMETERS", "HUNT_CROSSLEY_PARAMETERS", "ContactState",
+           "HuntCrossleyContact", "HuntCrossleySurface", "SphereContact",
+           "body_point_kinematics", "hunt_crossley_contact_forces", "hunt_crossley_force",
+           "read_osim_contacts", "read_osim_hunt_crossley", "sphere_contact_forces",
            "sphere_contact_forces_casadi"]
