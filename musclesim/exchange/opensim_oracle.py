@@ -31,6 +31,13 @@ Request (all optional but ``model``)::
                  "states": [{"q": {...}, "u": {...}, "activations": {...},
                              "excitations": {...}, "controls": {...},
                              "fiber_lengths": {...}}]}}   # fibre lengths: compliant only
+     "degroote_system": {"save": "dg.osim", "properties": {"*": {...}, muscle: {...}},
+                 "variants": [{"ignore_tendon_compliance": true, "spheres": ..., "states": [
+                     {"q": ..., "u": ..., "activations": ..., "excitations": ...,
+                      "controls": ..., "normalized_tendon_forces": {...}}]}],
+                 "equilibrium": {"states": [{coordinate: value}], "activations": [...]},
+                 "curves": {"lengths": [...], "tendon_lengths": [...],
+                            "tendon_forces": [...]}}
 
 Answer: the model's state-variable names, coordinates (range, default, clamped, and the value
 ``Coordinate.setValue`` leaves of one 0.5 past each range end with constraints enforced),
@@ -104,6 +111,28 @@ derivative, per muscle its activation and excitation as OpenSim reads them, acti
 length, lengthening speed, fibre length, pennation, fibre velocity, tendon and fibre force and
 force multipliers, per actuator its control and actuation, and the contact forces' record
 values.
+
+For ``degroote_system`` (:func:`_degroote_system`): the model's muscles replaced by
+DeGrooteFregly2016Muscles (``DeGrooteFregly2016Muscle::replaceMuscles``, what Moco's
+``ModOpReplaceMusclesWithDeGrooteFregly2016`` calls), given the ``properties`` (``set_<name>``;
+``"*"`` for every muscle, then a muscle's own), printed to ``save`` and read back from it
+(``"replace": false``: the model's own DeGrooteFregly2016Muscles, as they are); the
+answer has every property of each muscle (``properties``: its ``get_<name>`` value, or the
+printed text where that is not a number, flag or string), the curves of
+each muscle at the given points (``calcActiveForceLengthMultiplier``,
+``calcPassiveForceMultiplier``, ``calcTendonForceMultiplier``,
+``calcTendonForceLengthInverseCurve``), per ``variants`` entry (a copy of the saved model with
+every muscle's ``ignore_tendon_compliance`` set, the contacts and CoordinateActuators of
+``system_derivatives``' form added) and state (set as ``system_derivatives`` does, the
+``normalized_tendon_forces`` by ``setNormalizedTendonForce``) the same quantities as
+``system_derivatives`` plus each muscle's ``getNormalizedTendonForce``, its derivative
+(compliant), ``getFiberForceAlongTendon`` and ``getPassiveFiberDampingForce``; and for
+``equilibrium`` (a copy with compliant tendons, speeds zero) per state and activation each
+muscle's ``computeInitialFiberEquilibrium`` (``getNormalizedTendonForce``,
+``getFiberLength``, ``getTendonForce``, ``getPennationAngle``, or its ``error``). OpenSim 4.6
+keeps the activation time constants and smoothing of the first DeGrooteFregly2016Muscle it
+evaluates in the process for all of them (function-level statics), so a request should give
+every muscle the same ones.
 """
 
 from __future__ import annotations
@@ -260,6 +289,9 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
 
     if request.get("system_derivatives"):  # a unique key: a copy with rigid tendons etc.
         out["system_derivatives"] = _system_derivatives(osim, om, request["system_derivatives"])
+
+    if request.get("degroote_system"):  # a unique key: the muscles replaced, saved, read back
+        out["degroote_system"] = _degroote_system(osim, om, request["degroote_system"])
 
     if request.get("muscle_equilibrium"):  # not "muscles": the states request's muscle names
         out["muscles_equilibrium"] = _muscles(osim, om, request["muscle_equilibrium"])
@@ -686,6 +718,150 @@ def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
             "ignore_tendon_compliance": [bool(m.get_ignore_tendon_compliance()) for m in ms],
             "minimum_activation": [_minimum_activation(osim, m) for m in ms],
             "state_variables": names, "states": rows}
+
+
+def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """The ``degroote_system`` request (module doc)."""
+    save = str(job.get("save", ""))
+    if job.get("replace", True):
+        model = osim.Model(om)
+        osim.DeGrooteFregly2016Muscle.replaceMuscles(model)
+        props = job.get("properties", {})
+        for i in range(model.getMuscles().getSize()):
+            d = osim.DeGrooteFregly2016Muscle.safeDownCast(model.updMuscles().get(i))
+            for key, value in {**props.get("*", {}), **props.get(d.getName(), {})}.items():
+                getattr(d, "set_" + key)(value)
+        model.finalizeFromProperties()
+        model.printToXML(save)
+        saved = osim.Model(save)
+    else:  # the model's muscles are DeGrooteFregly2016Muscles already
+        saved = osim.Model(om)
+    saved.initSystem()
+
+    def muscles_of(m) -> list[Any]:
+        ms = m.getMuscles()
+        return [osim.DeGrooteFregly2016Muscle.safeDownCast(ms.get(i)) for i in range(ms.getSize())]
+
+    out: dict[str, Any] = {"save": save, "properties": {}, "curves": {}, "variants": []}
+    for d in muscles_of(saved):
+        values: dict[str, Any] = {}
+        for i in range(d.getNumProperties()):
+            name = d.getPropertyByIndex(i).getName()
+            getter = getattr(d, "get_" + name, None)
+            value = getter() if getter is not None else None
+            values[name] = value if isinstance(value, (bool, int, float, str)) else (
+                d.getPropertyByIndex(i).toString())
+        out["properties"][d.getName()] = values
+        cj = job.get("curves", {})
+        out["curves"][d.getName()] = {
+            "active": [d.calcActiveForceLengthMultiplier(x) for x in cj.get("lengths", [])],
+            "passive": [d.calcPassiveForceMultiplier(x) for x in cj.get("lengths", [])],
+            "tendon": [d.calcTendonForceMultiplier(x) for x in cj.get("tendon_lengths", [])],
+            "tendon_inverse": [d.calcTendonForceLengthInverseCurve(x)
+                               for x in cj.get("tendon_forces", [])]}
+    for vj in job.get("variants", []):
+        m = osim.Model(saved)
+        rigid = bool(vj.get("ignore_tendon_compliance", True))
+        for i in range(m.getMuscles().getSize()):
+            m.updMuscles().get(i).set_ignore_tendon_compliance(rigid)
+        if vj.get("spheres"):
+            _add_sphere_contacts(osim, m, vj)
+        for aj in vj.get("coordinate_actuators", []):
+            act = osim.CoordinateActuator(str(aj["coordinate"]))
+            act.setName(str(aj["name"]))
+            act.setOptimalForce(float(aj["optimal_force"]))
+            m.addForce(act)
+        s = m.initSystem()
+        contact = _contact_forces(osim, m, vj) if vj.get("spheres") else []
+        coords = m.getCoordinateSet()
+        cs = [coords.get(i) for i in range(coords.getSize())]
+        ms = muscles_of(m)
+        acts = [osim.ScalarActuator.safeDownCast(m.getForceSet().get(str(aj["name"])))
+                for aj in vj.get("coordinate_actuators", [])]
+        rows = []
+        for st in vj.get("states", []):
+            _set_coordinates(cs, s, st)
+            for d in ms:
+                if d.getName() in st.get("activations", {}):
+                    d.setActivation(s, float(st["activations"][d.getName()]))
+                if d.getName() in st.get("normalized_tendon_forces", {}):
+                    d.setNormalizedTendonForce(
+                        s, float(st["normalized_tendon_forces"][d.getName()]))
+            m.realizeVelocity(s)
+            controls = osim.Vector(m.getNumControls(), 0.0)
+            for d in ms:
+                e = float(st.get("excitations", {}).get(d.getName(), 0.0))
+                d.setControls(osim.Vector(1, e), controls)
+            for a in acts:
+                a.setControls(osim.Vector(1, float(st.get("controls", {}).get(a.getName(),
+                                                                                0.0))), controls)
+            m.setControls(s, controls)
+            m.realizeAcceleration(s)
+            out_m = {}
+            for d in ms:
+                row = {"activation": d.getActivation(s), "excitation": d.getExcitation(s),
+                       "activation_rate": d.getStateVariableDerivativeValue(s, "activation"),
+                       "length": d.getLength(s), "lengthening_speed": d.getLengtheningSpeed(s),
+                       "fiber_length": d.getFiberLength(s),
+                       "pennation_angle": d.getPennationAngle(s),
+                       "fiber_velocity": d.getFiberVelocity(s),
+                       "tendon_force": d.getTendonForce(s), "fiber_force": d.getFiberForce(s),
+                       "fiber_force_along_tendon": d.getFiberForceAlongTendon(s),
+                       "damping_force": d.getPassiveFiberDampingForce(s),
+                       "normalized_tendon_force": d.getNormalizedTendonForce(s),
+                       "active_force_length": d.getActiveForceLengthMultiplier(s),
+                       "force_velocity": d.getForceVelocityMultiplier(s),
+                       "passive_force": d.getPassiveForceMultiplier(s)}
+                if not rigid:
+                    row["normalized_tendon_force_rate"] = d.getStateVariableDerivativeValue(
+                        s, "normalized_tendon_force")
+                out_m[d.getName()] = row
+            record = {}
+            for f in contact:
+                v = f.getRecordValues(s)
+                record[f.getName()] = [v.get(i) for i in range(v.size())]
+            rows.append({
+                "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
+                "muscles": out_m, "contact": record,
+                "actuators": {a.getName(): {"control": a.getControl(s),
+                                            "actuation": a.getActuation(s)} for a in acts}})
+        out["variants"].append({"ignore_tendon_compliance": rigid,
+                                "state_variables": [m.getStateVariableNames().get(i)
+                                                    for i in range(m.getNumStateVariables())],
+                                "states": rows})
+    ej = job.get("equilibrium")
+    if ej:
+        m = osim.Model(saved)
+        for i in range(m.getMuscles().getSize()):
+            m.updMuscles().get(i).set_ignore_tendon_compliance(False)
+        s = m.initSystem()
+        coords = m.getCoordinateSet()
+        cs = [coords.get(i) for i in range(coords.getSize())]
+        ms = muscles_of(m)
+        rows = []
+        for st in ej.get("states", []):
+            for a in ej.get("activations", [0.5]):
+                for c in cs:
+                    if c.getName() in st:
+                        c.setValue(s, float(st[c.getName()]), False)
+                    c.setSpeedValue(s, 0.0)
+                res: dict[str, Any] = {}
+                for d in ms:
+                    d.setActivation(s, float(a))
+                    try:
+                        d.computeInitialFiberEquilibrium(s)
+                        m.realizeDynamics(s)
+                        res[d.getName()] = {
+                            "normalized_tendon_force": d.getNormalizedTendonForce(s),
+                            "fiber_length": d.getFiberLength(s),
+                            "tendon_force": d.getTendonForce(s),
+                            "pennation_angle": d.getPennationAngle(s),
+                            "length": d.getLength(s)}
+                    except Exception as exc:  # OpenSim's "same sign at bounds"
+                        res[d.getName()] = {"error": str(exc)[-500:]}
+                rows.append({"activation": float(a), "muscles": res})
+        out["equilibrium"] = rows
+    return out
 
 
 def _with_fiber_length(osim, m) -> Any:

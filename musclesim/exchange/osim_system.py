@@ -52,6 +52,20 @@ Dynamics, per part:
   OpenSim holds it). With the De Groote curves the right-hand side is ~17k casadi
   instructions; with the file's Millard curves, whose Bezier curves are themselves inverted by
   bisection, ~1.1M (fine for a simulation, heavy for an NLP).
+* **DeGrooteFregly2016Muscle** (the file's class, whatever ``curves``; ``curves="file"``
+  gives its own curves, :class:`~musclesim.model.curve_sets.DeGroote2016Curves` with
+  ``opensim_curves=True`` and the file's properties): OpenSim's own rules, not Millard's
+  (:meth:`OsimSystem._degroote_muscle`): no minimum fibre length and no clamp, so a rigid
+  tendon's l_M = sqrt(h^2 + (l_MT - l_Ts)^2) with cos alpha = (l_MT - l_Ts)/l_M, negative
+  when the path is shorter than the tendon; the fibre force is not floored at 0 (a damped
+  fibre can push, as in OpenSim); the activation is not clamped. With ``tendon="compliant"``
+  the state stays the normalised fibre length (OpenSim's is the normalised tendon force,
+  one-to-one with it for l_MT - l_T > 0), and the fibre velocity is OpenSim's explicit mode's,
+  the closed-form f_V inverse of (f_T/cos alpha - f_PE)/(a f_L): the damping is not in it
+  (OpenSim's fibre force then differs from its tendon force by beta v_n F0), so no damping
+  is needed. The activation law below with b = the muscle's ``activation_dynamics_smoothing``
+  (OpenSim's, default 0.1) in place of ``activation_smoothing``: OpenSim's own law is this
+  smooth one.
 * **Activation**: OpenSim's first-order law (Millard's and Thelen's activation model; the file's
   ``activation_time_constant`` tau_a and ``deactivation_time_constant`` tau_d), with its switch
   between the two rates made smooth as De Groote et al. (2016) do::
@@ -186,7 +200,14 @@ class OsimSystem:
             raise UsageError(f"OsimSystem: muscles without a path in {self.path}: {missing}")
         self._path_rows = [by_path.index(m.name) for m in self.muscles]
         if tendon == "compliant":
-            undamped = [m.name for m in self.muscles if not m.fiber_damping > 0.0]
+            implicit = [m.name for m in self.muscles
+                        if m.is_degroote and m.tendon_compliance_dynamics_mode != "explicit"]
+            if implicit:
+                raise UsageError("OsimSystem: tendon='compliant' models DeGrooteFregly2016Muscle"
+                                 "'s explicit tendon_compliance_dynamics_mode only; 'implicit': "
+                                 f"{', '.join(implicit)}")
+            undamped = [m.name for m in self.muscles
+                        if not m.is_degroote and not m.fiber_damping > 0.0]
             if undamped:
                 raise UsageError(f"OsimSystem: tendon='compliant' needs fibre damping > 0 "
                                  f"(the fibre-velocity solve is unique only then); undamped: "
@@ -315,7 +336,15 @@ class OsimSystem:
             mid = 0.5 * (lo + hi)
             r = np.asarray(f(q, a, mid), float).ravel()
             lo, hi = np.where(r > 0, mid, lo), np.where(r > 0, hi, mid)
-        return np.where(held, floor, 0.5 * (lo + hi))
+        out = np.where(held, floor, 0.5 * (lo + hi))
+        for k, m in enumerate(self.muscles):  # OpenSim's own bracket for De Groote's
+            if m.is_degroote:
+                try:
+                    eq = m.variant(ignore_tendon_compliance=False).equilibrium(lmt[k], a[k])
+                    out[k] = float(eq.normalized_fiber_length)
+                except UsageError:
+                    pass  # no equilibrium with a tendon force in [0, 5] F0: the bisection's
+        return out
 
     # --- the parts, on casadi symbols ------------------------------------------------------------
     def _curves(self, m: OsimMuscle):
@@ -334,6 +363,13 @@ class OsimSystem:
         forces, lengths_n, rates = [], [], []
         for k, m in enumerate(self.muscles):
             c = self._curves(m)
+            if m.is_degroote:
+                force, ln, rate = self._degroote_muscle(m, c, lmt[k], vmt[k], a[k],
+                                                        None if fiber is None else fiber[k])
+                forces.append(force)
+                lengths_n.append(ln)
+                rates.append(rate)
+                continue
             a_k = ca.fmax(a[k], m.minimum_activation)  # OpenSim's clamp
             h, lm0 = m.parallelogram_height, m.optimal_fiber_length
             vmax = m.max_contraction_velocity * lm0
@@ -369,6 +405,36 @@ class OsimSystem:
             lengths_n.append(ln)
         return {"tendon_forces": ca.vertcat(*forces), "moment_arms": R,
                 "fiber_lengths": ca.vertcat(*lengths_n), "fiber_rates": ca.vertcat(*rates)}
+
+    def _degroote_muscle(self, m: OsimMuscle, c, lmt, vmt, a, fiber) -> tuple[Any, Any, Any]:
+        """One DeGrooteFregly2016Muscle (module doc): (tendon force, l_M/l_M0, fibre rate).
+        Rigid: l_M = sqrt(h^2 + (l_MT - l_Ts)^2), cos alpha = (l_MT - l_Ts)/l_M (negative when
+        l_MT < l_Ts), v_M = cos alpha v_MT, F_T = F0 (a f_L f_V + f_PE + beta v_n) cos alpha,
+        neither clamped nor floored. Compliant (OpenSim's explicit mode): f_V = (f_T/cos alpha
+        - f_PE)/(a f_L), v_n = f_V^-1 of it in closed form (the damping is not in it),
+        F_T = F0 f_T. The activation is used as it is (no minimum)."""
+        h, lm0, lts = m.parallelogram_height, m.optimal_fiber_length, m.tendon_slack_length
+        vmax = m.max_contraction_velocity * lm0
+        passive_on = self.passive_fiber_forces
+        if self.tendon == "rigid":
+            along = lmt - lts
+            lm = ca.sqrt(h * h + along * along)
+            cos_a = along / lm
+            vn = cos_a * vmt / vmax
+            ln = lm / lm0
+            fibre = a * c.active_force_length(ln, CA) * c.force_velocity(vn, CA) \
+                + m.fiber_damping * vn
+            if passive_on:
+                fibre = fibre + c.passive_force_length(ln, CA)
+            return m.max_isometric_force * fibre * cos_a, ln, vn * vmax / lm0
+        lm = fiber * lm0
+        ln = fiber
+        cos_a = ca.sqrt(1.0 - (h / lm) ** 2) if h > 0.0 else 1.0
+        ft = c.tendon_force_length((lmt - lm * cos_a) / lts, CA)
+        passive = c.passive_force_length(ln, CA) if passive_on else 0.0
+        fv = (ft / cos_a - passive) / (a * c.active_force_length(ln, CA))
+        vn = c.force_velocity_inverse(fv, CA)
+        return m.max_isometric_force * ft, ln, vn * vmax / lm0
 
     def _floor(self, f) -> Any:
         """max(f, 0), or with ``force_smoothing`` w > 0 the smooth (f + sqrt(f^2 + w^2))/2,
@@ -415,11 +481,16 @@ class OsimSystem:
 
     def activation_rate(self, a, e) -> Any:
         """da/dt of the smoothed first-order law (module doc), element-wise; a below a
-        muscle's minimum_activation counts as that minimum (OpenSim's clamp)."""
+        muscle's minimum_activation counts as that minimum (OpenSim's clamp; none for a
+        DeGrooteFregly2016Muscle, whose switch steepness b is its own
+        activation_dynamics_smoothing, OpenSim's law)."""
         ta = ca.DM([m.activation_time_constant for m in self.muscles])
         td = ca.DM([m.deactivation_time_constant for m in self.muscles])
-        a = ca.fmax(a, ca.DM([m.minimum_activation for m in self.muscles]))
-        s = 0.5 + 0.5 * ca.tanh(self.activation_smoothing * (e - a))
+        a = ca.fmax(a, ca.DM([m.minimum_activation if m.clamps_activation else -math.inf
+                              for m in self.muscles]))
+        b = ca.DM([m.activation_dynamics_smoothing if m.is_degroote
+                   else self.activation_smoothing for m in self.muscles])
+        s = 0.5 + 0.5 * ca.tanh(b * (e - a))
         g = 0.5 + 1.5 * a
         return (e - a) * (s / (ta * g) + (1 - s) * g / td)
 
@@ -713,7 +784,8 @@ class OsimSystem:
 
 #: the ForceSet classes OsimSystem models (module doc); any other force is refused by name
 MODELLED_FORCES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle",
-                   "SmoothSphereHalfSpaceForce", "CoordinateActuator")
+                   "DeGrooteFregly2016Muscle", "SmoothSphereHalfSpaceForce",
+                   "CoordinateActuator")
 
 
 def _file_forces(path: Path) -> list[CoordinateActuator]:

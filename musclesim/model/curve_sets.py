@@ -30,7 +30,12 @@ The sets
     and a passive curve shifted so that it vanishes at l = 0.2 instead of being zero below 1,
     (exp(kPE (l - 1)/e0) - o)/(exp(kPE) - o) with o = exp(kPE (0.2 - 1)/e0) = 0.0048: OpenSim's
     is 0.018 at l = 1 where this one is 0, the two meet at l = 1.6 (both 1), and OpenSim's is
-    up to 1.6 % lower beyond.
+    up to 1.6 % lower beyond. ``DeGroote2016Curves(opensim_curves=True, ...)`` is
+    DeGrooteFregly2016Muscle's own set (OpenSim's f_L coefficients and shifted passive curve,
+    with its properties ``active_force_width_scale``, ``passive_fiber_strain_at_one_norm_force``,
+    ``tendon_strain_at_one_norm_force`` and ``ignore_passive_fiber_force`` as fields): what
+    :mod:`musclesim.exchange.osim_muscles` reads such a muscle into; the named set keeps
+    musclesim's curves.
 ``"thelen2003"`` (:class:`Thelen2003Curves`)
     OpenSim's Thelen2003Muscle with its 4.6 defaults (Thelen 2003, J Biomech Eng 125:70-77, as
     implemented in OpenSim's Thelen2003Muscle.cpp): f_L = exp(-(l - 1)^2/gamma) with gamma =
@@ -110,6 +115,7 @@ from musclesim.model.backend import NP
 __all__ = [
     "CURVE_SETS",
     "MILLARD2012_INVERTIBLE",
+    "OPENSIM_FL_TERMS",
     "CurveSet",
     "DeGroote2016Curves",
     "Millard2012Curves",
@@ -147,13 +153,52 @@ def _clamp(x: Any, lo: float, hi: float, xp: Any) -> Any:
 # =============================================================================================
 # De Groote et al. 2016: musclesim's curves, with DeGrooteFregly2016Muscle's tendon
 # =============================================================================================
+#: OpenSim's DeGrooteFregly2016Muscle active force-length coefficients (b1i, b2i, b3i, b4i), one
+#: row per Gaussian-like term: the unrounded values OpenSim carries (f_L(1) = 1), as opposed to
+#: the rounded published ones of :data:`musclesim.model.curves.FL_TERMS`.
+OPENSIM_FL_TERMS: tuple[tuple[float, float, float, float], ...] = (
+    (0.8150671134243542, 1.055033428970575, 0.162384573599574, 0.063303448465465),
+    (0.433004984392647, 0.716775413397760, -0.029947116970696, 0.200356847296188),
+    (0.1, 1.0, 0.353553390593274, 0.0),
+)
+#: the normalised fibre length at which OpenSim's passive curve is zero (its
+#: ``getMinNormalizedFiberLength``)
+OPENSIM_PASSIVE_ZERO_LENGTH = 0.2
+
+
+def _gaussian_sum(terms: tuple[tuple[float, float, float, float], ...], x: Any, xp: Any) -> Any:
+    """sum b1 exp(-1/2 (x - b2)^2/(b3 + b4 x)^2), with the squared width floored as in
+    :mod:`musclesim.model.curves` (the second term's width vanishes near x = 0.15)."""
+    total = 0.0
+    for b1, b2, b3, b4 in terms:
+        width = b3 + b4 * x
+        dev = x - b2
+        total = total + b1 * xp.exp(-0.5 * dev * dev / xp.maximum(width * width, 1e-30))
+    return total
+
+
 @dataclass(frozen=True)
 class DeGroote2016Curves:
-    """musclesim's curves (:mod:`musclesim.model.curves`) and OpenSim's DeGrooteFregly2016Muscle
-    tendon curve (module docstring). ``tendon_strain_at_one_norm_force`` is the OpenSim
-    property of that name."""
+    """The De Groote et al. (2016) curves: by default musclesim's own
+    (:mod:`musclesim.model.curves`) with OpenSim's DeGrooteFregly2016Muscle tendon curve (module
+    docstring); with ``opensim_curves=True`` exactly DeGrooteFregly2016Muscle's (unrounded f_L
+    coefficients, :data:`OPENSIM_FL_TERMS`; the passive curve shifted to vanish at l = 0.2 and
+    negative below it). The other fields are that class's properties of the same names, with
+    its defaults:
+
+    - ``tendon_strain_at_one_norm_force`` e_T (0.049): f_T(1 + e_T) = 1;
+    - ``passive_fiber_strain_at_one_norm_force`` e0 (0.6): f_PE(1 + e0) = 1;
+    - ``active_force_width_scale`` s >= 1 (1): f_L is evaluated at (l - 1)/s + 1;
+    - ``ignore_passive_fiber_force`` (false): f_PE = 0.
+
+    With the defaults and ``opensim_curves=False`` every curve is the function of
+    :mod:`musclesim.model.curves` itself, unchanged."""
 
     tendon_strain_at_one_norm_force: float = 0.049
+    passive_fiber_strain_at_one_norm_force: float = 0.6
+    active_force_width_scale: float = 1.0
+    ignore_passive_fiber_force: bool = False
+    opensim_curves: bool = False
 
     name: ClassVar[str] = "degroote2016"
     has_force_velocity_inverse: ClassVar[bool] = True
@@ -162,9 +207,15 @@ class DeGroote2016Curves:
     TENDON_C3: ClassVar[float] = 0.2
 
     def __post_init__(self) -> None:
-        if not self.tendon_strain_at_one_norm_force > 0.0:
-            raise UsageError("DeGroote2016Curves: tendon_strain_at_one_norm_force must be > 0, "
-                             f"got {self.tendon_strain_at_one_norm_force}")
+        for field_name in ("tendon_strain_at_one_norm_force",
+                           "passive_fiber_strain_at_one_norm_force"):
+            value = getattr(self, field_name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise UsageError(f"DeGroote2016Curves: {field_name} must be > 0, got {value}")
+        s = self.active_force_width_scale
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 1.0):
+            raise UsageError("DeGroote2016Curves: active_force_width_scale must be >= 1 "
+                             f"(OpenSim's rule), got {s}")
 
     @property
     def tendon_stiffness(self) -> float:
@@ -173,25 +224,48 @@ class DeGroote2016Curves:
         return math.log((1.0 + c3) / c1) / (1.0 + self.tendon_strain_at_one_norm_force - c2)
 
     def active_force_length(self, l_norm: Any, xp: Any = NP) -> Any:
-        """:func:`musclesim.model.curves.active_force_length`."""
-        return curves.active_force_length(l_norm, xp)
+        """:func:`musclesim.model.curves.active_force_length` (``opensim_curves``: the same
+        sum with OpenSim's coefficients) at (l - 1)/s + 1, s = ``active_force_width_scale``."""
+        s = self.active_force_width_scale
+        x = l_norm if s == 1.0 else (l_norm - 1.0) / s + 1.0
+        if self.opensim_curves:
+            return _gaussian_sum(OPENSIM_FL_TERMS, x, xp)
+        return curves.active_force_length(x, xp)
 
     def passive_force_length(self, l_norm: Any, xp: Any = NP) -> Any:
-        """:func:`musclesim.model.curves.passive_force_length`."""
-        return curves.passive_force_length(l_norm, xp)
+        """:func:`musclesim.model.curves.passive_force_length` with e0 =
+        ``passive_fiber_strain_at_one_norm_force`` (zero at l <= 1); ``opensim_curves``:
+        (exp(kPE (l - 1)/e0) - o)/(exp(kPE) - o), o = exp(kPE (0.2 - 1)/e0), kPE = 4 (zero at
+        l = 0.2, negative below); 0 with ``ignore_passive_fiber_force``."""
+        if self.ignore_passive_fiber_force:
+            return 0.0 * l_norm
+        e0, kpe = self.passive_fiber_strain_at_one_norm_force, curves.KPE
+        if self.opensim_curves:
+            offset = math.exp(kpe * (OPENSIM_PASSIVE_ZERO_LENGTH - 1.0) / e0)
+            return (xp.exp(kpe * (l_norm - 1.0) / e0) - offset) / (math.exp(kpe) - offset)
+        if e0 == curves.E0:
+            return curves.passive_force_length(l_norm, xp)
+        stretch = xp.relu(l_norm - 1.0, curves.PASSIVE_STRETCH_WIDTH)
+        return (xp.exp(kpe * stretch / e0) - 1.0) / math.expm1(kpe)
 
     def force_velocity(self, v_norm: Any, xp: Any = NP) -> Any:
-        """:func:`musclesim.model.curves.force_velocity`."""
+        """:func:`musclesim.model.curves.force_velocity` (OpenSim's too)."""
         return curves.force_velocity(v_norm, xp)
 
     def force_velocity_inverse(self, f_v: Any, xp: Any = NP) -> Any:
-        """:func:`musclesim.model.curves.force_velocity_inverse`."""
+        """:func:`musclesim.model.curves.force_velocity_inverse` (OpenSim's too)."""
         return curves.force_velocity_inverse(f_v, xp)
 
     def tendon_force_length(self, lt_norm: Any, xp: Any = NP) -> Any:
         """c1 exp(kT (lt - c2)) - c3: 0 at lt = 1, 1 at lt = 1 + e_T, -> -0.2 as lt -> -inf."""
         return (self.TENDON_C1 * xp.exp(self.tendon_stiffness * (lt_norm - self.TENDON_C2))
                 - self.TENDON_C3)
+
+    def tendon_force_length_inverse(self, f_t: Any, xp: Any = NP) -> Any:
+        """lt = ln((f + c3)/c1)/kT + c2, the inverse of :meth:`tendon_force_length` (f > -c3;
+        OpenSim's ``calcTendonForceLengthInverseCurve``)."""
+        return xp.log((f_t + self.TENDON_C3) / self.TENDON_C1) / self.tendon_stiffness \
+            + self.TENDON_C2
 
 
 # =============================================================================================
