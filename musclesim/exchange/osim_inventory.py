@@ -34,6 +34,8 @@ TOP_SETS = {"BodySet": "a body", "JointSet": "a joint", "ForceSet": "a force",
 INNER_SETS = {"WrapObjectSet": "a wrapping surface", "PathWrapSet": "path wrapping",
               "PathPointSet": "a path point"}
 LISTS = {"objects", "components", "frames", "coordinates", "attached_geometry"}
+#: what osim_xml puts for OpenSim's "::" in a class-qualified tag
+QUALIFIED = "__"
 
 
 @dataclass(frozen=True)
@@ -77,6 +79,11 @@ def unread_components(model, where: Callable[[Any], str]) -> list[Unread]:
     def visit(el, holder: str | None) -> None:
         for c in el:
             if not isinstance(c.tag, str):
+                continue
+            if QUALIFIED in c.tag:
+                # a class-qualified property list (<HuntCrossleyForce::ContactParametersSet>,
+                # renamed <HuntCrossleyForce__...> by osim_xml): parameters of the component
+                # that holds it (listed itself), not components of their own
                 continue
             if c.tag in TOP_SETS or c.tag in INNER_SETS:
                 visit(c, TOP_SETS.get(c.tag) or INNER_SETS[c.tag])

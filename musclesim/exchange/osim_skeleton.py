@@ -93,6 +93,8 @@ SET_NAMES = {"BodySet": "bodyset", "JointSet": "jointset", "ForceSet": "forceset
 IGNORED_SETS = {"ForceSet": "force", "MarkerSet": "marker", "ControllerSet": "controller",
                 "ContactGeometrySet": "contact geometry", "ProbeSet": "probe",
                 "ComponentSet": "extra component"}
+#: the plurals of IGNORED_SETS' words that are not the word + "s"
+_PLURALS = {"contact geometry": "contact geometries"}
 MODEL_PROPERTIES = {"credits", "publications", "length_units", "force_units", "gravity",
                     "assembly_accuracy", "ModelVisualPreferences", "defaults", "FrameGeometry",
                     "attached_geometry", "WrapObjectSet", "Ground", "BodySet", "JointSet",
@@ -939,8 +941,10 @@ def read_osim_skeleton(path: str | Path) -> OsimSkeleton:
         elif c.tag in IGNORED_SETS:
             n = len(_objects(r, c))
             if n:
-                notes.append(f"{n} {IGNORED_SETS[c.tag]}{'s' if n > 1 else ''} "
-                             f"({c.tag}) ignored: only the skeleton is read")
+                word = IGNORED_SETS[c.tag]
+                if n > 1:
+                    word = _PLURALS.get(word, word + "s")
+                notes.append(f"{n} {word} ({c.tag}) ignored: only the skeleton is read")
     notes += _extras_notes(counts)
     b.bodies = bodies
     joints = [] if joint_set is None else _objects(r, joint_set)
