@@ -21,6 +21,9 @@ Request (all optional but ``model``)::
      "skeleton": {"states": [{"q": {coordinate: value}, "u": {coordinate: speed}}, ...]},
      "paths": {"states": [{coordinate: value}, ...], "coordinates": [...]},
      "jumper_hunt_crossley": {"states": [{"q": {...}, "u": {...}}, ...]},  # the file's own
+     "jumper_system_derivatives": {"ignore_tendon_compliance": true, "muscles": false,
+                 "states": [{"q": {...}, "u": {...}, "activations": {...},
+                             "excitations": {...}}]},   # the file's forces as written
      "muscle_equilibrium": {"states": [{coordinate: value}, ...], "activations": [0.05, 0.6],
                  "variant": {"fiber_damping": 0.0, "ignore_tendon_compliance": true}},
      "sphere_contacts": {"spheres": [...], "half_space": {...}, "forces": [...],
@@ -101,6 +104,22 @@ and then the torque about its body's origin, in ground, that the force puts on t
 the generalised forces of all of them in the u order: M (udot_on - udot_off) with every
 HuntCrossleyForce on and off (``setAppliesForce`` in the state; every other force stays as the
 file has it), ``mass_udot``.
+
+For ``jumper_system_derivatives`` (:func:`_jumper_system_derivatives`; the right-hand side
+with the file's own forces as written, nothing added): in a copy of the model whose muscles
+get ``ignore_tendon_compliance`` when it is given (OpenSim 4.6's Thelen2003Muscle refuses
+true) and, with ``"muscles": false``, no muscles (removed from the ForceSet, their states
+with them), per state (set as ``system_derivatives`` sets it) ``udot`` (every coordinate's
+``getAccelerationValue``), each CoordinateLimitForce's ``calcLimitForce``,
+``getRecordValues`` (force, potential energy) and ``getPowerDissipation``, each
+HuntCrossleyForce's ``getRecordValues``, the derivative of the ``dissipatedEnergy`` state of
+each CoordinateLimitForce that has one, and per force class (``CoordinateLimitForce``,
+``HuntCrossleyForce``) the generalised forces of its forces in Simbody's u order, M
+(udot_on - udot_off) with them on (as the file has them) and off in the state
+(``mass_udot``; ``switched`` names them: not the limit forces with
+``compute_dissipation_energy``, which OpenSim 4.6 cannot evaluate switched off); with the
+coordinates' motion types (``getMotionType``), u slots (``u_index``) and the state-variable
+names.
 
 For ``system_derivatives`` (the whole right-hand side, :func:`_system_derivatives`; in a copy of
 the model whose muscles get ``ignore_tendon_compliance`` (default true), with the contacts of
@@ -286,6 +305,10 @@ def evaluate(request: dict[str, Any]) -> dict[str, Any]:
     if request.get("jumper_hunt_crossley"):  # the file's HuntCrossleyForces, as they are
         out["jumper_hunt_crossley"] = _jumper_hunt_crossley(osim, om, osim.State(s),
                                                             request["jumper_hunt_crossley"])
+
+    if request.get("jumper_system_derivatives"):  # the file's forces kept, nothing added
+        out["jumper_system_derivatives"] = _jumper_system_derivatives(
+            osim, om, request["jumper_system_derivatives"])
 
     if request.get("system_derivatives"):  # a unique key: a copy with rigid tendons etc.
         out["system_derivatives"] = _system_derivatives(osim, om, request["system_derivatives"])
@@ -627,6 +650,106 @@ def _jumper_hunt_crossley(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
         lab = f.getRecordLabels()
         labels[f.getName()] = [lab.get(i) for i in range(lab.size())]
     return {"u_index": u_index, "nu": nu, "labels": labels, "states": rows}
+
+
+def _jumper_system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
+    """The ``jumper_system_derivatives`` request (module doc)."""
+    om = osim.Model(om)  # a copy: the muscles' properties
+    for i in range(om.getMuscles().getSize()):
+        if "ignore_tendon_compliance" in job:  # (Thelen2003Muscle refuses true)
+            om.updMuscles().get(i).set_ignore_tendon_compliance(
+                bool(job["ignore_tendon_compliance"]))
+    if not job.get("muscles", True):  # removed, with their states
+        fs = om.updForceSet()
+        for i in reversed(range(fs.getSize())):
+            if osim.Muscle.safeDownCast(fs.get(i)) is not None:
+                fs.remove(i)
+    s = om.initSystem()
+    forces = om.getForceSet()
+    limits = [f for f in (osim.CoordinateLimitForce.safeDownCast(forces.get(i))
+                          for i in range(forces.getSize())) if f is not None]
+    hcs = [f for f in (osim.HuntCrossleyForce.safeDownCast(forces.get(i))
+                       for i in range(forces.getSize())) if f is not None]
+    coords = om.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    muscles = om.getMuscles()
+    ms = [muscles.get(i) for i in range(muscles.getSize())]
+    nu = s.getNU()
+    matter = om.getMatterSubsystem()
+    probe = osim.State(s)
+    u_index = {}
+    for c in cs:
+        probe.setU(osim.Vector(nu, 0.0))
+        c.setSpeedValue(probe, 1.0)
+        u = [probe.getU().get(i) for i in range(nu)]
+        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    motion = {int(osim.Coordinate.Rotational): "rotational",
+              int(osim.Coordinate.Translational): "translational",
+              int(osim.Coordinate.Coupled): "coupled"}
+    # a CoordinateLimitForce with compute_dissipation_energy cannot be switched off: OpenSim
+    # 4.6 then reads its stale dissipation-power cache ("State Cache entry was out of date")
+    energy = [f for f in limits if f.get_compute_dissipation_energy()]
+    groups = {"CoordinateLimitForce": [f for f in limits if f not in energy],
+              "HuntCrossleyForce": hcs}
+    applies = {f.getName(): bool(f.get_appliesForce()) for f in [*limits, *hcs]}
+
+    def realize(st) -> None:
+        _set_coordinates(cs, s, st)
+        for m in ms:
+            if m.getName() in st.get("activations", {}):
+                m.setActivation(s, float(st["activations"][m.getName()]))
+        om.realizeVelocity(s)
+        controls = osim.Vector(om.getNumControls(), 0.0)
+        for m in ms:
+            e = float(st.get("excitations", {}).get(m.getName(), 0.0))
+            m.setControls(osim.Vector(1, e), controls)
+        om.setControls(s, controls)
+        om.realizeAcceleration(s)
+
+    def udot() -> list[float]:
+        return [s.getUDot().get(i) for i in range(nu)]
+
+    rows = []
+    for st in job.get("states", []):
+        mass_udot = {}
+        for group, members in groups.items():
+            for f in members:
+                f.setAppliesForce(s, False)
+            realize(st)
+            off = udot()
+            for f in members:
+                f.setAppliesForce(s, applies[f.getName()])
+            realize(st)
+            du = [a - b for a, b in zip(udot(), off, strict=True)]
+            M = osim.Matrix()
+            matter.calcM(s, M)
+            mass_udot[group] = [sum(M.get(i, j) * du[j] for j in range(nu))
+                                for i in range(nu)]
+        realize(st)
+        record = {}
+        for f in [*limits, *hcs]:
+            v = f.getRecordValues(s)
+            record[f.getName()] = [v.get(i) for i in range(v.size())]
+        rows.append({
+            "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
+            "u_dot": udot(),
+            "limit_forces": {f.getName(): f.calcLimitForce(s) for f in limits},
+            "limit_powers": {f.getName(): f.getPowerDissipation(s) for f in limits},
+            "dissipated_energy_rates": {
+                f.getName(): om.getStateVariableDerivativeValue(
+                    s, f.getAbsolutePathString() + "/dissipatedEnergy") for f in energy},
+            "record": record, "mass_udot": mass_udot,
+            "activations": {m.getName(): m.getActivation(s) for m in ms}})
+    return {"coordinates": [c.getName() for c in cs],
+            "motion_types": {c.getName(): motion.get(int(c.getMotionType()), "undefined")
+                             for c in cs},
+            "u_index": u_index, "nu": nu, "muscles": [m.getName() for m in ms],
+            "limit_forces": [f.getName() for f in limits],
+            "hunt_crossley": [f.getName() for f in hcs], "applies_force": applies,
+            "switched": {k: [f.getName() for f in v] for k, v in groups.items()},
+            "state_variables": [om.getStateVariableNames().get(i)
+                                for i in range(om.getNumStateVariables())],
+            "states": rows}
 
 
 def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:

@@ -171,6 +171,26 @@ def sphere_contact_forces(skeleton: OsimSkeleton, contacts: list[SphereContact],
                         stack("P", 3), taus, taus.sum(axis=0))
 
 
+def _casadi_body_point(cm, frame: str, local_point, q_i) -> tuple[Any, Any, Any]:
+    """(c, J_c, J_w) at casadi q_i: the world position of a point fixed in ``frame`` at
+    ``local_point``, the Jacobian of its velocity and that of the frame's angular velocity
+    (J_w from point Jacobians, module doc)."""
+    import casadi as ca
+
+    r = np.asarray(local_point, float)
+    R, p = cm.frame_placement(q_i, frame)
+    J = cm.point_jacobian(q_i, frame, r)
+    Jw = 0
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = 1.0
+        d = R[:, k]
+        skew = ca.vertcat(ca.horzcat(0, -d[2], d[1]), ca.horzcat(d[2], 0, -d[0]),
+                          ca.horzcat(-d[1], d[0], 0))
+        Jw = Jw + 0.5 * (skew @ (cm.point_jacobian(q_i, frame, r + e) - J))
+    return R @ ca.DM(r) + p, J, Jw
+
+
 def sphere_contact_forces_casadi(skeleton: OsimSkeleton, contacts: list[SphereContact], q_i,
                                  v_i, *, only_applied: bool = True) -> tuple[Any, Any]:
     """(forces, tau) at casadi (q_i, v_i) (SX or MX columns of the independent coordinates):
@@ -189,18 +209,7 @@ def sphere_contact_forces_casadi(skeleton: OsimSkeleton, contacts: list[SphereCo
         if frame is None:
             raise ValueError(f"contact: body '{s.frame}' is not a moving body of the "
                              f"skeleton {skeleton.source}")
-        r = np.asarray(s.location, float)
-        R, p = cm.frame_placement(q_i, frame)
-        J = cm.point_jacobian(q_i, frame, r)
-        Jw = 0
-        for k in range(3):
-            e = np.zeros(3)
-            e[k] = 1.0
-            d = R[:, k]
-            skew = ca.vertcat(ca.horzcat(0, -d[2], d[1]), ca.horzcat(d[2], 0, -d[0]),
-                              ca.horzcat(-d[1], d[0], 0))
-            Jw = Jw + 0.5 * (skew @ (cm.point_jacobian(q_i, frame, r + e) - J))
-        c = R @ ca.DM(r) + p
+        c, J, Jw = _casadi_body_point(cm, frame, s.location, q_i)
         F, P = s.force(c, J @ v_i, Jw @ v_i, plane=contact.plane, xp=CA)
         rows.append(F.T)
         if only_applied and not contact.applies_force:
@@ -385,6 +394,77 @@ def hunt_crossley_contact_forces(skeleton: OsimSkeleton, contacts: list[HuntCros
                         stack("P", 3), taus, taus.sum(axis=0))
 
 
+def hunt_crossley_force_casadi(centre, velocity, omega, contact: HuntCrossleyContact
+                               ) -> tuple[Any, Any]:
+    """(F, P) of :func:`hunt_crossley_force` for one pair at casadi 3-vectors (the sphere's
+    centre, its body point's velocity there and the body's angular velocity): the same law,
+    its three switches (d > 0, f > 0, |v_t| > 0) as ``if_else``. The arguments of the powers
+    and of |v_t| are guarded (d^(3/2) of d = R out of contact, |v_t| of 1 at zero slip,
+    both masked by the switches) so that the
+    expression and its derivatives stay finite on both sides of every switch; the law itself
+    is not smooth there (module doc)."""
+    import casadi as ca
+
+    pm, sm = contact.plane_material, contact.sphere_material
+    R = contact.radius
+    n = ca.DM(np.asarray(contact.plane.normal, float))
+    c = centre
+    depth = R - ca.dot(c - ca.DM(np.asarray(contact.plane.point, float)), n)
+    k1, k2 = pm.stiffness ** (2.0 / 3.0), sm.stiffness ** (2.0 / 3.0)
+    s1 = k2 / (k1 + k2)
+    k = k1 * s1
+    damping = pm.dissipation * s1 + sm.dissipation * (1.0 - s1)
+    touching = depth > 0
+    d = ca.if_else(touching, depth, R)  # out of contact: any d > 0 (the force is masked)
+    P_in = c - (R - 0.5 * d) * n + d * (0.5 - s1) * n
+    P = ca.if_else(touching, P_in, c - R * n)
+    f_hertz = (4.0 / 3.0) * k * d * ca.sqrt(R * k * d)
+    v = -(velocity + ca.cross(omega, P_in - c))
+    v_n = ca.dot(v, n)
+    v_t = v - v_n * n
+    f = f_hertz * (1.0 + 1.5 * damping * v_n)
+    mu_s = _harmonic(pm.static_friction, sm.static_friction)
+    mu_d = _harmonic(pm.dynamic_friction, sm.dynamic_friction)
+    mu_v = _harmonic(pm.viscous_friction, sm.viscous_friction)
+    slip2 = ca.dot(v_t, v_t)
+    slipping = slip2 > 0
+    slip = ca.sqrt(ca.if_else(slipping, slip2, 1.0))
+    r = slip / contact.transition_velocity
+    mu = ca.fmin(r, 1.0) * (mu_d + 2.0 * (mu_s - mu_d) / (1.0 + r * r)) + mu_v * slip
+    friction = ca.if_else(slipping, f * mu / slip, 0.0) * v_t
+    pushing = ca.logic_and(touching, f > 0)
+    return ca.if_else(pushing, f * n + friction, ca.DM.zeros(3, 1)), P
+
+
+def hunt_crossley_contact_forces_casadi(skeleton: OsimSkeleton,
+                                        contacts: list[HuntCrossleyContact], q_i, v_i, *,
+                                        only_applied: bool = True) -> tuple[Any, Any, Any]:
+    """(forces, points, tau) at casadi (q_i, v_i): the n × 3 forces on the spheres and their
+    points (world), and the nv × 1 generalised forces Σ J_Pᵀ F of the pairs whose force
+    applies (all of them if ``only_applied`` is False); :func:`hunt_crossley_contact_forces`
+    with :func:`hunt_crossley_force_casadi`."""
+    import casadi as ca
+
+    cm = skeleton.coupled()
+    tau = ca.DM.zeros(cm.nv, 1)
+    forces, points = [], []
+    for contact in contacts:
+        frame = skeleton.body_frames.get(contact.body)
+        if frame is None:
+            raise ValueError(f"contact: body '{contact.body}' is not a moving body of the "
+                             f"skeleton {skeleton.source}")
+        c, J, Jw = _casadi_body_point(cm, frame, contact.location, q_i)
+        F, P = hunt_crossley_force_casadi(c, J @ v_i, Jw @ v_i, contact)
+        forces.append(F.T)
+        points.append(P.T)
+        if only_applied and not contact.applies_force:
+            continue
+        tau = tau + J.T @ F + Jw.T @ ca.cross(P - c, F)
+    empty = ca.DM.zeros(0, 3)
+    return (ca.vertcat(*forces) if forces else empty, ca.vertcat(*points) if points else empty,
+            tau)
+
+
 def _geometry(r: _Reader, owner, name: str):
     """A contact geometry a HuntCrossleyForce names: in the ContactGeometrySet, or by path."""
     el = r.paths.get(f"/contactgeometryset/{name}")
@@ -459,6 +539,8 @@ def read_osim_hunt_crossley(path: str | Path) -> list[HuntCrossleyContact]:
 
 __all__ = ["FORCE_PARAMETERS", "HUNT_CROSSLEY_PARAMETERS", "ContactState",
            "HuntCrossleyContact", "HuntCrossleySurface", "SphereContact",
-           "body_point_kinematics", "hunt_crossley_contact_forces", "hunt_crossley_force",
+           "body_point_kinematics", "hunt_crossley_contact_forces",
+           "hunt_crossley_contact_forces_casadi", "hunt_crossley_force",
+           "hunt_crossley_force_casadi",
            "read_osim_contacts", "read_osim_hunt_crossley", "sphere_contact_forces",
            "sphere_contact_forces_casadi"]

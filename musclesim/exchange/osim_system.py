@@ -5,8 +5,10 @@ optimal-control stack (:class:`~musclesim.ocp.problem.Problem`, any transcriptio
 An :class:`OsimSystem` is built from one ``.osim`` file by the readers of this package
 (:func:`~musclesim.exchange.osim_skeleton.read_osim_skeleton`,
 :func:`~musclesim.exchange.osim_paths.read_osim_paths`,
-:func:`~musclesim.exchange.osim_muscles.read_osim_muscles`, each checked against OpenSim 4.6 in
-its own tests), plus what a model file often lacks and a study adds: contact spheres
+:func:`~musclesim.exchange.osim_muscles.read_osim_muscles`,
+:func:`~musclesim.exchange.osim_contact.read_osim_hunt_crossley`, each checked against
+OpenSim 4.6 in its own tests; the file's CoordinateLimitForces and CoordinateActuators are
+read here), plus what a model file often lacks and a study adds: contact spheres
 (:class:`~musclesim.exchange.osim_contact.SphereContact`, OpenSim's
 ``SmoothSphereHalfSpaceForce`` law) and :class:`CoordinateActuator` s (ideal torques on
 coordinates no muscle crosses, e.g. gait10dof18musc's lumbar joint).
@@ -74,13 +76,52 @@ Dynamics, per part:
       s = (1 + tanh(b (e - a))) / 2,   b = ``activation_smoothing`` (10, De Groote's value).
 
 * **Contact spheres**: tau_contact = sum J_P^T F (osim_contact; 1.4e-13 from OpenSim).
+* **HuntCrossleyForce** (the file's, e.g. DynamicJumperModel's feet): every half-space/sphere
+  pair of :attr:`OsimSystem.hunt_crossley`, OpenSim 4.6's law as
+  :func:`~musclesim.exchange.osim_contact.hunt_crossley_force` states it (Hertz share of the
+  two stiffnesses, mixed dissipation, Simbody's friction curve; no force at all when the
+  depth d <= 0 or f = f_H (1 + 1.5 c v_n) <= 0), in casadi
+  (:func:`~musclesim.exchange.osim_contact.hunt_crossley_force_casadi`: the switches are
+  ``if_else``, d^(3/2) and |v_t| guarded so that the derivatives stay finite on both sides),
+  tau_HC = sum J_P^T F over the pairs whose force applies (``appliesForce``). The per-pair
+  forces and points are outputs (``hunt_crossley_forces``, ``hunt_crossley_points``) and
+  extras (``contact/<force>/<sphere>/F{x,y,z}``). **The law is not smooth** (kinks at d = 0,
+  f = 0 and |v_t| = v_tr, the friction direction undefined at zero slip, a force 1e2-1e3 N
+  per mm with DynamicJumperModel's 1e8 N/m^2): fine for a simulation with an implicit
+  integrator (:meth:`OsimSystem.simulate`), not for an NLP; there use
+  ``SmoothSphereHalfSpaceForce`` spheres (``contacts``), as Moco's studies do.
+* **CoordinateLimitForce** (:class:`CoordinateLimitForce`; OpenSim 4.6's
+  ``calcLimitForce``): with w = pi/180 for a rotational coordinate (OpenSim's motion type:
+  its limits, transition, stiffnesses and damping are per degree in the file) and w = 1 for a
+  translational or coupled one, q_up = w upper_limit, q_low = w lower_limit, K_u =
+  upper_stiffness / w, K_l = lower_stiffness / w, b = damping / w, dq = w transition, and
+  Simbody's smooth step S(y0, y1, x0, x1; x) (y0 up to x0, y1 from x1, between them
+  y0 + (y1 - y0) u^3 (10 - 15 u + 6 u^2), u = (x - x0)/(x1 - x0))::
+
+      k_u(q) = S(0, K_u, q_up, q_up + dq; q),   k_l(q) = S(K_l, 0, q_low - dq, q_low; q)
+      f = -k_u (q - q_up) + k_l (q_low - q) - b (k_u / K_u + k_l / K_l) qdot
+
+  on its coordinate (a dependent one's through the coupling, G^T; a locked one's is absorbed
+  by the lock). The stiffness ramps up over the transition past each limit and the damping
+  with it, so f is C2 in q. Outputs: ``limit_forces`` (f, whether or not it applies),
+  ``limit_powers`` (the damping's dissipated power, OpenSim's ``getPowerDissipation``);
+  extras ``limit_force/<name>``. ``compute_dissipation_energy`` is read, but its energy
+  (OpenSim's extra state, which feeds nothing back) is not a state here: integrate
+  ``limit_powers``. Properties are checked (ModelFileError naming the element or property,
+  its line and what is valid): stiffnesses and transition > 0, damping >= 0, lower_limit <=
+  upper_limit, a coordinate of the model and not a Ball/Free joint's rotation.
 * **Coordinate actuators**: tau_k = F_opt,k u_k on their coordinate (OpenSim's
   ``CoordinateActuator``; control in [-1, 1] by default): the file's own (with their
   optimal force and control limits) and any added.
 
-Any other force in the file's ForceSet (a ``HuntCrossleyForce``, ``CoordinateLimitForce``,
-``ExpressionBasedCoordinateForce``, another muscle class, ...) raises one ModelFileError naming
-each with its line, in file order, rather than being left out of the dynamics.
+Any other force in the file's ForceSet (an ``ExpressionBasedCoordinateForce``, a
+``PointActuator``, another muscle class, ...) raises one ModelFileError naming each with its
+line, in file order, rather than being left out of the dynamics (:data:`MODELLED_FORCES`).
+
+Checked against OpenSim 4.6 with every force of the file as written
+(tests/test_osim_system_jumper.py, on a jumper-like synthetic model with six limit forces
+and a HuntCrossleyForce, muscles off: OpenSim's Thelen2003Muscle has no rigid tendon):
+limit forces exact, contact forces 1.5e-13, accelerations of every coordinate 9.3e-13.
 
 The whole right-hand side is one casadi ``SX`` function of (x, u) (:meth:`OsimSystem.rhs_function`),
 so a transcription gets exact derivatives and can compile it; :meth:`OsimSystem.rhs` evaluates
@@ -103,7 +144,13 @@ from ..errors import UsageError, closest
 from ..model.backend import CA
 from ..model.curve_sets import DeGroote2016Curves, Thelen2003Curves
 from ..trajectory import Trajectory
-from .osim_contact import SphereContact, sphere_contact_forces_casadi
+from .osim_contact import (
+    HuntCrossleyContact,
+    SphereContact,
+    hunt_crossley_contact_forces_casadi,
+    read_osim_hunt_crossley,
+    sphere_contact_forces_casadi,
+)
 from .osim_muscles import OsimMuscle, read_osim_muscles
 from .osim_paths import read_osim_paths
 from .osim_skeleton import read_osim_skeleton
@@ -143,6 +190,56 @@ class CoordinateActuator:
     @property
     def control_name(self) -> str:
         return f"torque/{self.coordinate}"
+
+
+def _step(y0: float, y1: float, x0: float, x1: float, x) -> Any:
+    """Simbody's ``Function::Step`` (x0 < x1): y0 for x <= x0, y1 for x >= x1, between them
+    y0 + (y1 - y0) s(u), u = (x - x0)/(x1 - x0), s(u) = u^3 (10 + u (6 u - 15)) (zero first
+    and second derivatives at both ends), casadi."""
+    u = (x - x0) * (1.0 / (x1 - x0))
+    inside = y0 + (u * u * u * (10.0 + u * (6.0 * u - 15.0))) * (y1 - y0)
+    return ca.if_else(x <= x0, y0, ca.if_else(x >= x1, y1, inside))
+
+
+@dataclass(frozen=True)
+class CoordinateLimitForce:
+    """OpenSim's ``CoordinateLimitForce``: a spring and damper that act on one coordinate
+    past its limits (module doc). The properties are the file's, in its units: for a
+    rotational coordinate (OpenSim's motion type) the limits and the ``transition`` in
+    degrees, the stiffnesses in N m/deg and the ``damping`` in N m s/deg; for a
+    translational or coupled one in m, N/m and N s/m. ``motion_type`` is OpenSim's
+    ("rotational", "translational" or "coupled"), ``line`` the element's line."""
+
+    name: str
+    coordinate: str
+    upper_stiffness: float = 1.0
+    upper_limit: float = 0.0
+    lower_stiffness: float = 1.0
+    lower_limit: float = 0.0
+    damping: float = 0.001
+    transition: float = 0.1
+    compute_dissipation_energy: bool = False
+    applies_force: bool = True
+    motion_type: str = "rotational"
+    line: int | None = None
+
+    @property
+    def scale(self) -> float:
+        """w: pi/180 for a rotational coordinate (OpenSim's degrees), else 1."""
+        return math.pi / 180.0 if self.motion_type == "rotational" else 1.0
+
+    def force(self, q, qdot) -> tuple[Any, Any]:
+        """(f, P_d) at the coordinate's value q and speed qdot (casadi; numbers give DM): the
+        generalised force f and the power the damping dissipates P_d = -qdot f_damp >= 0
+        (OpenSim's ``calcLimitForce`` and ``getPowerDissipation``; module doc)."""
+        w = self.scale
+        q_up, q_low = w * self.upper_limit, w * self.lower_limit
+        k_up, k_low = self.upper_stiffness / w, self.lower_stiffness / w
+        damp = self.damping / w
+        K_up = _step(0.0, k_up, q_up, q_up + w * self.transition, q)
+        K_low = _step(k_low, 0.0, q_low - w * self.transition, q_low, q)
+        f_damp = -damp * (K_up / k_up + K_low / k_low) * qdot
+        return -K_up * (q - q_up) + K_low * (q_low - q) + f_damp, -qdot * f_damp
 
 
 class OsimSystem:
@@ -212,8 +309,10 @@ class OsimSystem:
                 raise UsageError(f"OsimSystem: tendon='compliant' needs fibre damping > 0 "
                                  f"(the fibre-velocity solve is unique only then); undamped: "
                                  f"{', '.join(undamped)}")
-        file_actuators = _file_forces(self.path)
+        file_actuators, self.limit_forces = _file_forces(self.path, self.skeleton)
         self.contacts: list[SphereContact] = [*read_osim_contacts(self.path), *contacts]
+        #: the file's HuntCrossleyForces, one entry per half-space/sphere pair (module doc)
+        self.hunt_crossley: list[HuntCrossleyContact] = read_osim_hunt_crossley(self.path)
         coords = self.skeleton.coordinate_names
         for c in self.contacts:
             if c.sphere.frame not in self.skeleton.body_frames:
@@ -507,9 +606,59 @@ class OsimSystem:
             e = ca.DM.zeros(self.nq, 1)
             e[coords.index(act.coordinate)] = act.optimal_force
             tau_a = tau_a + e * u_act[k]
+        hc_forces, hc_points, tau_hc = hunt_crossley_contact_forces_casadi(
+            self.skeleton, self.hunt_crossley, q, qdot)
+        limits = self.coordinate_limit_forces(q, qdot)
         return {"muscles": R.T @ F, "contact": tau_c, "actuators": tau_a,
+                "hunt_crossley": tau_hc, "limits": limits["tau"],
                 "tendon_forces": F, "contact_forces": forces,
+                "hunt_crossley_forces": hc_forces, "hunt_crossley_points": hc_points,
+                "limit_forces": limits["forces"], "limit_powers": limits["powers"],
                 "fiber_lengths": mus["fiber_lengths"], "fiber_rates": mus["fiber_rates"]}
+
+    #: the parts of :meth:`generalized_forces` that add up to tau
+    TAU_PARTS = ("muscles", "contact", "actuators", "hunt_crossley", "limits")
+
+    @staticmethod
+    def _tau(parts: dict[str, Any]) -> Any:
+        return sum((parts[k] for k in OsimSystem.TAU_PARTS[1:]), parts["muscles"])
+
+    def coordinate_limit_forces(self, q, qdot) -> dict[str, Any]:
+        """The file's CoordinateLimitForces at casadi (q, qdot) in the independent coordinates:
+        ``forces`` (each one's generalised force on its coordinate, OpenSim's
+        ``calcLimitForce``, whether or not it applies), ``powers`` (the power each one's
+        damping dissipates) and ``tau`` (nq x 1: those that apply, on the independent
+        coordinates; a dependent coordinate's through the coupling, G^T, a locked one's
+        absorbed by the lock)."""
+        cm = self.skeleton.coupled()
+        tau = ca.DM.zeros(self.nq, 1)
+        if not self.limit_forces:
+            return {"forces": ca.DM.zeros(0, 1), "powers": ca.DM.zeros(0, 1), "tau": tau}
+        coords = self.coordinate_names
+        model = self.skeleton.model
+        full = None
+        forces, powers = [], []
+        for lf in self.limit_forces:
+            if lf.coordinate in coords:
+                k = coords.index(lf.coordinate)
+                f, power = lf.force(q[k], qdot[k])
+                if lf.applies_force:
+                    e = ca.DM.zeros(self.nq, 1)
+                    e[k] = 1.0
+                    tau = tau + e * f
+            else:  # a dependent or locked coordinate: its value, speed and force via phi, G
+                if full is None:
+                    full = (cm.configuration(q), cm.velocity(q, qdot))
+                joint = model.joints[model.getJointId(
+                    self.skeleton.joint_of_coordinate[lf.coordinate])]
+                f, power = lf.force(full[0][int(joint.idx_q)], full[1][int(joint.idx_v)])
+                if lf.applies_force:
+                    e = ca.DM.zeros(cm.multibody.nv, 1)
+                    e[int(joint.idx_v)] = 1.0
+                    tau = tau + cm.generalized_forces(q, e * f)
+            forces.append(f)
+            powers.append(power)
+        return {"forces": ca.vertcat(*forces), "powers": ca.vertcat(*powers), "tau": tau}
 
     def _symbols(self) -> tuple[Any, Any]:
         return ca.SX.sym("x", len(self.state_names)), ca.SX.sym("u", len(self.control_names))
@@ -522,8 +671,7 @@ class OsimSystem:
         nm = len(self.muscles)
         fiber = self.fibers(x)
         parts = self.generalized_forces(q, v, a, u[nm:], fiber)
-        tau = parts["muscles"] + parts["contact"] + parts["actuators"]
-        qdd = self.skeleton.coupled().aba(q, v, tau)
+        qdd = self.skeleton.coupled().aba(q, v, self._tau(parts))
         xdot = ca.vertcat(v, qdd, self.activation_rate(a, u[:nm]))
         if fiber is not None:
             xdot = ca.vertcat(xdot, parts["fiber_rates"])
@@ -541,14 +689,16 @@ class OsimSystem:
         parts = self.generalized_forces(q, v, a, u[nm:], fiber)
         cm = self.skeleton.coupled()
         static = self.generalized_forces(q, ca.DM.zeros(self.nq, 1), a, u[nm:], fiber)
-        residual = cm.rnea(q, ca.DM.zeros(self.nq, 1), ca.DM.zeros(self.nq, 1)) - (
-            static["muscles"] + static["contact"] + static["actuators"])
-        return ca.Function("osim_outputs", [x, u],
-                           [parts["tendon_forces"], parts["contact_forces"], cm.com(q),
-                            residual, parts["fiber_lengths"], static["fiber_rates"]],
-                           ["x", "u"], ["tendon_forces", "contact_forces", "com", "residual",
-                                        "fiber_lengths", "static_fiber_rates"],
-                           {"cse": True})
+        residual = cm.rnea(q, ca.DM.zeros(self.nq, 1), ca.DM.zeros(self.nq, 1)) - \
+            self._tau(static)
+        names = ["tendon_forces", "contact_forces", "com", "residual", "fiber_lengths",
+                 "static_fiber_rates", "hunt_crossley_forces", "hunt_crossley_points",
+                 "limit_forces", "limit_powers", *(f"tau_{k}" for k in self.TAU_PARTS)]
+        values = {**parts, "com": cm.com(q), "residual": residual,
+                  "static_fiber_rates": static["fiber_rates"],
+                  **{f"tau_{k}": parts[k] for k in self.TAU_PARTS}}
+        return ca.Function("osim_outputs", [x, u], [values[k] for k in names], ["x", "u"],
+                           names, {"cse": True})
 
     # --- numbers ---------------------------------------------------------------------------------
     def rhs(self, x: Sequence[float], u: Sequence[float]) -> np.ndarray:
@@ -559,16 +709,19 @@ class OsimSystem:
     def outputs(self, x: Sequence[float], u: Sequence[float] | None = None
                 ) -> dict[str, np.ndarray]:
         """Tendon forces (N), contact forces (n_contacts, 3) N, COM (3) m, the static
-        residual (nq) and the normalised fibre lengths at numbers (``u`` only enters through
-        the actuators)."""
+        residual (nq), the normalised fibre lengths, the HuntCrossleyForce pairs' forces on
+        their spheres and points (n_pairs, 3; N, m; :attr:`hunt_crossley` order), the
+        CoordinateLimitForces' values (N m or N, :attr:`limit_forces` order) and the power
+        their damping dissipates (W), and each part's generalised forces (``tau_muscles``,
+        ``tau_contact``, ``tau_actuators``, ``tau_hunt_crossley``, ``tau_limits``; nq) at
+        numbers (``u`` only enters through the actuators)."""
         u = np.zeros(len(self.control_names)) if u is None else np.asarray(u, float)
-        out = self.outputs_function(np.asarray(x, float), u)
-        return {"tendon_forces": np.asarray(out[0], float).reshape(-1),
-                "contact_forces": np.asarray(out[1], float).reshape(-1, 3),
-                "com": np.asarray(out[2], float).reshape(-1),
-                "residual": np.asarray(out[3], float).reshape(-1),
-                "fiber_lengths": np.asarray(out[4], float).reshape(-1),
-                "static_fiber_rates": np.asarray(out[5], float).reshape(-1)}
+        f = self.outputs_function
+        out = f.call({"x": np.asarray(x, float), "u": u})
+        res = {k: np.asarray(out[k], float).reshape(-1) for k in f.name_out()}
+        for k in ("contact_forces", "hunt_crossley_forces", "hunt_crossley_points"):
+            res[k] = np.asarray(out[k], float).reshape(-1, 3)
+        return res
 
     def interval_defects(self, t_nodes: Sequence[float], x_nodes: np.ndarray, controls, *,
                          rtol: float = 1e-8, samples: int = 4) -> dict[str, Any]:
@@ -666,7 +819,9 @@ class OsimSystem:
 
     def extras(self, X: np.ndarray, U: np.ndarray) -> dict[str, np.ndarray]:
         """Per-sample tendon forces (``tendon_force/<muscle>``, N), normalised fibre lengths
-        (``fiber_length/<muscle>``), contact forces (``contact/<name>/F{x,y,z}``, N) and COM
+        (``fiber_length/<muscle>``), contact forces (``contact/<name>/F{x,y,z}``, N; a
+        HuntCrossleyForce's per pair, ``contact/<force>/<sphere>/F{x,y,z}``), the
+        CoordinateLimitForces' values (``limit_force/<name>``, N m or N) and COM
         (``com/{x,y,z}``, m) of states X (N, nx) and controls U (N, nu)."""
         out: dict[str, list] = {}
         for xk, uk in zip(X, U, strict=True):
@@ -678,6 +833,11 @@ class OsimSystem:
             for c, F in zip(self.contacts, o["contact_forces"], strict=True):
                 for axis, value in zip("xyz", F, strict=True):
                     out.setdefault(f"contact/{c.name}/F{axis}", []).append(value)
+            for c, F in zip(self.hunt_crossley, o["hunt_crossley_forces"], strict=True):
+                for axis, value in zip("xyz", F, strict=True):
+                    out.setdefault(f"contact/{c.name}/{c.sphere}/F{axis}", []).append(value)
+            for lf, value in zip(self.limit_forces, o["limit_forces"], strict=True):
+                out.setdefault(f"limit_force/{lf.name}", []).append(value)
             for axis, value in zip("xyz", o["com"], strict=True):
                 out.setdefault(f"com/{axis}", []).append(value)
         return {k: np.array(v) for k, v in out.items()}
@@ -785,21 +945,31 @@ class OsimSystem:
 #: the ForceSet classes OsimSystem models (module doc); any other force is refused by name
 MODELLED_FORCES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle",
                    "DeGrooteFregly2016Muscle", "SmoothSphereHalfSpaceForce",
-                   "CoordinateActuator")
+                   "CoordinateActuator", "HuntCrossleyForce", "CoordinateLimitForce")
+#: a CoordinateLimitForce's properties with OpenSim 4.6's defaults (its constructProperties)
+LIMIT_FORCE_PROPERTIES = {"upper_stiffness": 1.0, "upper_limit": 0.0, "lower_stiffness": 1.0,
+                          "lower_limit": 0.0, "damping": 0.001, "transition": 0.1}
+#: the child elements a CoordinateLimitForce may have
+LIMIT_FORCE_PARTS = ("coordinate", *LIMIT_FORCE_PROPERTIES, "compute_dissipation_energy",
+                     "appliesForce")
 
 
-def _file_forces(path: Path) -> list[CoordinateActuator]:
-    """The file's CoordinateActuators; one ModelFileError naming every other force of its
-    ForceSet that OsimSystem would otherwise leave out silently (HuntCrossleyForce,
-    CoordinateLimitForce, ExpressionBasedCoordinateForce, ...), with its line, in file order."""
-    from .osim_xml import OsimReader, _objects, _text
+def _file_forces(path: Path, skeleton) -> tuple[list[CoordinateActuator],
+                                                list[CoordinateLimitForce]]:
+    """The file's CoordinateActuators and CoordinateLimitForces; one ModelFileError naming
+    every other force of its ForceSet that OsimSystem would otherwise leave out silently
+    (ExpressionBasedCoordinateForce, PointActuator, ...), with its line, in file order."""
+    from .osim_skeleton import _Reader
+    from .osim_xml import _objects, _text
 
-    r = OsimReader(path)
-    actuators, unread = [], []
+    r = _Reader(path)
+    actuators, limits, unread = [], [], []
     for fs in r.model.findall("ForceSet"):
         for force in _objects(r, fs):
             if force.tag not in MODELLED_FORCES:
                 unread.append(force)
+            elif force.tag == "CoordinateLimitForce":
+                limits.append(_limit_force(r, force, skeleton))
             elif force.tag == "CoordinateActuator" and r.flag(force, "appliesForce", True):
                 coordinate = (_text(force, "coordinate") or "").strip()
 
@@ -819,7 +989,86 @@ def _file_forces(path: Path) -> list[CoordinateActuator]:
         raise r.error(unread[0], f"{len(unread)} force(s) that OsimSystem does not model "
                       f"(they would be left out of the dynamics):\n  {rows}\n",
                       valid=", ".join(MODELLED_FORCES))
-    return actuators
+    return actuators, limits
+
+
+def _motion_type(r, skeleton, coordinate: str) -> str:
+    """OpenSim's motion type of a coordinate: for a CustomJoint, from the TransformAxes that
+    name it (in the order rotation1..3, translation1..3): the last one whose function is a
+    LinearFunction of slope +-1 makes it rotational (a rotation axis) or translational; a
+    coordinate only in other functions is coupled (OpenSim's
+    ``CustomJoint::constructCoordinates``). Other joints: their axes' kind."""
+    from ..multibody.coupling import LinearFunction
+    from .osim_skeleton import AXIS_NAMES, _names
+    from .osim_xml import _elements, _text
+
+    oc = skeleton.coordinates[coordinate]
+    if oc.joint_type != "CustomJoint":
+        return oc.kind
+    joint = r.paths.get(f"/jointset/{oc.joint}")
+    st = None if joint is None else joint.find("SpatialTransform")
+    if st is None:
+        return oc.kind
+    axes = {ta.get("name"): ta for ta in _elements(st) if ta.tag == "TransformAxis"}
+    kind = None
+    for name in AXIS_NAMES:
+        ta = axes.get(name)
+        if ta is None or coordinate not in _names(_text(ta, "coordinates")):
+            continue
+        fn = r.function_child(ta, f"TransformAxis '{name}'")  # none: the identity
+        if fn is None or (isinstance(fn, LinearFunction) and abs(fn.slope) == 1.0):
+            kind = "rotational" if name.startswith("rotation") else "translational"
+        elif kind is None:
+            kind = "coupled"
+    return kind or oc.kind
+
+
+def _limit_force(r, el, skeleton) -> CoordinateLimitForce:
+    """One CoordinateLimitForce element, every property checked (a ModelFileError names the
+    element or property, its line and what is valid)."""
+    from .osim_xml import _elements, _text
+
+    name = el.get("name") or "CoordinateLimitForce"
+    for sub in _elements(el):
+        if sub.tag not in LIMIT_FORCE_PARTS:
+            raise r.error(sub, f"CoordinateLimitForce '{name}': property <{sub.tag}> is not "
+                          "one of OpenSim 4.6's", valid=", ".join(LIMIT_FORCE_PARTS))
+    coordinate = (_text(el, "coordinate") or "").strip()
+    coords = list(skeleton.coordinates)
+    if coordinate not in coords:
+        at = el.find("coordinate")
+        raise r.error(el if at is None else at, f"CoordinateLimitForce '{name}': coordinate "
+                      f"'{coordinate}' is not a coordinate of the model "
+                      f"({closest(coordinate, coords) if coordinate else 'none given'})",
+                      valid=", ".join(coords))
+    for triple in skeleton.angular_velocity_coordinates:
+        if coordinate in triple:
+            raise r.error(el, f"CoordinateLimitForce '{name}' on '{coordinate}', a rotation "
+                          "of a BallJoint or FreeJoint (whose OpenSim speed is an angular "
+                          "velocity component, not the coordinate's rate)",
+                          valid="a coordinate of any other joint")
+    values = {k: r.num(el, k, d) for k, d in LIMIT_FORCE_PROPERTIES.items()}
+    for key in ("upper_stiffness", "lower_stiffness", "transition"):
+        if not values[key] > 0.0:
+            why = ("OpenSim divides the damping's switch by it (0 gives NaN)"
+                   if key.endswith("stiffness") else
+                   "Simbody refuses a zero-length switch; a negative one reverses it")
+            raise r.error(el.find(key) if el.find(key) is not None else el,
+                          f"CoordinateLimitForce '{name}': <{key}> = {values[key]:g} ({why})",
+                          valid="a number > 0")
+    if values["damping"] < 0.0:
+        raise r.error(el.find("damping"), f"CoordinateLimitForce '{name}': <damping> = "
+                      f"{values['damping']:g} would feed energy in", valid="a number >= 0")
+    if values["lower_limit"] > values["upper_limit"]:
+        at = el.find("lower_limit")
+        raise r.error(el if at is None else at, f"CoordinateLimitForce '{name}': lower_limit "
+                      f"{values['lower_limit']:g} is above upper_limit "
+                      f"{values['upper_limit']:g}", valid="lower_limit <= upper_limit")
+    return CoordinateLimitForce(
+        name, coordinate, **values,
+        compute_dissipation_energy=r.flag(el, "compute_dissipation_energy", False),
+        applies_force=r.flag(el, "appliesForce", True),
+        motion_type=_motion_type(r, skeleton, coordinate), line=el.sourceline)
 
 
 @dataclass(frozen=True)
@@ -834,5 +1083,5 @@ class StaticEquilibrium:
     iterations: int
 
 
-__all__ = ["ACTIVATION_SMOOTHING", "MUSCLE_CURVES", "CoordinateActuator", "OsimSystem",
-           "StaticEquilibrium"]
+__all__ = ["ACTIVATION_SMOOTHING", "MUSCLE_CURVES", "CoordinateActuator",
+           "CoordinateLimitForce", "OsimSystem", "StaticEquilibrium"]
