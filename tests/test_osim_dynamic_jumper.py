@@ -313,15 +313,14 @@ def test_muscles_and_contacts_are_read(model):
     assert pairs[0].plane.normal == pytest.approx((0, 1, 0), abs=1e-15)
 
 
-def test_osim_system_refuses_the_unmodelled_forces(model):
+def test_osim_system_models_the_jumpers_forces(model):
+    """OsimSystem reads the jumper's HuntCrossleyForce and CoordinateLimitForce (their laws
+    against OpenSim 4.6: tests/test_osim_system_jumper.py) instead of refusing them."""
     from musclesim.exchange.osim_system import OsimSystem
 
-    with pytest.raises(ModelFileError) as err:
-        OsimSystem(model)
-    text = str(err.value)
-    assert "HuntCrossleyForce name='foot'" in text
-    assert "CoordinateLimitForce name='KneeLimit'" in text
-    assert text.index("HuntCrossleyForce") < text.index("CoordinateLimitForce")
+    system = OsimSystem(model)
+    assert [lf.name for lf in system.limit_forces] == ["KneeLimit"]
+    assert {c.name for c in system.hunt_crossley} == {"foot"}
 
 
 def test_importer_inventory_lists_the_contact_force_once(model):

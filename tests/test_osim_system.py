@@ -303,12 +303,12 @@ def test_forces_it_does_not_model_are_named_not_dropped(tmp_path):
     from musclesim.errors import ModelFileError
 
     f = _with_forces(tmp_path, """
-        <CoordinateLimitForce name="knee_limit"><coordinate>knee_angle_r</coordinate>
-        </CoordinateLimitForce>
-        <HuntCrossleyForce name="foot_floor"></HuntCrossleyForce>""")
+        <ExpressionBasedCoordinateForce name="knee_spring"><coordinate>knee_angle_r</coordinate>
+        <expression>-10*q</expression></ExpressionBasedCoordinateForce>
+        <PointActuator name="push"><body>pelvis</body></PointActuator>""")
     with pytest.raises(ModelFileError) as err:
         OsimSystem(f)
     text = str(err.value)
-    assert "2 force(s)" in text and "knee_limit" in text and "foot_floor" in text
-    assert text.index("knee_limit") < text.index("foot_floor")  # file order
+    assert "2 force(s)" in text and "knee_spring" in text and "push" in text
+    assert text.index("knee_spring") < text.index("'push'")  # file order
     assert "SmoothSphereHalfSpaceForce" in text  # what is valid
