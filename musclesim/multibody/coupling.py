@@ -32,8 +32,11 @@ projected on the allowed motions gives the reduced equations of motion
 
 with τ_i the independent coordinates' own forces plus Gᵀ τ_full for forces given per coordinate
 of the full tree. Forward dynamics solves the nv_i × nv_i system M_i a_i = τ_i − h_i
-(Featherstone's ABA does not apply: the reduced system is not a tree). Kinematics (frames,
-COM, point Jacobians) is that of the tree at φ(q_i); a Jacobian J of the tree becomes J G.
+(Featherstone's ABA does not apply: the reduced system is not a tree): by LAPACK's LU on
+numbers, by an LᵀDL factorisation on SX and casadi's ``"ldl"`` Linsol on MX, never casadi's
+default ``solve`` (unpivoted Gram-Schmidt QR on SX, whose error grows with the mass matrix's
+poor scaling: ``_ltdl_solve_sx``). Kinematics (frames, COM, point Jacobians) is that of the
+tree at φ(q_i); a Jacobian J of the tree becomes J G.
 
 A dependent coordinate's force is the constraint's reaction: it is what the full tree's RNEA
 returns on that coordinate at (φ(q_i), G v_i, G a_i + Ġ v_i), not something the reduced model
@@ -56,7 +59,7 @@ import numpy as np
 
 from ..errors import UsageError
 from .dynamics import Multibody, quantity_function
-from .spatial import Array, Backend, Placement, backend_of
+from .spatial import SX, Array, Backend, Placement, backend_of
 
 #: The one-degree-of-freedom joint types a coupling may join (Pinocchio short names).
 COUPLABLE_JOINTS = ("JointModelRX", "JointModelRY", "JointModelRZ",
@@ -232,6 +235,73 @@ def _divided_difference3(x: np.ndarray, y: np.ndarray) -> float:
     d1 = np.diff(y) / np.diff(x)
     d2 = np.diff(d1) / (x[2:] - x[:-2])
     return float((d2[1] - d2[0]) / (x[3] - x[0]))
+
+
+# --- the reduced mass matrix's solve on SX --------------------------------------------------------
+
+
+def _ltdl_solve_sx(M: ca.SX, b: ca.SX) -> ca.SX:
+    """x = M⁻¹ b for a symmetric positive definite SX matrix M, by M = Lᵀ D L (L unit lower
+    triangular; Featherstone's LTDL, eliminating from the last coordinate back, so that a
+    tree's mass matrix in parent-before-child order fills in no entry) and two triangular
+    solves, skipping the structural zeros. Only M's lower triangle is read.
+
+    Why not ``ca.solve``: on SX (and DM) it permutes M to block triangular form and, beyond
+    3 × 3, factorises it by *modified Gram-Schmidt* QR without pivoting, x = R⁻¹ (Qᵀ b)
+    (casadi's documentation of ``solve``; its ``Matrix::qr``). The computed Q is not quite
+    orthogonal (‖QᵀQ - I‖ = 2e-14..6e-14 on the reduced mass matrix of OpenSim's
+    DynamicJumperModel; O(cond(M) ε) at worst) and x inherits that defect times
+    ‖R⁻¹‖ ‖b‖ = ‖b‖ / σ_min(M) ≈ 760 / 0.014 there. A musculoskeletal mass matrix is badly
+    *scaled* (pelvis translations 75 kg, foot rotations 0.015 kg m²: cond(M) ≈ 6e3, while the
+    diagonally scaled D^-1/2 M D^-1/2 has 2e2..3e2), and there the SX accelerations were off
+    by 1.3e-10..4.5e-10 (|a| ≈ 10..30) at all five states tried, whereas LAPACK's LU (the numpy
+    path) and this LTDL are within 2e-13 of the exact solution of the same rounded system
+    (q, G and Ġ v_i are bit-identical between the paths, the right-hand side agrees to 2e-13
+    of |b| ≈ 760 and M to 4e-15). A Cholesky-type factorisation of an SPD matrix needs no
+    pivoting and its error is governed by the scaled condition number. On MX,
+    :meth:`CoupledMultibody.aba` asks casadi for its ``"ldl"`` Linsol (within 1.5e-13 there),
+    not the default ``"qr"`` (sparse Householder QR: up to 1.1e-12)."""
+    n = M.shape[0]
+    sp = M.sparsity()
+
+    def nonzero(e) -> bool:
+        return not e.is_zero()
+
+    # A[i][j], j <= i: the lower triangle's nonzeros
+    A: list[dict[int, ca.SX]] = [{} for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            if sp.has_nz(i, j):
+                e = M[i, j]
+                if nonzero(e):
+                    A[i][j] = e
+    D: list = [None] * n
+    L: list[dict[int, ca.SX]] = [{} for _ in range(n)]
+    for k in reversed(range(n)):
+        d = A[k].get(k)
+        if d is None:
+            raise UsageError(f"aba: the reduced mass matrix has a structurally zero pivot at "
+                             f"independent coordinate {k} (a massless branch?)")
+        D[k] = d
+        row = {j: e for j, e in A[k].items() if j < k}
+        L[k] = {j: e / d for j, e in row.items()}
+        for i, lki in L[k].items():
+            Ai = A[i]
+            for j, akj in row.items():
+                if j <= i:
+                    Ai[j] = Ai[j] - lki * akj if j in Ai else -(lki * akj)
+    cols = []
+    for c in range(b.shape[1]):
+        z = [b[i, c] for i in range(n)]
+        for k in reversed(range(n)):  # Lᵀ z = b (z_k final once the rows below are done)
+            for j, lkj in L[k].items():
+                z[j] = z[j] - lkj * z[k]
+        x = [z[i] / D[i] for i in range(n)]  # D y = z
+        for i in range(n):  # L x = y
+            for j, lij in L[i].items():
+                x[i] = x[i] - lij * x[j]
+        cols.append(ca.vertcat(*x))
+    return ca.horzcat(*cols)
 
 
 # --- couplings ------------------------------------------------------------------------------------
@@ -459,7 +529,8 @@ class CoupledMultibody:
             tau_full=None) -> Array:
         """a_i solving M_i a_i = τ_i + Gᵀ τ_full − h_i (``tau_i`` on the independent
         coordinates, ``tau_full`` per coordinate of the full tree; both default to zero).
-        The name is Multibody's: the solve is a dense one of size nv."""
+        The name is Multibody's: the solve is one of size nv (LU on numbers, LᵀDL on SX,
+        casadi's ``"ldl"`` on MX; see ``_ltdl_solve_sx`` for why not ``ca.solve``)."""
         xp, x = self._inputs(f_ext or (), q_i=q_i, v_i=v_i, tau_i=tau_i, tau_full=tau_full)
         q, G, v, gamma = self._state(x["q_i"], x["v_i"], xp)
         mb = self.multibody
@@ -469,8 +540,10 @@ class CoupledMultibody:
         if x["tau_full"] is not None:
             rhs = rhs + G.T @ x["tau_full"]
         Mi = G.T @ mb.crba(q) @ G
+        if xp is SX:
+            return _ltdl_solve_sx(Mi, rhs)  # not ca.solve: see _ltdl_solve_sx
         if xp.symbolic:
-            return ca.solve(Mi, rhs)
+            return ca.solve(Mi, rhs, "ldl")  # MX: casadi's sparse LDLᵀ Linsol (not its "qr")
         return np.linalg.solve(Mi, rhs)
 
     forward_dynamics = aba
