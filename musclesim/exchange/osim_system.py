@@ -51,9 +51,11 @@ Dynamics, per part:
   v_n solves a f_L f_V(v_n) + beta v_n = f_T / cos alpha - f_PE, unique because the damping
   beta > 0 makes the left side strictly rising (16 bisection steps and 3 Newton steps in the
   expression, :meth:`OsimSystem._fiber_velocity`; the fibre is held at its minimum length as
-  OpenSim holds it). With the De Groote curves the right-hand side is ~17k casadi
-  instructions; with the file's Millard curves, whose Bezier curves are themselves inverted by
-  bisection, ~1.1M (fine for a simulation, heavy for an NLP).
+  OpenSim holds it). A Thelen2003Muscle has no damping: with ``curves="file"`` it gets
+  OpenSim's explicit fibre velocity instead (below). With the De Groote curves the
+  right-hand side is ~17k casadi instructions; with the file's Millard curves, whose Bezier
+  curves are themselves inverted by bisection, ~1.1M (fine for a simulation, heavy for an
+  NLP).
 * **DeGrooteFregly2016Muscle** (the file's class, whatever ``curves``; ``curves="file"``
   gives its own curves, :class:`~musclesim.model.curve_sets.DeGroote2016Curves` with
   ``opensim_curves=True`` and the file's properties): OpenSim's own rules, not Millard's
@@ -68,6 +70,38 @@ Dynamics, per part:
   is needed. The activation law below with b = the muscle's ``activation_dynamics_smoothing``
   (OpenSim's, default 0.1) in place of ``activation_smoothing``: OpenSim's own law is this
   smooth one.
+* **Thelen2003Muscle, compliant tendon** (``tendon="compliant"`` with ``curves="file"``;
+  :meth:`OsimSystem._thelen_compliant_muscle`): OpenSim 4.6's own rules, not the damped
+  balance above (a Thelen fibre has no damping, and OpenSim 4.6 has no rigid-tendon
+  Thelen2003Muscle). The activation is clamped to [minimum_activation, 1]; the state's fibre
+  length to the minimum fibre length (the pennation model's h/sin alpha_max, 0 for an
+  unpennated muscle), and alpha = asin(h/l_M) below alpha_max (alpha_max at and below the
+  minimum); F_T = F0 f_T((l_MT - l_M cos alpha)/l_Ts). The fibre velocity is Thelen's explicit
+  inverse of the force-velocity relation (OpenSim's ``calcdlceN``,
+  :func:`thelen_fiber_velocity`) at the active fibre force F_a = f_T/cos alpha - f_PE with
+  A = a f_L and c_a = 0.25 + 0.75 a::
+
+      v_n = c_a (F_a - A)/b,
+      b = A + F_a/Af (F_a <= A),   b = (2 + 2/Af)(Flen A - F_a)/(Flen - 1) (F_a > A)
+
+  for 0 < F_a < t Flen A (t = ``fv_linear_extrap_threshold``), and outside that the tangent
+  line at F_a = 0 (shortening: v_n = c_a (-1 + (1 + 1/Af) F_a/A)) or at F_a = t Flen A
+  (lengthening), so every tendon force gives one finite velocity (no root-finding, no
+  damping needed; far from equilibrium it reaches 1e3 to 1e5 m/s on leg6dof9musc, as in
+  OpenSim). Where the state's fibre length is at or below the minimum and v_n <= 0 the
+  fibre is held: v_n = 0 (OpenSim's ``isFiberStateClamped``; its f_V is then 1). The state
+  derivative is v_n v_max (= d(l_M/l_M0)/dt, OpenSim's fibre-length derivative over l_M0).
+  The file's Thelen properties (Af, Flen, the threshold, the curve shapes) are used as
+  written. Checked against OpenSim 4.6 on leg6dof9musc (tests/test_osim_thelen_compliant.py,
+  ``system_derivatives`` with compliant tendons: activations 0 to 1.3, fibres shortening and
+  lengthening on every branch, tendons slack and at the toe's end, fibres at and below the
+  minimum length, held and not): tendon forces within 2.1e-10 N, fibre lengths exact, fibre
+  velocities within 4.2e-13 of the state's largest, accelerations within 2.2e-12 of the
+  state's largest; :meth:`OsimSystem.fiber_equilibrium` within OpenSim's own
+  computeInitialFiberEquilibrium tolerance (1e-8 F0; 5e-10 m). With ``curves="degroote2016"``
+  a Thelen muscle is refused with a compliant tendon (undamped, and no inverse of its own).
+  The law has kinks (at F_a = 0, A and t Flen A, at the held fibre, the tendon's slack and
+  toe ends): fine for a simulation, not smooth for an NLP.
 * **Activation**: OpenSim's first-order law (Millard's and Thelen's activation model; the file's
   ``activation_time_constant`` tau_a and ``deactivation_time_constant`` tau_d), with its switch
   between the two rates made smooth as De Groote et al. (2016) do::
@@ -121,7 +155,9 @@ line, in file order, rather than being left out of the dynamics (:data:`MODELLED
 Checked against OpenSim 4.6 with every force of the file as written
 (tests/test_osim_system_jumper.py, on a jumper-like synthetic model with six limit forces
 and a HuntCrossleyForce, muscles off: OpenSim's Thelen2003Muscle has no rigid tendon):
-limit forces exact, contact forces 1.5e-13, accelerations of every coordinate 9.3e-13.
+limit forces exact, contact forces 1.5e-13, accelerations of every coordinate 9.3e-13. With
+the muscles on as compliant Thelen muscles (``curves="file", tendon="compliant"``), see the
+Thelen bullet above and docs/opensim.md.
 
 The whole right-hand side is one casadi ``SX`` function of (x, u) (:meth:`OsimSystem.rhs_function`),
 so a transcription gets exact derivatives and can compile it; :meth:`OsimSystem.rhs` evaluates
@@ -159,6 +195,10 @@ from .osim_skeleton import read_osim_skeleton
 MUSCLE_CURVES = ("degroote2016", "file")
 #: De Groote et al. (2016)'s steepness b of the activation switch (module doc)
 ACTIVATION_SMOOTHING = 10.0
+#: OpenSim's class name of a Thelen 2003 muscle
+THELEN = "Thelen2003Muscle"
+#: SimTK::Eps (the pennation model's "no pennation" test)
+EPS = float(np.finfo(float).eps)
 #: tendon models (module doc)
 TENDONS = ("rigid", "compliant")
 #: the compliant tendon's fibre-velocity solve: bisection steps on [-V, V] (normalised to
@@ -304,11 +344,13 @@ class OsimSystem:
                                  "'s explicit tendon_compliance_dynamics_mode only; 'implicit': "
                                  f"{', '.join(implicit)}")
             undamped = [m.name for m in self.muscles
-                        if not m.is_degroote and not m.fiber_damping > 0.0]
+                        if not m.is_degroote and not m.fiber_damping > 0.0
+                        and not (m.kind == THELEN and curves == "file")]
             if undamped:
                 raise UsageError(f"OsimSystem: tendon='compliant' needs fibre damping > 0 "
                                  f"(the fibre-velocity solve is unique only then); undamped: "
-                                 f"{', '.join(undamped)}")
+                                 f"{', '.join(undamped)} (a Thelen2003Muscle's own explicit "
+                                 "fibre velocity needs curves='file')")
         file_actuators, self.limit_forces = _file_forces(self.path, self.skeleton)
         self.contacts: list[SphereContact] = [*read_osim_contacts(self.path), *contacts]
         #: the file's HuntCrossleyForces, one entry per half-space/sphere pair (module doc)
@@ -469,6 +511,12 @@ class OsimSystem:
                 lengths_n.append(ln)
                 rates.append(rate)
                 continue
+            if m.kind == THELEN and self.tendon == "compliant":
+                force, ln, rate = self._thelen_compliant_muscle(m, c, lmt[k], a[k], fiber[k])
+                forces.append(force)
+                lengths_n.append(ln)
+                rates.append(rate)
+                continue
             a_k = ca.fmax(a[k], m.minimum_activation)  # OpenSim's clamp
             h, lm0 = m.parallelogram_height, m.optimal_fiber_length
             vmax = m.max_contraction_velocity * lm0
@@ -534,6 +582,33 @@ class OsimSystem:
         fv = (ft / cos_a - passive) / (a * c.active_force_length(ln, CA))
         vn = c.force_velocity_inverse(fv, CA)
         return m.max_isometric_force * ft, ln, vn * vmax / lm0
+
+    def _thelen_compliant_muscle(self, m: OsimMuscle, c, lmt, a, fiber) -> tuple[Any, Any, Any]:
+        """One Thelen2003Muscle with a compliant tendon, as OpenSim 4.6's
+        ``calcMuscleLengthInfo`` / ``calcFiberVelocityInfo`` compute it (module doc): (tendon
+        force, l_M/l_M0, d(l_M/l_M0)/dt). The activation clamped to [minimum_activation, 1],
+        the fibre length to the minimum fibre length; the fibre velocity Thelen's explicit
+        inverse of the force-velocity relation (:func:`thelen_fiber_velocity`) at
+        a f_L f_V = f_T/cos alpha - f_PE, and 0 where the state's fibre length is at or below
+        the minimum and that velocity is <= 0 (OpenSim's ``isFiberStateClamped``)."""
+        a = ca.fmin(ca.fmax(a, m.minimum_activation), 1.0)
+        h, lm0 = m.parallelogram_height, m.optimal_fiber_length
+        lmin = m.minimum_fiber_length
+        lm = ca.fmax(fiber * lm0, lmin)
+        ln = lm / lm0
+        if m.pennation_angle_at_optimal > EPS:  # MuscleFixedWidthPennationModel's angle
+            amax = m.maximum_pennation_angle
+            sin_phi = h / lm
+            inside = ca.if_else(sin_phi < math.sin(amax), ca.asin(ca.fmin(sin_phi, 1.0)), amax)
+            phi = ca.if_else(lm > m.pennated_minimum_fiber_length, inside, amax)
+            cos_a = ca.cos(phi)
+        else:
+            cos_a = 1.0
+        ft = c.tendon_force_length((lmt - lm * cos_a) / m.tendon_slack_length, CA)
+        passive = c.passive_force_length(ln, CA) if self.passive_fiber_forces else 0.0
+        vn = thelen_fiber_velocity(c, a, c.active_force_length(ln, CA), ft / cos_a - passive)
+        vn = ca.if_else(ca.logic_and(fiber * lm0 <= lmin, vn <= 0.0), 0.0, vn)
+        return m.max_isometric_force * ft, ln, vn * m.max_contraction_velocity
 
     def _floor(self, f) -> Any:
         """max(f, 0), or with ``force_smoothing`` w > 0 the smooth (f + sqrt(f^2 + w^2))/2,
@@ -942,6 +1017,31 @@ class OsimSystem:
                                  iterations=int(stats["iter_count"]))
 
 
+def thelen_fiber_velocity(c: Thelen2003Curves, a, fal, fm) -> Any:
+    """OpenSim 4.6's ``Thelen2003Muscle::calcdlceN`` in casadi: the normalised fibre velocity
+    (v_M/(v_max l_M0), lengthening positive) at activation a, active force-length multiplier
+    fal and active fibre force fm = a f_L f_V [F0] (module doc). With A = a fal, c_a = 0.25 +
+    0.75 a, Af, Flen and the threshold t of ``c``: c_a (fm - A)/b, b = A + fm/Af (fm <= A) or
+    (2 + 2/Af)(Flen A - fm)/(Flen - 1) (fm > A), for 0 < fm < t Flen A; outside, the tangent
+    line of that at fm0 = 0 (shortening) or fm0 = t Flen A (lengthening). OpenSim's own
+    algebra and branch tests, on fm rather than on f_V = fm/A."""
+    af, flen, thresh = c.af, c.flen, c.fv_linear_extrap_threshold
+    afl = a * fal
+    scale = 0.25 + 0.75 * a
+    ecc = 2.0 + 2.0 / af
+    asy_e = afl * flen
+    b_in = ca.if_else(fm <= afl, afl + fm / af, (ecc * (afl * flen - fm)) / (flen - 1.0))
+    inside = scale * (fm - afl) / b_in
+    concentric = fm <= 0.0
+    fm0 = ca.if_else(concentric, 0.0, thresh * asy_e)
+    b0 = ca.if_else(concentric, afl + fm0 / af, (ecc * (afl * flen - fm0)) / (flen - 1.0))
+    db = ca.if_else(concentric, 1.0 / af, (ecc * (-1.0)) / (flen - 1.0))
+    dlce0 = scale * (fm0 - afl) / b0
+    slope = scale * 1.0 / b0 - (scale * (fm0 - afl) / (b0 * b0)) * db
+    outside = dlce0 + slope * (fm - fm0)
+    return ca.if_else(ca.logic_and(fm > 0.0, fm < asy_e * thresh), inside, outside)
+
+
 #: the ForceSet classes OsimSystem models (module doc); any other force is refused by name
 MODELLED_FORCES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle",
                    "DeGrooteFregly2016Muscle", "SmoothSphereHalfSpaceForce",
@@ -1084,4 +1184,4 @@ class StaticEquilibrium:
 
 
 __all__ = ["ACTIVATION_SMOOTHING", "MUSCLE_CURVES", "CoordinateActuator",
-           "CoordinateLimitForce", "OsimSystem", "StaticEquilibrium"]
+           "CoordinateLimitForce", "OsimSystem", "StaticEquilibrium", "thelen_fiber_velocity"]
