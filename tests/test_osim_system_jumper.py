@@ -10,9 +10,9 @@ and two ContactSpheres, the file's KneeLimit) with five more CoordinateLimitForc
 translational coordinate: metres, N/m), on the patella angle (a coordinate coupled to the knee
 by a constraint, with ``compute_dissipation_energy``), on the locked subtalar coordinate, and
 one on the ankle with ``appliesForce`` false. Its Thelen2003Muscles do not apply force here
-(``appliesForce`` false in our copy, removed from OpenSim's): OpenSim 4.6's Thelen2003Muscle
-has no rigid-tendon mode and OsimSystem has no undamped compliant one, so the muscles cannot be
-compared; the skeleton, the limit forces and the contacts are all that acts.
+(``appliesForce`` false in our copy, removed from OpenSim's), so the skeleton, the limit forces
+and the contacts are all that acts; the compliant Thelen muscles are checked against OpenSim in
+tests/test_osim_thelen_compliant.py.
 
 States (:data:`REGIONS`, :data:`STATES`): each limited coordinate set in turn beyond its
 lower transition, inside it, between the limits, inside the upper transition and beyond it
