@@ -139,7 +139,7 @@ def make_states(system: OsimSystem, seed: int) -> dict[str, list[dict]]:
 def fibre_kinematics(system: OsimSystem, qi: np.ndarray, vi: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(l_MT, v_MT, l_M, v_M) per muscle from the readers (the rigid tendon of the module doc
-    of osim_system: l_M = sqrt(h^2 + (l_MT - l_Ts)^2) held at the minimum fibre length,
+    of osim_muscle_laws: l_M = sqrt(h^2 + (l_MT - l_Ts)^2) held at the minimum fibre length,
     v_M = cos(alpha) v_MT, zero where held)."""
     lengths, arms = system.paths.lengths_and_moment_arms(qi)
     rows = [system.paths.names.index(m.name) for m in system.muscles]

@@ -4,7 +4,7 @@ The system: ``OsimSystem(leg6dof9musc.osim, curves="file", tendon="compliant")``
 Thelen2003Muscles with the file's curve properties, the patella coupled to the knee angle);
 its state holds each normalised fibre length, and the fibre velocity is OpenSim's explicit
 inverse of Thelen's force-velocity relation (``calcdlceN``), held at 0 where the fibre is at
-its minimum length and would shorten (module doc of :mod:`musclesim.exchange.osim_system`).
+its minimum length and would shorten (module doc of :mod:`musclesim.exchange.osim_muscle_laws`).
 The oracle (:mod:`musclesim.exchange.opensim_oracle`, ``system_derivatives`` with
 ``ignore_tendon_compliance`` false) loads the same file in OpenSim 4.6, sets the coordinates
 (dependent ones from the coupling), speeds, activations, excitations and fibre lengths (m)
