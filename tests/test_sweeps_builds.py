@@ -115,6 +115,45 @@ def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
     assert [p.name for p in cache.glob("sweeps_*.so")]  # the fast build stays
 
 
+def test_a_process_killed_by_sigterm_leaves_no_compiler_behind(tmp_path):
+    """As above, but the child is stopped by SIGTERM (``kill``, ``timeout``) while its
+    optimised build runs: Python's default SIGTERM skips atexit, and the compiler, in a
+    session of its own, went on alone (it did: 9 GB for minutes after a killed run)."""
+    child = textwrap.dedent(f"""
+        import sys, time
+        sys.path.insert(0, {str(ROOT / "tests")!r})
+        import musclesim as ms
+        from musclesim.native.sweeps import StepSweeps
+        from musclesim.tasks import cmj as C
+        from musclesim.ocp.transcription import transcribe
+        model = ms.load_model()
+        p = C.build_problem(model).with_horizon(1.0).problem
+        sh = transcribe(p, C.method(model, nodes=6, steps=800, verbose=False)).shooting
+        sw = StepSweeps(sh.map.step, nadj=sh.engine.nadj)
+        assert sw.upgrade is not None and not sw.upgrade.exists()
+        print("started", flush=True)
+        time.sleep(120)
+    """)
+    env = dict(os.environ, MUSCLESIM_CACHE=str(tmp_path), MUSCLESIM_BACKGROUND_BUILD="1",
+               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-c", child], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "started", proc.stderr.read()
+        time.sleep(1.0)
+        ps = subprocess.run(["ps", "-eww", "-o", "args"], capture_output=True, text=True).stdout
+        assert str(tmp_path) in ps  # the compiler runs (the oracle below can fail)
+        proc.terminate()  # SIGTERM
+        assert proc.wait(timeout=30) == -15  # it still ends by SIGTERM
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    time.sleep(1.0)
+    ps = subprocess.run(["ps", "-eww", "-o", "args"], capture_output=True, text=True).stdout
+    assert str(tmp_path) not in ps, [line for line in ps.splitlines() if str(tmp_path) in line]
+    assert not [p for p in (tmp_path / "casadi-c").iterdir() if p.is_dir()]
+
+
 def test_fast_only_uses_the_fast_build_and_starts_no_other(tmp_path, monkeypatch):
     """MUSCLESIM_BACKGROUND_BUILD=fast (the test session's setting): the fast build, no
     upgrade pending, no optimised library appears; an optimised one already built is used."""

@@ -133,6 +133,7 @@ def build_in_background(src: str | Sequence[tuple[str, tuple[str, ...]]], name: 
     path = library_path(src, name, flags=flags, key_extra=key_extra)
     if path.exists() or (path in _BACKGROUND and _BACKGROUND[path].is_alive()):
         return path
+    _stop_compilers_on_sigterm()
 
     def work() -> None:
         try:
@@ -212,6 +213,29 @@ def _stop_compilers() -> None:
         if proc.poll() is None:
             _kill(proc)
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _stop_compilers_on_sigterm() -> None:
+    """Make a SIGTERM (``kill``, ``timeout``, a CI runner stopping a job) stop the background
+    compilers too. Python's default SIGTERM ends the process without running atexit, and the
+    compilers run in their own sessions (:func:`_spawn`), so they would go on alone: a 25 MB
+    kernel at -O1 held 9 GB for minutes after its run was killed. Installed once, from the main
+    thread, only where SIGTERM still has its default action; the handler stops the compilers
+    and then ends the process by the default action, as before."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+            return
+
+        def on_sigterm(signum: int, frame: Any) -> None:
+            _stop_compilers()
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        signal.signal(signal.SIGTERM, on_sigterm)
+    except (ValueError, OSError):  # no signals here (e.g. an embedded interpreter)
+        return
 
 
 def _spawn(cmd: list[str], scratch: Path) -> subprocess.Popen:
