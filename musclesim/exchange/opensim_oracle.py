@@ -774,24 +774,9 @@ def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     ``getControl`` and ``getActuation``, and each contact force's ``getRecordValues``
     (``contact``: the first three are the force on the sphere in ground)."""
     om = osim.Model(om)  # a copy: the muscles' properties and the added components
-    rigid = bool(job.get("ignore_tendon_compliance", True))
-    for i in range(om.getMuscles().getSize()):
-        om.updMuscles().get(i).set_ignore_tendon_compliance(rigid)
-    if job.get("spheres"):
-        _add_sphere_contacts(osim, om, job)
-    for aj in job.get("coordinate_actuators", []):
-        act = osim.CoordinateActuator(str(aj["coordinate"]))
-        act.setName(str(aj["name"]))
-        act.setOptimalForce(float(aj["optimal_force"]))
-        om.addForce(act)
-    s = om.initSystem()
-    contact = _contact_forces(osim, om, job) if job.get("spheres") else []
-    coords = om.getCoordinateSet()
-    cs = [coords.get(i) for i in range(coords.getSize())]
+    s, contact, cs, acts = _configured(osim, om, job)
     muscles = om.getMuscles()
     ms = [muscles.get(i) for i in range(muscles.getSize())]
-    acts = [osim.ScalarActuator.safeDownCast(om.getForceSet().get(str(aj["name"])))
-            for aj in job.get("coordinate_actuators", [])]
     names = [om.getStateVariableNames().get(i) for i in range(om.getNumStateVariables())]
     rows = []
     for st in job.get("states", []):
@@ -802,16 +787,7 @@ def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
             if m.getName() in st.get("fiber_lengths", {}):
                 _with_fiber_length(osim, m).setFiberLength(
                     s, float(st["fiber_lengths"][m.getName()]))
-        om.realizeVelocity(s)
-        controls = osim.Vector(om.getNumControls(), 0.0)
-        for m in ms:
-            e = float(st.get("excitations", {}).get(m.getName(), 0.0))
-            m.setControls(osim.Vector(1, e), controls)
-        for a in acts:
-            a.setControls(osim.Vector(1, float(st.get("controls", {}).get(a.getName(), 0.0))),
-                          controls)
-        om.setControls(s, controls)
-        om.realizeAcceleration(s)
+        _set_controls(osim, om, s, ms, acts, st)
         out_m = {}
         for m in ms:
             out_m[m.getName()] = {
@@ -825,10 +801,7 @@ def _system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
                 "active_force_length": m.getActiveForceLengthMultiplier(s),
                 "force_velocity": m.getForceVelocityMultiplier(s),
                 "passive_force": m.getPassiveForceMultiplier(s)}
-        record = {}
-        for f in contact:
-            v = f.getRecordValues(s)
-            record[f.getName()] = [v.get(i) for i in range(v.size())]
+        record = _records(contact, s)
         rows.append({
             "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
             "state_derivatives": {n: om.getStateVariableDerivativeValue(s, n) for n in names},
@@ -885,22 +858,8 @@ def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     for vj in job.get("variants", []):
         m = osim.Model(saved)
         rigid = bool(vj.get("ignore_tendon_compliance", True))
-        for i in range(m.getMuscles().getSize()):
-            m.updMuscles().get(i).set_ignore_tendon_compliance(rigid)
-        if vj.get("spheres"):
-            _add_sphere_contacts(osim, m, vj)
-        for aj in vj.get("coordinate_actuators", []):
-            act = osim.CoordinateActuator(str(aj["coordinate"]))
-            act.setName(str(aj["name"]))
-            act.setOptimalForce(float(aj["optimal_force"]))
-            m.addForce(act)
-        s = m.initSystem()
-        contact = _contact_forces(osim, m, vj) if vj.get("spheres") else []
-        coords = m.getCoordinateSet()
-        cs = [coords.get(i) for i in range(coords.getSize())]
+        s, contact, cs, acts = _configured(osim, m, vj)
         ms = muscles_of(m)
-        acts = [osim.ScalarActuator.safeDownCast(m.getForceSet().get(str(aj["name"])))
-                for aj in vj.get("coordinate_actuators", [])]
         rows = []
         for st in vj.get("states", []):
             _set_coordinates(cs, s, st)
@@ -910,16 +869,7 @@ def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
                 if d.getName() in st.get("normalized_tendon_forces", {}):
                     d.setNormalizedTendonForce(
                         s, float(st["normalized_tendon_forces"][d.getName()]))
-            m.realizeVelocity(s)
-            controls = osim.Vector(m.getNumControls(), 0.0)
-            for d in ms:
-                e = float(st.get("excitations", {}).get(d.getName(), 0.0))
-                d.setControls(osim.Vector(1, e), controls)
-            for a in acts:
-                a.setControls(osim.Vector(1, float(st.get("controls", {}).get(a.getName(),
-                                                                                0.0))), controls)
-            m.setControls(s, controls)
-            m.realizeAcceleration(s)
+            _set_controls(osim, m, s, ms, acts, st)
             out_m = {}
             for d in ms:
                 row = {"activation": d.getActivation(s), "excitation": d.getExcitation(s),
@@ -939,13 +889,9 @@ def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
                     row["normalized_tendon_force_rate"] = d.getStateVariableDerivativeValue(
                         s, "normalized_tendon_force")
                 out_m[d.getName()] = row
-            record = {}
-            for f in contact:
-                v = f.getRecordValues(s)
-                record[f.getName()] = [v.get(i) for i in range(v.size())]
             rows.append({
                 "udot": {c.getName(): c.getAccelerationValue(s) for c in cs},
-                "muscles": out_m, "contact": record,
+                "muscles": out_m, "contact": _records(contact, s),
                 "actuators": {a.getName(): {"control": a.getControl(s),
                                             "actuation": a.getActuation(s)} for a in acts}})
         out["variants"].append({"ignore_tendon_compliance": rigid,
@@ -984,6 +930,54 @@ def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
                         res[d.getName()] = {"error": str(exc)[-500:]}
                 rows.append({"activation": float(a), "muscles": res})
         out["equilibrium"] = rows
+    return out
+
+
+def _configured(osim, m, job: dict[str, Any]) -> tuple[Any, list[Any], list[Any], list[Any]]:
+    """Set every muscle of ``m`` rigid or compliant (``ignore_tendon_compliance``, default
+    rigid), add the job's sphere contacts and coordinate actuators, and initialise the system:
+    (state, contact forces, coordinates, the added actuators)."""
+    rigid = bool(job.get("ignore_tendon_compliance", True))
+    for i in range(m.getMuscles().getSize()):
+        m.updMuscles().get(i).set_ignore_tendon_compliance(rigid)
+    if job.get("spheres"):
+        _add_sphere_contacts(osim, m, job)
+    for aj in job.get("coordinate_actuators", []):
+        act = osim.CoordinateActuator(str(aj["coordinate"]))
+        act.setName(str(aj["name"]))
+        act.setOptimalForce(float(aj["optimal_force"]))
+        m.addForce(act)
+    s = m.initSystem()
+    contact = _contact_forces(osim, m, job) if job.get("spheres") else []
+    coords = m.getCoordinateSet()
+    cs = [coords.get(i) for i in range(coords.getSize())]
+    acts = [osim.ScalarActuator.safeDownCast(m.getForceSet().get(str(aj["name"])))
+            for aj in job.get("coordinate_actuators", [])]
+    return s, contact, cs, acts
+
+
+def _set_controls(osim, m, s, muscles: list[Any], actuators: list[Any],
+                  st: dict[str, Any]) -> None:
+    """Realise velocity, set the state's muscle excitations and actuator controls (0 where
+    not given) and realise the accelerations."""
+    m.realizeVelocity(s)
+    controls = osim.Vector(m.getNumControls(), 0.0)
+    for d in muscles:
+        e = float(st.get("excitations", {}).get(d.getName(), 0.0))
+        d.setControls(osim.Vector(1, e), controls)
+    for a in actuators:
+        a.setControls(osim.Vector(1, float(st.get("controls", {}).get(a.getName(), 0.0))),
+                      controls)
+    m.setControls(s, controls)
+    m.realizeAcceleration(s)
+
+
+def _records(contact: list[Any], s) -> dict[str, list[float]]:
+    """Each contact force's getRecordValues at s."""
+    out = {}
+    for f in contact:
+        v = f.getRecordValues(s)
+        out[f.getName()] = [v.get(i) for i in range(v.size())]
     return out
 
 

@@ -147,16 +147,26 @@ def sphere_contact_forces(skeleton: OsimSkeleton, contacts: list[SphereContact],
     """Every contact's kinematics, force, contact point and generalised forces at (q_i, v_i)
     (module doc; numpy). Contacts whose ``applies_force`` is False count zero in ``tau``
     (and in their row of ``taus``) unless ``only_applied`` is False."""
+    return _contact_state(skeleton, q_i, v_i, [
+        (s.sphere.frame, s.sphere.location, s.applies_force,
+         lambda c, vc, w, s=s: s.sphere.force(c, vc, w, plane=s.plane)) for s in contacts],
+        only_applied)
+
+
+def _contact_state(skeleton: OsimSkeleton, q_i, v_i, items: list[tuple[str, Any, bool, Any]],
+                   only_applied: bool) -> ContactState:
+    """The ContactState of ``items`` (body, point in it, whether its force applies, the law
+    (c, v_c, w) -> (F, P) in ground): each point's kinematics, force, contact point and
+    tau = J_cᵀ F + J_wᵀ ((P - c) × F), zero where the force does not apply (unless
+    ``only_applied`` is False)."""
     vi = np.asarray(v_i, float)
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in
-                                         ("c", "v", "w", "F", "P", "tau")}
-    for contact in contacts:
-        s = contact.sphere
-        c, _, Jc, Jw = body_point_kinematics(skeleton, q_i, s.frame, s.location)
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("c", "v", "w", "F", "P", "tau")}
+    for body, location, applies, law in items:
+        c, _, Jc, Jw = body_point_kinematics(skeleton, q_i, body, location)
         vc, w = Jc @ vi, Jw @ vi
-        F, P = (np.asarray(x, float) for x in s.force(c, vc, w, plane=contact.plane))
+        F, P = (np.asarray(x, float) for x in law(c, vc, w))
         tau = Jc.T @ F + Jw.T @ np.cross(P - c, F)
-        if only_applied and not contact.applies_force:
+        if only_applied and not applies:
             tau = np.zeros_like(tau)
         for key, val in zip(("c", "v", "w", "F", "P", "tau"), (c, vc, w, F, P, tau),
                             strict=True):
@@ -370,28 +380,12 @@ def hunt_crossley_contact_forces(skeleton: OsimSkeleton, contacts: list[HuntCros
     (q_i, v_i) in the independent coordinates (numpy; the same kinematics and tau = J_Pᵀ F as
     :func:`sphere_contact_forces`, the force of :func:`hunt_crossley_force`). Pairs whose force
     does not apply count zero in ``tau`` unless ``only_applied`` is False."""
-    vi = np.asarray(v_i, float)
-    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("c", "v", "w", "F", "P", "tau")}
-    for contact in contacts:
-        c, _, Jc, Jw = body_point_kinematics(skeleton, q_i, contact.body, contact.location)
-        vc, w = Jc @ vi, Jw @ vi
-        F, P = hunt_crossley_force(c, vc, w, contact.radius, contact.plane,
-                                   contact.plane_material, contact.sphere_material,
-                                   contact.transition_velocity)
-        tau = Jc.T @ F + Jw.T @ np.cross(P - c, F)
-        if only_applied and not contact.applies_force:
-            tau = np.zeros_like(tau)
-        for key, val in zip(("c", "v", "w", "F", "P", "tau"), (c, vc, w, F, P, tau),
-                            strict=True):
-            rows[key].append(val)
-    nv = skeleton.coupled().nv
-
-    def stack(key: str, width: int) -> np.ndarray:
-        return np.array(rows[key]) if rows[key] else np.zeros((0, width))
-
-    taus = stack("tau", nv)
-    return ContactState(stack("c", 3), stack("v", 3), stack("w", 3), stack("F", 3),
-                        stack("P", 3), taus, taus.sum(axis=0))
+    return _contact_state(skeleton, q_i, v_i, [
+        (c.body, c.location, c.applies_force,
+         lambda x, vx, w, c=c: hunt_crossley_force(x, vx, w, c.radius, c.plane,
+                                                   c.plane_material, c.sphere_material,
+                                                   c.transition_velocity))
+        for c in contacts], only_applied)
 
 
 def hunt_crossley_force_casadi(centre, velocity, omega, contact: HuntCrossleyContact
