@@ -367,13 +367,7 @@ def _skeleton(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
     names = [c.getName() for c in cs]
     nu = s.getNU()
     matter = om.getMatterSubsystem()
-    probe = osim.State(s)
-    u_index = {}
-    for c in cs:  # the slot of u a coordinate's speed is
-        probe.setU(osim.Vector(nu, 0.0))
-        c.setSpeedValue(probe, 1.0)
-        u = [probe.getU().get(i) for i in range(nu)]
-        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    u_index = _u_indices(osim, s, cs)  # the slot of u a coordinate's speed is
     bodies = om.getBodySet()
     bs = [bodies.get(i) for i in range(bodies.getSize())]
 
@@ -542,13 +536,7 @@ def _sphere_contacts(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     cs = [coords.get(i) for i in range(coords.getSize())]
     nu = s.getNU()
     matter = om.getMatterSubsystem()
-    probe = osim.State(s)
-    u_index = {}
-    for c in cs:
-        probe.setU(osim.Vector(nu, 0.0))
-        c.setSpeedValue(probe, 1.0)
-        u = [probe.getU().get(i) for i in range(nu)]
-        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    u_index = _u_indices(osim, s, cs)
     bodies = om.getBodySet()
     nb = 1 + max(int(bodies.get(i).getMobilizedBodyIndex()) for i in range(bodies.getSize()))
 
@@ -616,13 +604,7 @@ def _jumper_hunt_crossley(osim, om, s, job: dict[str, Any]) -> dict[str, Any]:
     cs = [coords.get(i) for i in range(coords.getSize())]
     nu = s.getNU()
     matter = om.getMatterSubsystem()
-    probe = osim.State(s)
-    u_index = {}
-    for c in cs:
-        probe.setU(osim.Vector(nu, 0.0))
-        c.setSpeedValue(probe, 1.0)
-        u = [probe.getU().get(i) for i in range(nu)]
-        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    u_index = _u_indices(osim, s, cs)
 
     def udot(on: bool) -> list[float]:
         for f in hcs:
@@ -676,13 +658,7 @@ def _jumper_system_derivatives(osim, om, job: dict[str, Any]) -> dict[str, Any]:
     ms = [muscles.get(i) for i in range(muscles.getSize())]
     nu = s.getNU()
     matter = om.getMatterSubsystem()
-    probe = osim.State(s)
-    u_index = {}
-    for c in cs:
-        probe.setU(osim.Vector(nu, 0.0))
-        c.setSpeedValue(probe, 1.0)
-        u = [probe.getU().get(i) for i in range(nu)]
-        u_index[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
+    u_index = _u_indices(osim, s, cs)
     motion = {int(osim.Coordinate.Rotational): "rotational",
               int(osim.Coordinate.Translational): "translational",
               int(osim.Coordinate.Coupled): "coupled"}
@@ -930,6 +906,20 @@ def _degroote_system(osim, om, job: dict[str, Any]) -> dict[str, Any]:
                         res[d.getName()] = {"error": str(exc)[-500:]}
                 rows.append({"activation": float(a), "muscles": res})
         out["equilibrium"] = rows
+    return out
+
+
+def _u_indices(osim, s, cs: list[Any]) -> dict[str, int]:
+    """Each coordinate's index in Simbody's mobility vector u (the entry a unit speed of the
+    coordinate sets, on a copy of s)."""
+    nu = s.getNU()
+    probe = osim.State(s)
+    out = {}
+    for c in cs:
+        probe.setU(osim.Vector(nu, 0.0))
+        c.setSpeedValue(probe, 1.0)
+        u = [probe.getU().get(i) for i in range(nu)]
+        out[c.getName()] = max(range(nu), key=lambda i: abs(u[i]))
     return out
 
 
