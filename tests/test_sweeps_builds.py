@@ -86,10 +86,11 @@ def test_first_use_runs_the_fast_build_and_swaps_in_the_optimised(tmp_path, monk
     assert again.upgrade is None and again.library == sw.library
 
 
-def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
-    """The jump's optimised build takes ~18 s; the child exits right after starting it."""
-    child = textwrap.dedent(f"""
-        import sys
+def _child(then: str = "") -> str:
+    """A child process that starts the jump's optimised sweeps build (~18 s) in the background,
+    prints "started", then runs ``then``."""
+    return textwrap.dedent(f"""
+        import sys, time
         sys.path.insert(0, {str(ROOT / "tests")!r})
         import musclesim as ms
         from musclesim.native.sweeps import StepSweeps
@@ -101,9 +102,17 @@ def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
         sw = StepSweeps(sh.map.step, nadj=sh.engine.nadj)
         assert sw.upgrade is not None and not sw.upgrade.exists()
         print("started", flush=True)
-    """)
-    env = dict(os.environ, MUSCLESIM_CACHE=str(tmp_path), MUSCLESIM_BACKGROUND_BUILD="1",
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    """) + then
+
+
+def _env(tmp_path: Path) -> dict[str, str]:
+    return dict(os.environ, MUSCLESIM_CACHE=str(tmp_path), MUSCLESIM_BACKGROUND_BUILD="1",
+                PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def test_an_exiting_process_leaves_no_compiler_behind(tmp_path):
+    """The jump's optimised build takes ~18 s; the child exits right after starting it."""
+    child, env = _child(), _env(tmp_path)
     out = subprocess.run([sys.executable, "-c", child], env=env, capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0 and "started" in out.stdout, out.stderr
@@ -119,23 +128,7 @@ def test_a_process_killed_by_sigterm_leaves_no_compiler_behind(tmp_path):
     """As above, but the child is stopped by SIGTERM (``kill``, ``timeout``) while its
     optimised build runs: Python's default SIGTERM skips atexit, and the compiler, in a
     session of its own, went on alone (it did: 9 GB for minutes after a killed run)."""
-    child = textwrap.dedent(f"""
-        import sys, time
-        sys.path.insert(0, {str(ROOT / "tests")!r})
-        import musclesim as ms
-        from musclesim.native.sweeps import StepSweeps
-        from musclesim.tasks import cmj as C
-        from musclesim.ocp.transcription import transcribe
-        model = ms.load_model()
-        p = C.build_problem(model).with_horizon(1.0).problem
-        sh = transcribe(p, C.method(model, nodes=6, steps=800, verbose=False)).shooting
-        sw = StepSweeps(sh.map.step, nadj=sh.engine.nadj)
-        assert sw.upgrade is not None and not sw.upgrade.exists()
-        print("started", flush=True)
-        time.sleep(120)
-    """)
-    env = dict(os.environ, MUSCLESIM_CACHE=str(tmp_path), MUSCLESIM_BACKGROUND_BUILD="1",
-               PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    child, env = _child("time.sleep(120)\n"), _env(tmp_path)
     proc = subprocess.Popen([sys.executable, "-c", child], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
