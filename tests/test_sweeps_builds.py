@@ -164,6 +164,23 @@ def test_fast_only_uses_the_fast_build_and_starts_no_other(tmp_path, monkeypatch
     assert StepSweeps(sh.map.step, nadj=2).library == best.library != sw.library
 
 
+def test_a_very_large_source_keeps_its_fast_build(tmp_path, monkeypatch):
+    """A source over compiled.LARGE_SOURCE (here lowered to 100 characters) gets its -O0 build
+    and no optimised one, even with background builds on; a smaller one gets both."""
+    monkeypatch.setenv("MUSCLESIM_CACHE", str(tmp_path))
+    monkeypatch.setenv("MUSCLESIM_BACKGROUND_BUILD", "1")
+    monkeypatch.setattr(compiled, "LARGE_SOURCE", 100)
+    big = "double f(double x) { return 2.0 * x; }\n" + "/* padding */\n" * 20
+    lib, upgrade = compiled.build_staged(big, "large_source_test")
+    assert lib.exists() and upgrade is None
+    compiled.wait_for_background_builds()
+    assert [p.name for p in (tmp_path / "casadi-c").glob("large_source_test_*.so")] == [lib.name]
+    small = "double f(double x) { return 3.0 * x; }\n"
+    lib2, upgrade2 = compiled.build_staged(small, "large_source_test")
+    compiled.wait_for_background_builds()
+    assert upgrade2 is not None and upgrade2.exists() and upgrade2 != lib2
+
+
 def test_batched_function_swaps_in_its_optimised_build(tmp_path, monkeypatch):
     """BatchedFunction (multiple shooting's step Jacobians) builds like the sweeps: a quick
     -O0 library at once, the optimised one in the background, swapped in at the first call

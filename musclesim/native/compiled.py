@@ -166,6 +166,12 @@ def fast_builds_only() -> bool:
 
 #: The quick first build of a library (:func:`build_staged`): ~1-3 s to compile, 3-4x slower.
 FAST_FLAGS: tuple[str, ...] = ("-O0", "-fPIC", "-shared")
+#: Sources larger than this (characters of C) keep their -O0 build and start no optimised one:
+#: the multiple-shooting step Jacobian of gait10dof18musc on contact spheres is 25 MB of C,
+#: compiled at -O0 in 96 s, while gcc -O2 on it held 9 GB of memory and had not finished after
+#: 20 minutes (2-core EPYC, 24 GB); the same model's collocation blocks, 5 MB of C, build at -O1
+#: in 53 s.
+LARGE_SOURCE = 12_000_000
 
 
 def build_staged(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
@@ -190,6 +196,11 @@ def build_staged(src: str | Sequence[tuple[str, tuple[str, ...]]], name: str, *,
     else:
         lib = build_library(quick, name, key_extra=key_extra)
     if fast_builds_only():
+        return lib, None
+    size = len(src) if isinstance(src, str) else sum(len(part) for part, _ in src)
+    if size > LARGE_SOURCE:
+        log.info("%s: %.0f MB of C: the unoptimised build stays (an optimised build of a source "
+                 "this large needs gigabytes of memory and many minutes)", name, size / 1e6)
         return lib, None
     upgrade = build_in_background(src, name, flags=flags, key_extra=key_extra)
     log.info("%s: using the unoptimised build while the optimised one compiles in the "
