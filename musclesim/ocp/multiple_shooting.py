@@ -163,7 +163,6 @@ class SegmentedShooting(Transcription):
         self.ncin = self.ineq_rows.size + self.n_path
         self.lbw = np.concatenate([tr.lb, np.full(self.n_cont, -np.inf)])
         self.ubw = np.concatenate([tr.ub, np.full(self.n_cont, np.inf)])
-        self._row_maps: dict[tuple[int, int], Any] = {}
         self._cache: tuple[bytes, dict] | None = None
         self._dcache: tuple[bytes, tuple] | None = None
 
@@ -247,9 +246,9 @@ class SegmentedShooting(Transcription):
                 Cbar[k - a] = (lam @ B[k]).T
                 lam = lam @ A[k]
             d_start.append(lam)
-            d_z.append(self._rows_vjp(r["z"], a, Cbar).T)  # (ny, nz)
+            d_z.append(self.controls.vjp(r["z"], Cbar, start=a).T)  # (ny, nz)
         # the final grid point's outputs: o_R(y_R, c_R), y_R = end of the last segment
-        dO_z = Ao_R @ d_z[-1] + self._rows_vjp(r["z"], R, Bo_R.T[None]).T  # (no, nz)
+        dO_z = Ao_R @ d_z[-1] + self.controls.vjp(r["z"], Bo_R.T[None], start=R).T  # (no, nz)
         dO_start = Ao_R @ d_start[-1]  # (no, ny) w.r.t. the last segment's start
 
         def wrt_w(seg: int, dz: np.ndarray, dstart: np.ndarray) -> np.ndarray:
@@ -280,25 +279,6 @@ class SegmentedShooting(Transcription):
         rows_in = [wrt_w(last, dO_z[self.ineq_rows], dO_start[self.ineq_rows]),
                    aug[self.run:]]
         return gJ, np.vstack(rows_eq), np.vstack(rows_in)
-
-    def _rows_vjp(self, z: np.ndarray, a: int, Cbar: np.ndarray) -> np.ndarray:
-        """z̄ (nz, nadj) for adjoints C̄ (n, nc, nadj) of the step inputs of grid rows a..a+n-1
-        only: for nodal controls (affine in z) the product with the transposed rows of the
-        control map that belong to them (cached per row range), else the control map's
-        adjoint on the full grid."""
-        n = Cbar.shape[0]
-        if not self.controls.affine:
-            full = np.zeros((self.R + 1, self.nc, Cbar.shape[2]))
-            full[a:a + n] = Cbar
-            return self.controls.vjp(z, full)
-        key = (a, n)
-        Mt = self._row_maps.get(key)
-        if Mt is None:  # vec(C) is column-major over (R + 1, nc): entry (k, i) at i (R + 1) + k
-            idx = (np.arange(self.nc)[:, None] * (self.R + 1) + np.arange(a, a + n)[None, :])
-            Mt = self.controls._Mr[idx.ravel()].T.tocsr()
-            self._row_maps[key] = Mt
-        vec = Cbar.transpose(1, 0, 2).reshape(self.nc * n, -1)
-        return np.asarray(Mt @ vec)
 
     # --- the Transcription interface -------------------------------------------------------
     @property

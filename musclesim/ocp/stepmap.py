@@ -309,6 +309,7 @@ class ControlMap:
             self.rows = tr.steps_per_arc + 1
             self._M, self._b = nodal_affine_map(tr)
             self._Mr = self._M.tocsr()
+            self._row_maps: dict[tuple[int, int], Any] = {}
             return
         z, C = mx_control_map(tr)
         self.rows = int(C.shape[1])  # N + 1
@@ -335,15 +336,23 @@ class ControlMap:
             return (self._Mr @ z + self._b).reshape(self.nc, self.rows).T.copy()
         return np.asarray(self._f(z), float)
 
-    def vjp(self, z: np.ndarray, Cbar: np.ndarray) -> np.ndarray:
-        """z̄ (nz, nadj) for adjoints C̄ (n, nc, nadj) of the first n rows (the rest zero)."""
+    def vjp(self, z: np.ndarray, Cbar: np.ndarray, start: int = 0) -> np.ndarray:
+        """z̄ (nz, nadj) for adjoints C̄ (n, nc, nadj) of the rows start .. start + n - 1 (the
+        rest zero). Affine maps multiply by the transposed rows of M that belong to those grid
+        rows only (cached per row range: multiple shooting asks for each segment's)."""
         Cbar = np.asarray(Cbar, float)
         n, _, nadj = Cbar.shape
-        full = np.zeros((self.rows, self.nc, nadj))
-        full[:n] = Cbar
-        vec = full.transpose(1, 0, 2).reshape(self.rows * self.nc, nadj)  # col-major vec(C)
         if self.affine:
-            return np.asarray(self._M.T @ vec)
+            key = (start, n)
+            Mt = self._row_maps.get(key)
+            if Mt is None:  # vec(C) is column-major over (rows, nc): (k, i) at i rows + k
+                idx = np.arange(self.nc)[:, None] * self.rows + np.arange(start, start + n)
+                Mt = self._Mr[idx.ravel()].T.tocsr()
+                self._row_maps[key] = Mt
+            return np.asarray(Mt @ Cbar.transpose(1, 0, 2).reshape(self.nc * n, nadj))
+        full = np.zeros((self.rows, self.nc, nadj))
+        full[start:start + n] = Cbar
+        vec = full.transpose(1, 0, 2).reshape(self.rows * self.nc, nadj)  # col-major vec(C)
         return self._jacobian(z).T @ vec
 
     def _jacobian(self, z: np.ndarray):
