@@ -12,7 +12,10 @@ and knows nothing of J, c, events or tasks (:mod:`musclesim.ocp.step_shooting` r
 * :class:`LoopEngine` — casadi's ``mapaccum`` of the step in its virtual machine (the step
   JIT-compiled with ``ParameterOptimization(compile=True)``); the reverse loop is casadi's
   reverse mode of the same graph;
-* :class:`CompiledEngine` — both loops as C (:class:`musclesim.native.sweeps.StepSweeps`).
+* :class:`CompiledEngine` — both loops as C (:class:`musclesim.native.sweeps.StepSweeps`);
+* :class:`NumpyEngine` — the forward loop of the numpy step map
+  (:class:`musclesim.ocp.numpy_stepmap.NumpyStepMap`) on a batch of columns (numpy backend,
+  finite-difference gradients only: no reverse loop).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from musclesim.integrate.events import crossing
+from musclesim.integrate.events import crossing, first_crossing
 
 
 class LoopEngine:
@@ -112,3 +115,49 @@ class CompiledEngine:
         """As :meth:`LoopEngine.reverse`."""
         Cbar, _ = self.sweeps.reverse(Y, C, seeds)
         return Cbar
+
+
+class NumpyEngine:
+    """The forward loop of the numpy step map over B columns (module docstring).
+
+    Each column runs until it is done: its state is no longer finite, or (``stop_row`` >= 0)
+    that output row has fallen through zero (the rule of :mod:`musclesim.integrate.events`); the
+    loop ends when every column is done. The terminal rows are not evaluated in the loop: the
+    reader asks for them where it reads (``NumpyStepMap.terminal``). A non-finite output row
+    does not end a column (a non-finite signal never crosses).
+    """
+
+    name = "numpy"
+
+    def __init__(self, step_map: Any) -> None:
+        self.map = step_map
+        self.ny, self.nc, self.no = step_map.ny, step_map.nc, step_map.no
+
+    def forward(self, y0: np.ndarray, C: np.ndarray, stop_row: int = -1
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str | None]]:
+        """(Y (R + 1, ny, B) with Y[0] = y0, O (R, no, B), rows done (B,), each column's first
+        exception or None) for step inputs C (R, nc, B); rows beyond a column's done are NaN."""
+        R, _, B = C.shape
+        Y = np.full((R + 1, self.ny, B), np.nan)
+        O = np.full((R, self.no, B), np.nan)
+        Y[0] = np.asarray(y0, float)[:, None]
+        done = np.full(B, R)
+        errors: list[str | None] = [None] * B
+        act = np.arange(B)
+        for k in range(R):
+            cols = slice(None) if act.size == B else act  # no copies while all run
+            err: list[str | None] = [None] * act.size
+            Yn, Ok = self.map.step(Y[k][:, cols], C[k][:, cols], err, terminal=False)
+            Y[k + 1][:, cols], O[k][:, cols] = Yn, Ok
+            if any(err):
+                for i, e in zip(act, err, strict=True):
+                    errors[i] = errors[i] or e
+            ended = ~np.isfinite(Yn).all(axis=0)
+            if stop_row >= 0 and k >= 1:
+                ended |= first_crossing(O[k - 1:k + 1, stop_row][:, cols])[0] == 1
+            if ended.any():
+                done[act[ended]] = k + 1
+                act = act[~ended]
+                if act.size == 0:
+                    break
+        return Y, O, done, errors

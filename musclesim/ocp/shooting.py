@@ -1,23 +1,43 @@
-"""Forward integration of Eq. 22 and the shooting map z -> (J, c) (Eqs. 25-28), numpy backend.
+"""The shooting map z -> (J, c) (Eqs. 25-28), read off a step map's outputs, for both backends.
 
-Columns of a batch of parameter vectors are integrated side by side (states are ``(n_aug, B)``),
-through the problem's vectorised twins when it has them, else one call per column. Any exception
-raised by a problem function, or any non-finite value, marks that column's evaluation as failed
-(``ok = False``); it never propagates (Fig. 1 step 6 backs off from such points).
+One evaluation: C = control_map(z) (:class:`~musclesim.ocp.stepmap.ControlMap`: the step inputs
+[t_k, h_k, stage controls] of the grid of Eq. 22), then an engine's forward loop
+y_{k+1}, o_k = step(y_k, c_k) over the R = N + 1 rows (:mod:`musclesim.ocp.engines`), stopped
+after the event; :class:`ShootingReader` then reads J (Eq. 16) and the rows of c (Eqs. 19, 20,
+15) off the output rows o (:mod:`musclesim.ocp.stepmap` for their layout):
+
+* with an :class:`~musclesim.ocp.problem.EventTime`: k is the first grid point where the signal
+  row has fallen through zero, s = g_{k-1} / (g_{k-1} - g_k) (:mod:`musclesim.integrate.events`),
+  and every row is read as o_{k-1} + s (o_k - o_{k-1}): the terminal cost and constraints at the
+  crossing, the running cost and the path integrals stopped there (for a fixed k, smooth in z;
+  continuous when the crossing moves to the next step);
+* otherwise at the final grid point N: o_N;
+
+J = phi + x_{n+1} (Eqs. 6, 9), c = [psi | theta | x_{n+i} - epsilon (Eq. 15) or the sampled path
+rows S, C ("nodes") | the ordering rows of switching and pulse times]. The step map and engine
+are the backend's: the casadi step Function on the casadi engines
+(:class:`~musclesim.ocp.step_shooting.StepShooting`, with exact gradients), or the numpy step
+map (:mod:`musclesim.ocp.numpy_stepmap`) on :class:`~musclesim.ocp.engines.NumpyEngine`, a batch
+of z side by side (:class:`NumpyShooting`, finite-difference gradients).
+
+A parameter vector whose trajectory does not reach its event on the grid (or whose integration
+is not finite) is a failed evaluation (``ok = False``), never an exception: the step-size
+safeguard of Fig. 1 step 6 backs off from it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass, field
+import copy
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from musclesim.integrate.schemes import numpy_namespace
-from musclesim.ocp.controls import NodalControls
-from musclesim.ocp.layout import Dims, ShootingLayout
-from musclesim.ocp.problem import Problem
+from musclesim.integrate.events import crossing
+from musclesim.ocp.engines import NumpyEngine
+from musclesim.ocp.layout import ShootingLayout
+from musclesim.ocp.numpy_stepmap import build_numpy_step_map
+from musclesim.ocp.stepmap import ControlMap
 
 
 @dataclass
@@ -41,318 +61,226 @@ class EvalBatch:
         )
 
 
-def _vec(value: Any, size: int | None = None) -> np.ndarray:
-    out = np.asarray(value, dtype=float).reshape(-1)
-    if size is not None and out.size != size:
-        raise ValueError(f"expected {size} values, got {out.size}")
-    return out
+@dataclass
+class Run:
+    """One forward loop of one z: Y (R + 1, ny) with Y[0] = y0, O (R, no), C (R, nc), the rows
+    done (a non-finite state, or the event, ends them) and the first exception of a problem
+    function (numpy backend) or None."""
+
+    Y: np.ndarray
+    O: np.ndarray
+    C: np.ndarray
+    done: int
+    error: str | None = None
+    key: bytes = b""
 
 
-def probe_dims_numpy(problem: Problem, tf: float) -> Dims:
-    """Sizes p, k, r, q from one call of each function at (0, x0, u) and (t_f, x0)."""
-    x0 = np.array(problem.x0, float)
-    u = np.clip(np.zeros(problem.m), problem.control_lower, problem.control_upper)
+class ShootingReader:
+    """J, c, trajectories and event times read off the outputs of a step map (module docstring).
 
-    def size(fn: Callable[..., Any] | None, *args: Any) -> int:
-        return 0 if fn is None else int(np.asarray(fn(*args), float).size)
+    ``map``: the step map (``rows``, ``y0``, ``ny``, ``nc``, ``no``); ``controls``: its control
+    map. Subclasses run the loop (:meth:`_forward`) and may complete output rows that their
+    engine leaves out (:meth:`_complete`).
+    """
 
-    xdot = np.asarray(problem.dynamics(0.0, x0.copy(), u.copy()), float).reshape(-1)
-    if xdot.size != problem.n:
-        from musclesim.errors import MusclesimError
+    backend = ""
 
-        raise MusclesimError(
-            f"Problem '{problem.name}': dynamics returned {xdot.size} derivatives for "
-            f"{problem.n} states {list(problem.state_names)}"
-        )
-    return Dims(
-        p=size(problem.terminal_equality, tf, x0),
-        k=size(problem.terminal_inequality, tf, x0),
-        r=size(problem.path_state_inequality, 0.0, x0),
-        q=size(problem.path_control_inequality, 0.0, x0, u),
-    )
+    def __init__(self, tr: ShootingLayout, step_map: Any, controls: ControlMap) -> None:
+        self.tr, self.map, self.controls = tr, step_map, controls
+        self.R = controls.rows
+        rows = step_map.rows
+        self.stop_row = rows["signal"].start if "signal" in rows else -1
+        self.n_run = 1 if tr.problem.running_cost is not None else 0
+        # the functions read from outputs: J, then c without its ordering rows
+        self.n_read = 1 + tr.dims.p + tr.dims.k + (tr.n_path if tr.integral_mode else 0)
+        self._rows = self._read_rows()
+        # what c's output-read rows subtract: epsilon from the path integrals (Eq. 15)
+        self._offset = np.zeros(self.n_read - 1)
+        if tr.integral_mode and tr.n_path:
+            self._offset[-tr.n_path:] = tr.method.path_epsilon
+        self._last: Run | None = None
 
+    # ------------------------------------------------------------------ running
+    def _forward(self, Z: np.ndarray) -> list[Run]:
+        """One run per row of Z (B, nz)."""
+        raise NotImplementedError
 
-def grid_tau(tr: ShootingLayout, z: np.ndarray) -> np.ndarray:
-    """Normalised times of the integration grid points 0..N for one parameter vector z."""
-    N = tr.steps_per_arc
-    if isinstance(tr.params, NodalControls):
-        return np.arange(N + 1) / N
-    s = np.asarray(z, float)[: tr.params.n_params]
-    edges = np.concatenate([[0.0], s, [1.0]])
-    pts = [edges[a] + (edges[a + 1] - edges[a]) * np.arange(N) / N for a in range(tr.arcs)]
-    return np.concatenate(pts + [[1.0]])
+    def _complete(self, run: Run, ks: tuple[int, ...]) -> None:
+        """Fill the output rows of grid points ks that the engine left out (none here)."""
 
+    def _run(self, z: np.ndarray) -> Run:
+        """The run of one z, kept for the next call at the same z (gradient, trajectory)."""
+        z = np.asarray(z, float)
+        key = z.tobytes()
+        if self._last is None or self._last.key != key:
+            self._last = self._forward(z[None, :])[0]
+            self._last.key = key
+        return self._last
 
-def grid_controls(tr: ShootingLayout, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Controls at grid indices ``idx`` for every row of Z: (len(idx), m, B), right-continuous."""
-    Z = np.atleast_2d(np.asarray(Z, float))
-    B = Z.shape[0]
-    npar = tr.params.n_params
-    idx = np.asarray(idx, int)
-    if isinstance(tr.params, NodalControls):
-        A = Z[:, :npar].reshape(B, tr.problem.m, tr.params.nodes)
-        Wg = tr.params.grid_weights(tr.steps_per_arc)[idx]
-        return np.einsum("gw,bmw->gmb", Wg, A)
-    arc = np.minimum(idx // tr.steps_per_arc, tr.arcs - 1)
-    return np.repeat(tr.params.arc_levels()[arc][:, :, None], B, axis=2)
+    def _runs(self, Z: np.ndarray) -> list[Run]:
+        return [self._run(Z[0])] if Z.shape[0] == 1 else self._forward(Z)
 
+    # ------------------------------------------------------------------ reading outputs
+    def _crossing(self, run: Run) -> tuple[int, float] | None:
+        """(k, s): rows are read at o_{k-1} + s (o_k - o_{k-1}), or at o_k without an event;
+        None: no event / not finite."""
+        if self.stop_row < 0:
+            return (self.R - 1, 1.0) if run.done == self.R else None
+        return crossing(run.O[:run.done, self.stop_row]) if run.done >= 2 else None
 
-class _Columns:
-    """Call a per-column problem function on a batch, using the vectorised twin if given."""
+    def _read(self, run: Run, k: int, s: float) -> np.ndarray:
+        """The outputs at the crossing (k, s), or at the final grid point k = N."""
+        if self.stop_row < 0:
+            self._complete(run, (k,))
+            return run.O[k].copy()
+        self._complete(run, (k - 1, k))
+        return run.O[k - 1] + s * (run.O[k] - run.O[k - 1])
 
-    def __init__(self, scalar: Callable[..., Any] | None, batched: Callable[..., Any] | None,
-                 size: int) -> None:
-        self.scalar, self.batched, self.size = scalar, batched, size
-        self.error: str | None = None
+    def _read_rows(self) -> list[int]:
+        """Indices into o of the n_read functions (J's cost row first; see _values)."""
+        r, tr = self.map.rows, self.tr
+        idx = [r["cost"].start]
+        aug = list(range(r["aug"].start, r["aug"].stop))
+        for name in ("equality", "inequality"):
+            if name in r:
+                idx += list(range(r[name].start, r[name].stop))
+        if tr.integral_mode:
+            idx += aug[self.n_run:]
+        return idx
 
-    def __call__(self, t: np.ndarray, *arrays: np.ndarray) -> np.ndarray:
-        """t: (B,), arrays: (dim, B) each -> (size, B); failed columns are NaN."""
-        B = t.shape[0]
-        if self.batched is not None:
+    def _values(self, v):
+        """J and the output-read rows of c from read outputs v: one vector (no,), rows
+        of vectors (B, no), or a casadi column (no, 1) (the casadi ``symbolic`` graph)."""
+        run = self.map.rows["aug"].start
+        if isinstance(v, np.ndarray):
+            F = v[..., self._rows]
+            J = F[..., 0] + (v[..., run] if self.n_run else 0.0)
+            return J, F[..., 1:] - self._offset
+        import casadi as ca
+
+        F = v[self._rows]
+        c = F[1:] - self._offset[:, None] if self._offset.size else ca.MX(0, 1)
+        return F[0] + (v[run] if self.n_run else 0.0), c
+
+    def _constraints(self, z: np.ndarray, c_read: np.ndarray, O: np.ndarray) -> np.ndarray:
+        """c: the output-read rows, the sampled path rows ("nodes"), the ordering rows."""
+        tr = self.tr
+        parts = [c_read]
+        if not tr.integral_mode and tr.n_path:
+            P = O[tr.samples][:, self.map.rows["path"]]
+            r = tr.dims.r
+            parts.append(np.concatenate([P[:, :r].ravel(), P[:, r:].ravel()]))
+        if tr.n_order:
+            parts.append(tr.params.ordering() @ np.asarray(z, float)[: tr.params.n_params])
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def _path_max(self, O: np.ndarray, k: int) -> float:
+        """The largest sampled path row up to the final grid point, or before the event's."""
+        pr = self.map.rows["path"]
+        samples = self.tr.samples
+        before = samples[samples <= k] if self.stop_row < 0 else samples[samples < k]
+        if pr.stop == pr.start or not before.size:
+            return -np.inf
+        return float(np.max(O[before, pr]))
+
+    def evaluate(self, Z: np.ndarray) -> EvalBatch:
+        """J, c, sampled path maximum (before the event) and success flag for every row of Z."""
+        Z = np.atleast_2d(np.asarray(Z, float))
+        B, nc = Z.shape[0], self.tr.nc
+        J, c, pm = np.full(B, np.nan), np.full((B, nc), np.nan), np.full(B, -np.inf)
+        errors: list[str | None] = [None] * B
+        try:
+            runs = self._runs(Z)
+        except Exception as exc:  # noqa: BLE001 - an engine that raised: every column failed
+            return EvalBatch(J=J, c=c, path_max=pm, ok=np.zeros(B, bool),
+                             errors=[f"{type(exc).__name__}: {exc}"] * B)
+        for b, run in enumerate(runs):
             try:
-                out = np.asarray(self.batched(t, *(a.T for a in arrays)), float)
-                return out.reshape(B, self.size).T
-            except Exception as exc:  # noqa: BLE001 - any failure is a failed evaluation
-                self.error = f"{type(exc).__name__}: {exc}"
-        out = np.empty((self.size, B))
-        for b in range(B):
-            try:
-                out[:, b] = _vec(self.scalar(float(t[b]), *(a[:, b].copy() for a in arrays)),
-                                 self.size)
-            except Exception as exc:  # noqa: BLE001
-                self.error = self.error or f"{type(exc).__name__}: {exc}"
-                out[:, b] = np.nan
-        return out
+                cr = self._crossing(run)
+                if cr is None:
+                    errors[b] = self._failure(run)
+                    continue
+                k, s = cr
+                J[b], c_read = self._values(self._read(run, k, s))
+                c[b] = self._constraints(Z[b], c_read, run.O)
+                pm[b] = self._path_max(run.O, k)
+            except Exception as exc:  # noqa: BLE001 - a failed evaluation, never raised
+                errors[b] = f"{type(exc).__name__}: {exc}"
+        ok = np.isfinite(J) & np.all(np.isfinite(c), axis=1)
+        errors = [None if o else (e or run.error or "non-finite value of J or c")
+                  for o, e, run in zip(ok, errors, runs, strict=True)]
+        return EvalBatch(J=J, c=c, path_max=pm, ok=ok, errors=errors)
+
+    def _failure(self, run: Run) -> str:
+        ev = self.tr.problem.event
+        if ev is not None and run.done == self.R:
+            return (f"no {ev.direction} zero crossing of the event signal '{ev.name}' on the "
+                    f"grid over [0, {run.C[-1, 0]:g}] s (lengthen the horizon or start from "
+                    f"controls that reach the event)")
+        return run.error or (f"the forward integration is not finite after {run.done} of "
+                             f"{self.R - 1} steps")
+
+    # ------------------------------------------------------------------ trajectories
+    def trajectory(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Grid times, augmented states and controls of one z, up to the event (the crossing
+        state interpolated in its step)."""
+        run = self._run(z)
+        m = self.tr.problem.m
+        C = run.C
+        t, y, u = C[:, 0], run.Y[: self.R], C[:, 2:2 + m]
+        cr = self._crossing(run)
+        if self.stop_row >= 0 and cr is not None:
+            k, s = cr
+            t = np.append(t[:k], t[k - 1] + s * (t[k] - t[k - 1]))
+            y = np.vstack([y[:k], y[k - 1] + s * (y[k] - y[k - 1])])
+            u = np.vstack([u[:k], u[k - 1] + s * (u[k] - u[k - 1])])
+        return {"t": t, "y": y, "u": u, "tf": np.array(t[-1])}
+
+    def event_time(self, z: np.ndarray) -> float:
+        """The event time t_e of one z (NaN when there is no crossing)."""
+        run = self._run(z)
+        cr = self._crossing(run)
+        if cr is None:
+            return float("nan")
+        k, s = cr
+        return float(run.C[k - 1, 0] + s * (run.C[k, 0] - run.C[k - 1, 0]))
 
 
-class NumpyShooting:
-    """The shooting map of a numpy-backend problem; ``evaluate`` takes a batch of z (B, nz)."""
+class NumpyShooting(ShootingReader):
+    """The shooting map of a numpy-backend problem: the numpy step map on
+    :class:`~musclesim.ocp.engines.NumpyEngine`, every batch of z (B, nz) in one loop, read by
+    :class:`ShootingReader`. Picklable, for the executors of the finite differences."""
 
     backend = "numpy"
 
     def __init__(self, tr: ShootingLayout) -> None:
-        self.tr = tr
-        p = tr.problem
-        d = tr.dims
-        self._f = _Columns(p.dynamics, p.batched_dynamics, p.n)
-        self._L = (_Columns(p.running_cost, p.batched_running_cost, 1)
-                   if p.running_cost is not None else None)
-        self._S = (_Columns(p.path_state_inequality, p.batched_path_state_inequality, d.r)
-                   if d.r else None)
-        self._C = (_Columns(p.path_control_inequality, p.batched_path_control_inequality, d.q)
-                   if d.q else None)
-        self._xp = numpy_namespace()
-        self._fractions = tr.scheme.stage_fractions
-        if isinstance(tr.params, NodalControls):
-            self._Wst = tr.params.stage_weights(tr.steps_per_arc, self._fractions)
-        else:
-            self._levels = tr.params.arc_levels()
+        super().__init__(tr, build_numpy_step_map(tr), ControlMap(tr))
+        self.engine = NumpyEngine(self.map)
+
+    def _forward(self, Z: np.ndarray) -> list[Run]:
+        C = self.controls.values_batch(Z)  # (R, nc, B)
+        Y, O, done, errors = self.engine.forward(self.map.y0, C, self.stop_row)
+        return [Run(Y=Y[:, :, b], O=O[:, :, b], C=C[:, :, b], done=int(done[b]),
+                    error=errors[b]) for b in range(Z.shape[0])]
+
+    def _complete(self, run: Run, ks: tuple[int, ...]) -> None:
+        """The terminal rows at the grid points read (the engine leaves them out)."""
+        rows, n = self.map.terminal_rows, self.tr.problem.n
+        for k in ks:
+            if np.isnan(run.O[k, rows]).all():
+                err: list[str | None] = [None]
+                run.O[k, rows] = self.map.terminal(run.C[k, :1], run.Y[k, :n, None], err)[:, 0]
+                run.error = run.error or err[0]
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickle for executors: drop the run-time settings (executor, callback) that cannot
-        or need not travel to a worker."""
-        from dataclasses import replace
-
+        or need not travel to a worker, and the kept run."""
         state = self.__dict__.copy()
         method = replace(self.tr.method, executor=None, callback=None, checkpoint=None,
                          resume=False)
         state["tr"] = replace(self.tr, method=method)
-        del state["_xp"]
+        controls = copy.copy(self.controls)
+        controls.tr = state["tr"]
+        state["controls"] = controls
+        state["_last"] = None
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._xp = numpy_namespace()
-
-    # ---------------------------------------------------------------- integration
-    def _rhs(self, tf: np.ndarray) -> Callable[[Any, np.ndarray, np.ndarray], np.ndarray]:
-        """Rates of x and of the running-cost state (Eqs. 1, 7) in normalised time."""
-        n = self.tr.problem.n
-
-        def rhs(tau: Any, Y: np.ndarray, U: np.ndarray) -> np.ndarray:
-            t = np.broadcast_to(tf * tau, (1, Y.shape[1])).reshape(-1)
-            X = Y[:n]
-            parts = [self._f(t, X, U)]
-            if self._L is not None:
-                parts.append(self._L(t, X, U))
-            return tf * np.vstack(parts)
-
-        return rhs
-
-    def _path_rate(self, tf: np.ndarray, tau: Any, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """The integrand of Eq. 13 at a grid point (one row per path row, or their sum in
-        "summed" mode), in normalised time: accumulated by the left rectangle rule
-        (:mod:`musclesim.ocp.stepmap`)."""
-        t = np.broadcast_to(tf * tau, (1, X.shape[1])).reshape(-1)
-        parts = []
-        if self._S is not None:
-            parts.append(np.minimum(-self._S(t, X), 0.0) ** 2)
-        if self._C is not None:
-            parts.append(np.minimum(-self._C(t, X, U), 0.0) ** 2)
-        v = np.vstack(parts)
-        if self.tr.method.path_constraints == "summed":
-            v = v.sum(axis=0, keepdims=True)
-        return tf * v
-
-    def _arcs(self, Z: np.ndarray):
-        """Yield (tau0 (1,B), h (1,B) or float, stage controls fn(i) -> list of (m,B))."""
-        tr = self.tr
-        B = Z.shape[0]
-        N = tr.steps_per_arc
-        S = len(self._fractions)
-        npar = tr.params.n_params
-        if isinstance(tr.params, NodalControls):
-            m, w = tr.problem.m, tr.params.nodes
-            A = Z[:, :npar].reshape(B, m, w)
-            Wst = self._Wst
-
-            def stage(i: int) -> list[np.ndarray]:
-                return [(A @ Wst[i * S + s]).T for s in range(S)]
-
-            yield np.zeros((1, B)), 1.0 / N, stage
-        else:
-            sw = Z[:, :npar]
-            edges = np.concatenate([np.zeros((B, 1)), sw, np.ones((B, 1))], axis=1)
-            for a in range(tr.arcs):
-                lev = np.repeat(self._levels[a][:, None], B, axis=1)
-                h = ((edges[:, a + 1] - edges[:, a]) / N)[None, :]
-
-                def stage(i: int, lev: np.ndarray = lev) -> list[np.ndarray]:
-                    return [lev] * S
-
-                yield edges[:, a][None, :], h, stage
-
-    def integrate(self, Z: np.ndarray, record: np.ndarray | None = None):
-        """Integrate Eq. 22 for every row of Z; return (y_f (n_aug,B), recorded grid states).
-
-        ``record`` lists grid indices (0..N) whose augmented states are kept, shape
-        (len(record), n_aug, B); None keeps the sample points of the path constraints.
-        """
-        tr = self.tr
-        Z = np.atleast_2d(np.asarray(Z, float))
-        B = Z.shape[0]
-        tf = tr.tf(Z)[None, :]
-        rec = tr.samples if record is None else np.asarray(record, int)
-        want = {int(g): j for j, g in enumerate(rec)}
-        kept = np.full((len(rec), tr.n_aug, B), np.nan)
-        Y = np.zeros((tr.n_aug, B))
-        Y[: tr.problem.n] = np.asarray(tr.problem.x0, float)[:, None]
-        if 0 in want:
-            kept[want[0]] = Y
-        rhs = self._rhs(tf)
-        step = tr.scheme.step
-        n = tr.problem.n
-        ns = n + (1 if self._L is not None else 0)  # integrated by the scheme
-        path = tr.integral_mode and tr.n_path > 0
-        g = 0
-        with np.errstate(all="ignore"):
-            for tau0, h, stage in self._arcs(Z):
-                for i in range(tr.steps_per_arc):
-                    us = stage(i)
-                    Yn = np.array(Y)
-                    Yn[:ns] = np.asarray(step(rhs, tau0 + i * h, Y[:ns], us, h, self._xp),
-                                         float)
-                    if path:
-                        Yn[ns:] = Y[ns:] + h * self._path_rate(tf, tau0 + i * h, Y[:n], us[0])
-                    Y = Yn
-                    g += 1
-                    if g in want:
-                        kept[want[g]] = Y
-                    if not np.any(np.isfinite(Y)):
-                        return np.full_like(Y, np.nan), kept
-        return Y, kept
-
-    def grid_tau(self, z: np.ndarray) -> np.ndarray:
-        """Normalised times of the grid points 0..N for one z."""
-        return grid_tau(self.tr, z)
-
-    def grid_controls(self, Z: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """Controls at grid indices idx for every row of Z: (len(idx), m, B)."""
-        return grid_controls(self.tr, Z, idx)
-
-    # ---------------------------------------------------------------- shooting map
-    def evaluate(self, Z: np.ndarray) -> EvalBatch:
-        """J, c, sampled path maximum and success flag of every row of Z (Eqs. 25-28)."""
-        tr = self.tr
-        p = tr.problem
-        Z = np.atleast_2d(np.asarray(Z, float))
-        B = Z.shape[0]
-        for fn in (self._f, self._L, self._S, self._C):
-            if fn is not None:
-                fn.error = None
-        Yf, kept = self.integrate(Z)
-        tf = tr.tf(Z)
-        n, d = p.n, tr.dims
-        J = np.full(B, np.nan)
-        c = np.full((B, tr.nc), np.nan)
-        pmax = np.full(B, -np.inf)
-        groups = tr.constraint_groups()
-        errors: list[str | None] = [None] * B
-        with np.errstate(all="ignore"):
-            samp_S = samp_C = None
-            has_path = self._S is not None or self._C is not None
-            ts = (tf[None, :] * self._sample_tau(Z)) if has_path else None
-            if self._S is not None:
-                samp_S = np.stack([self._S(ts[j], kept[j, :n]) for j in range(len(tr.samples))])
-            if self._C is not None:
-                Ug = self.grid_controls(Z, tr.samples)
-                samp_C = np.stack(
-                    [self._C(ts[j], kept[j, :n], Ug[j]) for j in range(len(tr.samples))]
-                )
-            for b in range(B):
-                try:
-                    xf = Yf[:n, b].copy()
-                    Jb = Yf[n, b] if p.running_cost is not None else 0.0
-                    if p.terminal_cost is not None:
-                        Jb = Jb + float(p.terminal_cost(float(tf[b]), xf))
-                    J[b] = Jb
-                    if d.p:
-                        c[b, groups["terminal_equality"]] = _vec(
-                            p.terminal_equality(float(tf[b]), xf), d.p)
-                    if d.k:
-                        c[b, groups["terminal_inequality"]] = _vec(
-                            p.terminal_inequality(float(tf[b]), xf), d.k)
-                    if tr.n_path:
-                        if tr.integral_mode:
-                            off = n + (1 if p.running_cost is not None else 0)
-                            c[b, groups["path"]] = Yf[off:, b] - tr.method.path_epsilon
-                        else:
-                            vals = [v[:, :, b].reshape(-1) for v in (samp_S, samp_C)
-                                    if v is not None]
-                            c[b, groups["path"]] = np.concatenate(vals)
-                    if tr.n_order:
-                        c[b, groups["ordering"]] = tr.params.ordering() @ Z[b, : tr.params.n_params]
-                    pm = [np.max(v[:, :, b]) for v in (samp_S, samp_C) if v is not None]
-                    if pm:
-                        pmax[b] = max(pm)
-                except Exception as exc:  # noqa: BLE001
-                    errors[b] = f"{type(exc).__name__}: {exc}"
-                    J[b] = np.nan
-        ok = np.isfinite(J) & np.all(np.isfinite(c), axis=1) & np.all(np.isfinite(Yf), axis=0)
-        first = next((fn.error for fn in (self._f, self._L, self._S, self._C)
-                      if fn is not None and fn.error), None)
-        for b in range(B):
-            if not ok[b] and errors[b] is None:
-                errors[b] = first or "non-finite state during the forward integration"
-        return EvalBatch(J=J, c=c, path_max=pmax, ok=ok, errors=errors)
-
-    def _sample_tau(self, Z: np.ndarray) -> np.ndarray:
-        """Normalised times of the sample points, (n_samples, B)."""
-        cols = [self.grid_tau(z)[self.tr.samples] for z in Z]
-        return np.stack(cols, axis=1)
-
-    def trajectory(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        """Grid times, augmented states and controls of one z (for the Solution)."""
-        tr = self.tr
-        z = np.asarray(z, float)
-        idx = np.arange(tr.n_grid_steps + 1)
-        _, kept = self.integrate(z[None, :], record=idx)
-        tf = float(tr.tf(z))
-        return {
-            "t": tf * self.grid_tau(z),
-            "y": kept[:, :, 0],
-            "u": self.grid_controls(z[None, :], idx)[:, :, 0],
-            "tf": np.array(tf),
-        }
-
-

@@ -1,10 +1,9 @@
 """Single shooting, the paper's parameter optimisation (Eqs. 16-28, Fig. 1), as a
 :class:`~musclesim.ocp.transcription.Transcription`: w = z (the nodal controls, Eq. 23, and
-t_f, Eq. 24), J and c by forward integration (the numpy loop of
-:mod:`musclesim.ocp.shooting` on the numpy backend, the step map of
-:mod:`musclesim.ocp.step_shooting` run by the method's engine on the casadi backend), their
-gradients by the method's differentiation, and an SQP or IPOPT iteration with progress lines
-and checkpoints."""
+t_f, Eq. 24), J and c by forward integration (one step map per backend, read by one reader,
+:mod:`musclesim.ocp.shooting`: the numpy step map on the numpy engine, or the casadi step map
+run by the method's engine, :mod:`musclesim.ocp.step_shooting`), their gradients by the
+method's differentiation, and an SQP or IPOPT iteration with progress lines and checkpoints."""
 
 from __future__ import annotations
 
@@ -25,9 +24,10 @@ from musclesim.ocp.gradients import BatchRunner
 from musclesim.ocp.layout import ShootingLayout, build_layout
 from musclesim.ocp.method import ParameterOptimization
 from musclesim.ocp.nlp import NLPOutcome, Progress, ScaledFunctions, run_scipy
+from musclesim.ocp.numpy_stepmap import probe_dims_numpy
 from musclesim.ocp.problem import Problem
 from musclesim.ocp.scaling import Scaling
-from musclesim.ocp.shooting import NumpyShooting, probe_dims_numpy
+from musclesim.ocp.shooting import NumpyShooting
 from musclesim.ocp.solution import Solution, Trajectory
 from musclesim.ocp.transcription import Transcription
 
@@ -71,8 +71,9 @@ def _fingerprint(problem: Problem, tr: ShootingLayout) -> dict:
 
 
 def _build(problem: Problem, method: ParameterOptimization):
-    """The transcription and the shooting map: the numpy loop (backend "numpy") or the step map
-    run by the method's engine (backend "casadi", :mod:`musclesim.ocp.step_shooting`)."""
+    """The transcription and the shooting map: the numpy step map on the numpy engine (backend
+    "numpy", :class:`~musclesim.ocp.shooting.NumpyShooting`) or the casadi step map run by the
+    method's engine (backend "casadi", :mod:`musclesim.ocp.step_shooting`)."""
     event = problem.event
     if problem.free_final_time:
         tf_guess = problem.final_time.guess
@@ -90,17 +91,11 @@ def _build(problem: Problem, method: ParameterOptimization):
                                  "sweeps of the step map); use forward or central differences "
                                  "with numpy")
         for what, bad in (("nlp='ipopt'", method.nlp == "ipopt"),
-                          ("engine='compiled'", method.engine == "compiled"),
-                          ("path_constraints='summed'", method.path_constraints == "summed"),
-                          ("parameterization='pulse'", method.parameterization == "pulse")):
+                          ("engine='compiled'", method.engine == "compiled")):
             if bad:
-                raise MusclesimError(f"{what} needs backend='casadi' (the step map); the numpy "
-                                     f"backend runs the numpy loop")
+                raise MusclesimError(f"{what} needs backend='casadi' (a casadi graph of the step "
+                                     f"map); the numpy backend runs the numpy step map")
         tr = build_layout(problem, method, probe_dims_numpy(problem, tf_guess))
-        if event is not None:
-            from musclesim.ocp.events import NumpyEventShooting
-
-            return tr, NumpyEventShooting(tr)
         return tr, NumpyShooting(tr)
     from musclesim.ocp.step_shooting import StepShooting
     from musclesim.ocp.stepmap import probe_dims_casadi

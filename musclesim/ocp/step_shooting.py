@@ -1,26 +1,15 @@
-"""The shooting map z -> (J, c) of a casadi-backend problem, read off the step map's outputs.
+"""The shooting map z -> (J, c) of a casadi-backend problem: the casadi step map
+(:mod:`musclesim.ocp.stepmap`) run by the method's engine (:mod:`musclesim.ocp.engines`), read by
+:class:`~musclesim.ocp.shooting.ShootingReader` (J, Eq. 16, and c, Eqs. 19, 20, 15: at the
+event crossing (k, s), or at the final grid point N), with what only casadi gives:
 
-One evaluation: C = control_map(z) (:class:`~musclesim.ocp.stepmap.ControlMap`), then the engine's
-forward loop over the R = N + 1 rows (:mod:`musclesim.ocp.engines`), stopped after the event.
-J (Eq. 16) and the rows of c (Eqs. 19, 20, 15) are linear interpolations of output rows o at two
-grid points:
-
-* with an :class:`~musclesim.ocp.problem.EventTime`: k is the first grid point where the signal
-  row has fallen through zero, s = g_{k-1} / (g_{k-1} - g_k), and every row is read as
-  o_{k-1} + s (o_k - o_{k-1}): the terminal cost and constraints at the crossing, the running
-  cost and the path integrals stopped there (for a fixed k, smooth in z; continuous when the
-  crossing moves to the next step);
-* otherwise at the final grid point N (k = N, s = 1).
-
-The exact gradient (``Adjoint``) is one reverse sweep with one seed column per function (J and
-every row of c read from outputs): the seeds sit on rows k-1 and k, with the derivative of s,
-ds/dg_{k-1} = -g_k / (g_{k-1} - g_k)^2 and ds/dg_k = g_{k-1} / (g_{k-1} - g_k)^2, on the
-signal row; C̄ goes back to z through the control map's adjoint. ``"nodes"`` path constraints
-(rows at sampled grid points) are differentiated through casadi's AD of the whole graph.
-
-A parameter vector whose trajectory does not reach its event on the grid (or whose integration
-is not finite) is a failed evaluation (``ok = False``): the step-size safeguard of Fig. 1 step 6
-backs off from it.
+* the exact gradient (``Adjoint``): one reverse sweep with one seed column per function (J and
+  every row of c read from outputs): the seeds sit on rows k-1 and k, with the derivative of s,
+  ds/dg_{k-1} = -g_k / (g_{k-1} - g_k)^2 and ds/dg_k = g_{k-1} / (g_{k-1} - g_k)^2, on the
+  signal row; C̄ goes back to z through the control map's adjoint. ``"nodes"`` path constraints
+  (rows at sampled grid points) are differentiated through casadi's AD of the whole graph;
+* the symbolic z -> (J, c) graph for IPOPT (fixed or free t_f);
+* forward differences on SIMD lanes (compiled engine).
 """
 
 from __future__ import annotations
@@ -30,11 +19,10 @@ from typing import Any
 import numpy as np
 
 from musclesim.errors import MusclesimError
-from musclesim.integrate.events import crossing
 from musclesim.ocp.engines import CompiledEngine, LoopEngine
 from musclesim.ocp.layout import ShootingLayout
-from musclesim.ocp.shooting import EvalBatch
-from musclesim.ocp.stepmap import ControlMap, StepMap, build_step_map
+from musclesim.ocp.shooting import Run, ShootingReader
+from musclesim.ocp.stepmap import ControlMap, build_step_map
 
 _BUILT: dict[tuple, dict[str, Any]] = {}
 _MAX_BUILT = 8
@@ -62,28 +50,15 @@ def _built(tr: ShootingLayout) -> dict[str, Any]:
     return _BUILT[key]
 
 
-class StepShooting:
+class StepShooting(ShootingReader):
     """J, c, exact gradients, lane differences and trajectories of one transcription."""
 
     backend = "casadi"
 
     def __init__(self, tr: ShootingLayout) -> None:
-        self.tr = tr
-        p = tr.problem
-        self._cache = _built(tr)
-        self.map: StepMap = self._cache["map"]
-        self.controls = ControlMap(tr)
-        self.R = self.controls.rows
-        rows = self.map.rows
-        self.stop_row = rows["signal"].start if "signal" in rows else -1
-        self.n_run = 1 if p.running_cost is not None else 0
-        # the functions read from outputs: J, then c without its ordering rows
-        self.n_read = 1 + tr.dims.p + tr.dims.k + (tr.n_path if tr.integral_mode else 0)
-        self._rows = self._read_rows()
-        # what c's output-read rows subtract: epsilon from the path integrals (Eq. 15)
-        self._offset = np.zeros(self.n_read - 1)
-        if tr.integral_mode and tr.n_path:
-            self._offset[-tr.n_path:] = tr.method.path_epsilon
+        cache = _built(tr)
+        super().__init__(tr, cache["map"], ControlMap(tr))
+        self._cache = cache
         nadj = self.n_read if tr.integral_mode else 1
         if tr.method.engine == "compiled":
             if ("compiled", nadj) not in self._cache:
@@ -91,98 +66,16 @@ class StepShooting:
             self.engine = self._cache["compiled", nadj]
         else:
             self.engine = LoopEngine(self.map.step, self.R, nadj)
-        self._last: tuple[bytes, np.ndarray, np.ndarray, np.ndarray, int] | None = None
         self._graph: Any = None
 
-    # ------------------------------------------------------------------ reading outputs
-    def _run(self, z: np.ndarray):
-        z = np.asarray(z, float)
-        key = z.tobytes()
-        if self._last is None or self._last[0] != key:
+    def _forward(self, Z: np.ndarray) -> list[Run]:
+        """One engine run per row of Z."""
+        runs = []
+        for z in Z:
             C = self.controls.values(z)
             Y, O, done = self.engine.forward(self.map.y0, C, self.stop_row)
-            self._last = (key, Y, O, C, done)
-        _, Y, O, _, done = self._last
-        return Y, O, done
-
-    def _crossing(self, O: np.ndarray, done: int) -> tuple[int, float] | None:
-        """(k, s): rows are read at o_{k-1} + s (o_k - o_{k-1}); None: no event / not finite."""
-        if self.stop_row < 0:
-            return (self.R - 1, 1.0) if done == self.R else None
-        return crossing(O[:done, self.stop_row])
-
-    def _read_rows(self) -> list[int]:
-        """Indices into o of the n_read functions (J's cost row first; see _values)."""
-        r, tr = self.map.rows, self.tr
-        idx = [r["cost"].start]
-        aug = list(range(r["aug"].start, r["aug"].stop))
-        for name in ("equality", "inequality"):
-            if name in r:
-                idx += list(range(r[name].start, r[name].stop))
-        if tr.integral_mode:
-            idx += aug[self.n_run:]
-        return idx
-
-    def _values(self, v):
-        """J and the output-read rows of c from interpolated outputs v: one vector (no,), rows
-        of vectors (B, no), or a casadi column (no, 1) (:meth:`symbolic`)."""
-        run = self.map.rows["aug"].start
-        if isinstance(v, np.ndarray):
-            F = v[..., self._rows]
-            J = F[..., 0] + (v[..., run] if self.n_run else 0.0)
-            return J, F[..., 1:] - self._offset
-        import casadi as ca
-
-        F = v[self._rows]
-        c = F[1:] - self._offset[:, None] if self._offset.size else ca.MX(0, 1)
-        return F[0] + (v[run] if self.n_run else 0.0), c
-
-    def _constraints(self, z: np.ndarray, c_read: np.ndarray, O: np.ndarray) -> np.ndarray:
-        tr = self.tr
-        parts = [c_read]
-        if not tr.integral_mode and tr.n_path:
-            P = O[tr.samples][:, self.map.rows["path"]]
-            r = tr.dims.r
-            parts.append(np.concatenate([P[:, :r].ravel(), P[:, r:].ravel()]))
-        if tr.n_order:
-            parts.append(tr.params.ordering() @ np.asarray(z, float)[: tr.params.n_params])
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    def evaluate(self, Z: np.ndarray) -> EvalBatch:
-        """J, c, sampled path maximum (before the event) and success flag for every row of Z."""
-        Z = np.atleast_2d(np.asarray(Z, float))
-        B, nc = Z.shape[0], self.tr.nc
-        J, c, pm = np.full(B, np.nan), np.full((B, nc), np.nan), np.full(B, -np.inf)
-        errors: list[str | None] = [None] * B
-        for b in range(B):
-            try:
-                Y, O, done = self._run(Z[b])
-                cr = self._crossing(O, done)
-                if cr is None:
-                    errors[b] = self._failure(done)
-                    continue
-                k, s = cr
-                J[b], c_read = self._values(O[k - 1] + s * (O[k] - O[k - 1]))
-                c[b] = self._constraints(Z[b], c_read, O)
-                pr = self.map.rows["path"]
-                if pr.stop > pr.start:
-                    before = self.tr.samples[self.tr.samples < k]
-                    if before.size:
-                        pm[b] = float(np.max(O[before, pr]))
-            except Exception as exc:  # noqa: BLE001 - a failed evaluation, never raised
-                errors[b] = f"{type(exc).__name__}: {exc}"
-        ok = np.isfinite(J) & np.all(np.isfinite(c), axis=1)
-        errors = [None if o else (e or "non-finite value in the forward integration")
-                  for o, e in zip(ok, errors, strict=True)]
-        return EvalBatch(J=J, c=c, path_max=pm, ok=ok, errors=errors)
-
-    def _failure(self, done: int) -> str:
-        ev = self.tr.problem.event
-        if ev is not None and done == self.R:
-            return (f"no {ev.direction} zero crossing of the event signal '{ev.name}' on the "
-                    f"grid over the horizon (lengthen the horizon or start from controls that "
-                    f"reach the event)")
-        return f"the forward integration is not finite after {done} of {self.R - 1} steps"
+            runs.append(Run(Y=Y, O=O, C=C, done=done))
+        return runs
 
     # ------------------------------------------------------------------ exact gradients
     def _seeds(self, O: np.ndarray, k: int, s: float) -> np.ndarray:
@@ -210,20 +103,20 @@ class StepShooting:
         nz, nc = tr.nz, tr.nc
         if not tr.integral_mode:
             return self._graph_jacobian(z)
-        Y, O, done = self._run(z)
-        cr = self._crossing(O, done)
+        run = self._run(z)
+        cr = self._crossing(run)
         if cr is None:
             return (float("nan"), np.full(nc, np.nan), np.full(nz, np.nan),
                     np.full((nc, nz), np.nan))
         k, s = cr
-        J, c_read = self._values(O[k - 1] + s * (O[k] - O[k - 1]))
-        Cbar = self.engine.reverse(Y, self._last[3], self._seeds(O, k, s))
+        J, c_read = self._values(self._read(run, k, s))
+        Cbar = self.engine.reverse(run.Y, run.C, self._seeds(run.O, k, s))
         G = self.controls.vjp(z, Cbar)  # (nz, n_read)
         Jc = np.zeros((nc, nz))
         Jc[: self.n_read - 1] = G[:, 1:].T
         if tr.n_order:
             Jc[nc - tr.n_order:, : tr.params.n_params] = tr.params.ordering()
-        return float(J), self._constraints(z, c_read, O), G[:, 0].copy(), Jc
+        return float(J), self._constraints(z, c_read, run.O), G[:, 0].copy(), Jc
 
     def _graph_jacobian(self, z: np.ndarray):
         """J, c and their derivatives by casadi AD of the whole z -> (J, c) graph (fixed or free
@@ -297,15 +190,14 @@ class StepShooting:
         kc, rec = lane_fd.run(self.map.y0, Cb, windows)
         if kc[0] < 0:
             return None
-        off = 1 if self.stop_row >= 0 else 0
-        if off:
+        V = np.zeros((rec.shape[0], self.map.no))  # the recorded rows, read as in evaluate
+        if self.stop_row >= 0:
             g0, g1 = rec[:, 0, 0], rec[:, 1, 0]
             with np.errstate(all="ignore"):
                 s = g0 / (g0 - g1)
-        else:
-            s = np.ones(rec.shape[0])
-        V = np.zeros((rec.shape[0], self.map.no))  # the recorded rows, read as in evaluate
-        V[:, list(rec_rows)] = rec[:, 0] + s[:, None] * (rec[:, 1] - rec[:, 0])
+            V[:, list(rec_rows)] = rec[:, 0] + s[:, None] * (rec[:, 1] - rec[:, 0])
+        else:  # the final grid point
+            V[:, list(rec_rows)] = rec[:, 1]
         J, c_read = self._values(V)
         F = np.column_stack([J, c_read])
         nz = z.size
@@ -319,29 +211,3 @@ class StepShooting:
         if tr.n_order:
             Jc[tr.nc - tr.n_order:, : tr.params.n_params] = tr.params.ordering()
         return gJ, Jc
-
-    # ------------------------------------------------------------------ trajectories
-    def trajectory(self, z: np.ndarray) -> dict[str, np.ndarray]:
-        """Grid times, augmented states and controls of one z, up to the event (the crossing
-        state interpolated in its step)."""
-        Y, O, done = self._run(z)
-        C = self._last[3]
-        m = self.tr.problem.m
-        t, y, u = C[:, 0], Y[: self.R], C[:, 2:2 + m]
-        cr = self._crossing(O, done)
-        if self.stop_row >= 0 and cr is not None:
-            k, s = cr
-            t = np.append(t[:k], t[k - 1] + s * (t[k] - t[k - 1]))
-            y = np.vstack([y[:k], y[k - 1] + s * (y[k] - y[k - 1])])
-            u = np.vstack([u[:k], u[k - 1] + s * (u[k] - u[k - 1])])
-        return {"t": t, "y": y, "u": u, "tf": np.array(t[-1])}
-
-    def event_time(self, z: np.ndarray) -> float:
-        """The event time t_e of one z (NaN when there is no crossing)."""
-        Y, O, done = self._run(z)
-        cr = self._crossing(O, done)
-        if cr is None:
-            return float("nan")
-        k, s = cr
-        C = self._last[3]
-        return float(C[k - 1, 0] + s * (C[k, 0] - C[k - 1, 0]))

@@ -30,7 +30,9 @@ integrated by the scheme with the states.
 Every quantity of J and c is then a linear interpolation of two output rows: at the event
 crossing (grid points k-1, k, fraction s of the step), or at the final grid point N (s = 1).
 Engines (:mod:`musclesim.ocp.engines`) run this one map: the casadi virtual machine, compiled C
-forward and reverse sweeps, and SIMD-lane forward differences; they know no task.
+forward and reverse sweeps, and SIMD-lane forward differences; they know no task. A numpy-backend
+problem has the same contract, rows and control map on batches of columns
+(:mod:`musclesim.ocp.numpy_stepmap`), and one reader (:mod:`musclesim.ocp.shooting`) reads both.
 """
 
 from __future__ import annotations
@@ -335,6 +337,14 @@ class ControlMap:
         if self.affine:
             return (self._Mr @ z + self._b).reshape(self.nc, self.rows).T.copy()
         return np.asarray(self._f(z), float)
+
+    def values_batch(self, Z: np.ndarray) -> np.ndarray:
+        """C (N + 1, nc, B) for the B rows of Z (the numpy backend's batches)."""
+        Z = np.atleast_2d(np.asarray(Z, float))
+        if self.affine:  # one sparse product for all columns; vec(C) is column-major
+            V = self._Mr @ Z.T + self._b[:, None]
+            return V.reshape(self.nc, self.rows, Z.shape[0]).transpose(1, 0, 2).copy()
+        return np.stack([self.values(z) for z in Z], axis=2)
 
     def vjp(self, z: np.ndarray, Cbar: np.ndarray, start: int = 0) -> np.ndarray:
         """z̄ (nz, nadj) for adjoints C̄ (n, nc, nadj) of the rows start .. start + n - 1 (the
