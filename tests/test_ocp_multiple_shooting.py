@@ -92,3 +92,22 @@ def test_what_it_cannot_do_is_named():
         MultipleShooting(segments=0)
     with pytest.raises(MusclesimError, match="nodal controls"):
         MultipleShooting(shooting=ParameterOptimization(parameterization="switching"))
+
+
+def test_a_stalled_run_stops_and_returns_its_best_feasible_iterate():
+    """With stall_iterations the run stops once that many iterations have not improved the
+    best feasible iterate by more than stall_tol; the point returned is that iterate (feasible,
+    the lowest feasible J of the history), and with a loose stall_tol it stops long before
+    SLSQP's own test while its J stays within stall_tol of the true 21-node optimum."""
+    p = _leondes_wu()
+    full = solve(p, MultipleShooting(segments=4, shooting=PO))
+    method = MultipleShooting(segments=4, shooting=PO, stall_iterations=3, stall_tol=1e-3)
+    sol = solve(p, method)
+    assert "stalled" in sol.message
+    assert sol.nit < full.nit
+    assert sol.max_violation <= method.feasibility_tol()
+    feasible = [h["J"] for h in sol.history if h["max_violation"] <= method.feasibility_tol()]
+    assert sol.J == pytest.approx(min(feasible), rel=1e-12)
+    assert sol.J == pytest.approx(5.9886, rel=2e-3)
+    with pytest.raises(MusclesimError, match="stall_iterations"):
+        MultipleShooting(stall_iterations=0)

@@ -57,7 +57,7 @@ class ParameterOptimization:
             (casadi nlpsol; casadi backend only).
         path_constraints: "integral" (Eqs. 12-15, ``int min^2(-S, 0) dt <= path_epsilon`` per
             row), "summed" (one integral of the sum over all rows <= path_epsilon: one
-            constraint and one adjoint however many rows; casadi backend) or "nodes"
+            constraint and one adjoint however many rows) or "nodes"
             (``S <= 0`` at ``path_points`` grid points).
         path_epsilon: tolerance of the integral path constraints, in [S]^2 s. The exact
             ``<= 0`` of Eq. 15 is degenerate (the constraint and its gradient vanish wherever it

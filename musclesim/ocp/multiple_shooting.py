@@ -52,6 +52,10 @@ from musclesim.trajectory import Trajectory
 log = logging.getLogger("musclesim.ocp")
 
 
+class _Stalled(Exception):
+    """Raised by the SLSQP callback to stop a stalled run (MultipleShooting.stall_iterations)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class MultipleShooting:
     """Multiple shooting of ``shooting``'s parameterisation (module docstring).
@@ -65,11 +69,23 @@ class MultipleShooting:
         state_scales: mapping state name -> typical magnitude of the segment start states
             (variables and continuity defects are divided by it); unnamed states: max(1,
             largest |x| of the initial guess trajectory and x0).
+        stall_iterations: stop when ``stall_iterations`` SLSQP iterations in a row have not
+            improved the best *feasible* iterate (largest violation <= :meth:`feasibility_tol`)
+            by more than ``stall_tol`` (max(1, |J|)); None (default): SLSQP's own test and
+            ``max_iter`` only. Near an optimum of an unstable motion SLSQP's quasi-Newton
+            steps make the continuity defects swing between 1e-6 and 1e-2 for hundreds of
+            iterations while J changes by < 1e-4 of itself; this stops that and says so.
+        stall_tol: the relative improvement of J that counts as progress (default 1e-5).
+
+    Whatever the stop, the returned point is the last iterate if it is feasible and at least
+    as good as every feasible iterate, else the best feasible iterate (the message says which).
     """
 
     segments: int = 12
     shooting: ParameterOptimization = field(default_factory=ParameterOptimization)
     state_scales: Mapping[str, float] | None = None
+    stall_iterations: int | None = None
+    stall_tol: float = 1e-5
 
     def __post_init__(self) -> None:
         if not isinstance(self.segments, int) or self.segments < 1:
@@ -83,6 +99,18 @@ class MultipleShooting:
         if self.shooting.path_constraints == "nodes":
             raise MusclesimError("MultipleShooting: path_constraints must be 'integral' or "
                                  "'summed'")
+        if self.stall_iterations is not None and (not isinstance(self.stall_iterations, int)
+                                                  or self.stall_iterations < 1):
+            raise MusclesimError(f"MultipleShooting: stall_iterations must be None or an "
+                                 f"integer >= 1, got {self.stall_iterations!r}")
+        if not float(self.stall_tol) > 0.0:
+            raise MusclesimError(f"MultipleShooting: stall_tol must be > 0, got "
+                                 f"{self.stall_tol!r}")
+
+    def feasibility_tol(self) -> float:
+        """The largest violation (continuity in state scales, terminal and path rows) of a
+        point called feasible: max(1e-6, 100 tol of the shooting method)."""
+        return max(1e-6, 100 * self.shooting.tol)
 
     def settings(self) -> dict[str, Any]:
         return {"transcription": "multiple shooting", "segments": self.segments,
@@ -387,6 +415,10 @@ class SegmentedShooting(Transcription):
         def cin_jac(wh):
             return -self.split_derivatives(wh * D)[2] * D[None, :]
 
+        feasible = self.method.feasibility_tol()
+        stall = self.method.stall_iterations
+        best: dict[str, Any] = {"J": np.inf, "w": None, "iteration": 0, "since": 0}
+
         def callback(wh):
             J, ce, ci = self.functions(wh * D)
             viol = max(float(np.max(np.abs(ce * ceq_scale), initial=0)),
@@ -396,18 +428,41 @@ class SegmentedShooting(Transcription):
             if po.verbose and (len(history) % 10 == 0 or len(history) < 3):
                 log.info("multiple shooting %4d  J = %.8g  max viol %.2e  %.1f s",
                          len(history), J, viol, time.perf_counter() - t0)
+            best["since"] += 1
+            if viol <= feasible and J < best["J"]:
+                if J < best["J"] - self.method.stall_tol * max(1.0, abs(J)):
+                    best["since"] = 0
+                best.update(J=J, w=np.array(wh, float), iteration=len(history))
+            if stall is not None and best["w"] is not None and best["since"] >= stall:
+                raise _Stalled
 
         cons = [{"type": "eq", "fun": ceq, "jac": ceq_jac}]
         if self.ncin:
             cons.append({"type": "ineq", "fun": cin, "jac": cin_jac})
         lb, ub = self.lbw / D, self.ubw / D
-        res = minimize(fun, w0 / D, jac=jac, method="SLSQP", constraints=cons,
-                       bounds=list(zip(lb, ub, strict=True)), callback=callback,
-                       options={"maxiter": po.max_iter, "ftol": po.tol})
-        w = np.asarray(res.x, float) * D
-        return self.solution(w, nit=int(res.nit), success=bool(res.success),
-                             status=str(res.message), wall_time=time.perf_counter() - t0,
-                             history=tuple(history), counts=counts)
+        try:
+            res = minimize(fun, w0 / D, jac=jac, method="SLSQP", constraints=cons,
+                           bounds=list(zip(lb, ub, strict=True)), callback=callback,
+                           options={"maxiter": po.max_iter, "ftol": po.tol})
+            wh, success, status = np.asarray(res.x, float), bool(res.success), str(res.message)
+        except _Stalled:
+            wh, success = best["w"], True
+            status = (f"stalled: no feasible iterate improved J by more than "
+                      f"{self.method.stall_tol:g} of itself in {stall} iterations (the best, "
+                      f"iteration {best['iteration']}, is returned)")
+        nit = len(history)
+        if best["w"] is not None and wh is not best["w"]:
+            J, ce, ci = self.functions(wh * D)
+            viol = max(float(np.max(np.abs(ce * ceq_scale), initial=0)),
+                       float(np.max(ci, initial=0)))
+            if viol > feasible or J > best["J"]:
+                status = (f"{status}; the last iterate (violation {viol:.2e}, J = {J:.8g}) is "
+                          f"replaced by the best feasible one, iteration {best['iteration']}")
+                wh = best["w"]
+        w = np.asarray(wh, float) * D
+        return self.solution(w, nit=nit, success=success, status=status,
+                             wall_time=time.perf_counter() - t0, history=tuple(history),
+                             counts=counts)
 
     # --- reading a point ------------------------------------------------------------------
     def trajectory(self, w: np.ndarray) -> Trajectory:
@@ -436,8 +491,7 @@ class SegmentedShooting(Transcription):
         viol = max(float(np.max(np.abs(cont), initial=0)),
                    float(np.max(np.abs(groups["terminal_equality"]), initial=0)),
                    float(np.max(cin, initial=0)))
-        tol = max(1e-6, 100 * self.method.shooting.tol)
-        ok = success and viol <= tol
+        ok = success and viol <= self.method.feasibility_tol()
         msg = f"slsqp: {status}" if ok else (f"slsqp: {status}; max violation {viol:.3e} "
                                              f"(continuity in state scales) after {nit} "
                                              f"iterations")
