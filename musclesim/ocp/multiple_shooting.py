@@ -76,6 +76,11 @@ class MultipleShooting:
             steps make the continuity defects swing between 1e-6 and 1e-2 for hundreds of
             iterations while J changes by < 1e-4 of itself; this stops that and says so.
         stall_tol: the relative improvement of J that counts as progress (default 1e-5).
+        objective_scale: SLSQP minimises objective_scale J (its ``ftol`` = the shooting
+            method's ``tol`` then applies to the scaled J). SLSQP's quasi-Newton model starts
+            from the identity, so this sets how large its first steps are against J's
+            curvature: on the jump (J in metres) 0.01 keeps the iterates within 1e-7 of
+            continuity where 1 lets the defects swing to 1e-2-1e-1.
 
     Whatever the stop, the returned point is the last iterate if it is feasible and at least
     as good as every feasible iterate, else the best feasible iterate (the message says which).
@@ -86,6 +91,7 @@ class MultipleShooting:
     state_scales: Mapping[str, float] | None = None
     stall_iterations: int | None = None
     stall_tol: float = 1e-5
+    objective_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.segments, int) or self.segments < 1:
@@ -103,6 +109,9 @@ class MultipleShooting:
                                                   or self.stall_iterations < 1):
             raise MusclesimError(f"MultipleShooting: stall_iterations must be None or an "
                                  f"integer >= 1, got {self.stall_iterations!r}")
+        if not float(self.objective_scale) > 0.0:
+            raise MusclesimError(f"MultipleShooting: objective_scale must be > 0, got "
+                                 f"{self.objective_scale!r}")
         if not float(self.stall_tol) > 0.0:
             raise MusclesimError(f"MultipleShooting: stall_tol must be > 0, got "
                                  f"{self.stall_tol!r}")
@@ -392,16 +401,17 @@ class SegmentedShooting(Transcription):
         ceq_scale = np.concatenate([np.tile(1.0 / self.state_scale, self.K - 1),
                                     np.ones(self.eq_rows.size)])
         history, counts = [], {"f": 0, "g": 0}
+        sJ = float(self.method.objective_scale)
 
         def fun(wh):
             counts["f"] += 1
             J, _, _ = self.functions(wh * D)
-            return J
+            return sJ * J
 
         def jac(wh):
             counts["g"] += 1
             gJ, _, _ = self.split_derivatives(wh * D)
-            return gJ * D
+            return sJ * gJ * D
 
         def ceq(wh):
             return self.functions(wh * D)[1] * ceq_scale

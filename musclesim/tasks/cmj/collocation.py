@@ -40,6 +40,23 @@ NODAL_MESHES = (40, 100)
 #: 100-interval meshes both reach the 2 s bound at 47.0 and 41.7 cm: the coarser scheme's
 #: error is exploited.
 DEGREE = 3
+#: IPOPT's objective scaling factor for the jump (J in metres): J = -(COM height + v^2/2g) has
+#: gradients of 1e-3-1e-1 per scaled variable against the O(1) defects, so unscaled IPOPT
+#: spends its iterations regularising an indefinite Hessian (inertia corrections at 950 of
+#: 990 iterations from standing still, N = 40) and creeping along the flat balancing
+#: direction. Measured from standing still (u = 0.5, t_f 1 s), N = 40 -> 100 (session 15):
+#: 1448 iterations unscaled, 731 at 10, 827 at 100; at 100 all five generic starts of
+#: examples/cmj_collocation.py reach 39.649-39.650 cm (745-1815 iterations), where unscaled
+#: one of them stopped 1.2 cm lower.
+OBJECTIVE_SCALE = 100.0
+#: Multiple shooting stops after this many SLSQP iterations without a feasible improvement of
+#: the jump height by more than 1e-5 of J (about 14 um): see MultipleShooting.stall_iterations.
+STALL = 40
+#: SLSQP's objective scale in the multiple shooting (MultipleShooting.objective_scale). Seeded
+#: from the collocation optimum (session 15, five seeds): at 1 the continuity defects swung
+#: between 1e-6 and 1e-1 for 600 iterations (violation 8e-4 at the end, 320 s); at 0.01 the
+#: iterates stay feasible and within 0.3 mm of the best height by iteration 18-22.
+MS_OBJECTIVE_SCALE = 0.01
 #: The smoothing factor of the kinks (1: the widths documented beside each kink).
 SMOOTHING = 1.0
 #: A posture of a deep squat by joint role (rad; ankle dorsiflexion, knee extension, hip
@@ -75,11 +92,12 @@ def collocation_method(model: Model, intervals: int, *, verbose: bool = False,
                        degree: int | None = None) -> DirectCollocation:
     """Radau IIA (d = 3) on ``intervals`` intervals, linear controls (a value at every mesh
     point, or ``control_nodes`` nodal values: the paper's 21), exact Hessian, the model's
-    state boxes, t_f in [0.2, HORIZON] s."""
+    state boxes, t_f in [0.2, HORIZON] s, the objective scaled by :data:`OBJECTIVE_SCALE`."""
     return DirectCollocation(intervals=intervals, degree=degree or DEGREE,
                              state_bounds=model.state_bounds(),
                              final_time_bounds=(0.2, HORIZON), tol=1e-6, max_iter=max_iter,
-                             verbose=verbose, control_nodes=control_nodes)
+                             verbose=verbose, control_nodes=control_nodes,
+                             ipopt_options={"obj_scaling_factor": OBJECTIVE_SCALE})
 
 
 def generic_guess(model: Model, kind: str, *, tf: float = 1.0, level: float = 0.5,
@@ -127,7 +145,8 @@ def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,
 def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes: int = 21,
                                  segments: int = 12, steps: int | None = None,
                                  max_iter: int = 600, verbose: bool = False,
-                                 paper: CMJ | None = None):
+                                 paper: CMJ | None = None, stall: int | None = STALL,
+                                 smoothing: float | None = None):
     """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
@@ -142,10 +161,12 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
 
     sol_c = col.solution
     cmj = paper or build_paper_problem(model, tf_bounds=(0.3, HORIZON),
-                                       tf_guess=float(sol_c.tf))
+                                       tf_guess=float(sol_c.tf), smoothing=smoothing)
     po = method(model, nodes=nodes, steps=steps or DEFAULT_STEPS, max_iter=max_iter,
                 verbose=verbose, tol=1e-7)
-    ms = SegmentedShooting(cmj.problem, MultipleShooting(segments=segments, shooting=po))
+    ms = SegmentedShooting(cmj.problem, MultipleShooting(
+        segments=segments, shooting=po, stall_iterations=stall,
+        objective_scale=MS_OBJECTIVE_SCALE))
     traj = sol_c.trajectory
     sol = ms.solve(ms.guess_from(nodal_guess(ms, traj), traj))
     tr = sol.trajectory
