@@ -111,3 +111,17 @@ def test_a_stalled_run_stops_and_returns_its_best_feasible_iterate():
     assert sol.J == pytest.approx(5.9886, rel=2e-3)
     with pytest.raises(MusclesimError, match="stall_iterations"):
         MultipleShooting(stall_iterations=0)
+
+
+def test_objective_scale_changes_the_path_not_the_optimum():
+    """SLSQP on objective_scale J (its ftol scaled with it) reaches the same 21-node
+    Leondes-Wu optimum; J and the solution are reported unscaled."""
+    p = _leondes_wu()
+    po = ParameterOptimization(nodes=21, steps=400, scheme="rk4", verbose=False, tol=1e-13,
+                               max_iter=300)
+    sol = solve(p, MultipleShooting(segments=4, shooting=po, objective_scale=0.01))
+    assert sol.success, sol.message
+    assert sol.J == pytest.approx(5.9886, abs=1e-4)
+    assert sol.info["continuity_max"] < 1e-7
+    with pytest.raises(MusclesimError, match="objective_scale"):
+        MultipleShooting(objective_scale=0.0)
