@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from ...model.model import Model
 from ...model.motion import keyframe_motion
 from ...ocp.collocation import DirectCollocation, solve_meshes
 from ...ocp.solution import Solution
+from ...ocp.solve import solve
 from ...trajectory import Trajectory
 from .problem import CMJ, build_problem
 
@@ -36,6 +37,12 @@ HORIZON = 2.0
 MESHES = (20, 50, 100)
 #: The meshes with the paper's 21 nodal excitation values (each a multiple of 20 intervals).
 NODAL_MESHES = (40, 100)
+#: Where the path rows hold on the finest mesh (:class:`DirectCollocation` ``path_points``):
+#: at every Radau point too. With the rows at the mesh points only, the start of the
+#: countermovement pulled the toe down with 0.0107 BW between two of them (the audit allows
+#: 0.01 BW; session 15); at every point the toe's largest pull is the rows' 0.005 BW slack.
+#: The coarser meshes keep "mesh" (fewer rows while the motion is found).
+FINAL_PATH_POINTS = "collocation"
 #: Radau points per interval (3: the 5th-order scheme). With 2 (3rd order) the jump's 50- and
 #: 100-interval meshes both reach the 2 s bound at 47.0 and 41.7 cm: the coarser scheme's
 #: error is exploited.
@@ -118,12 +125,16 @@ def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,
                       label: str = "", verify: bool = True,
                       control_nodes: int | None = None) -> CollocationResult:
     """Solve the jump on each mesh in turn from ``guess`` (then from the previous mesh's
-    solution), and verify the finest interval by interval with the exact model;
+    solution; the path rows at every Radau point on the finest, :data:`FINAL_PATH_POINTS`),
+    and verify the finest interval by interval with the exact model;
     ``control_nodes``: the paper's nodal parameterisation (e.g. 21) instead of a control value
     at every mesh point."""
     cmj = build_collocation_problem(model)
     method = collocation_method(model, meshes[0], verbose=verbose, control_nodes=control_nodes)
-    sols = solve_meshes(cmj.problem, method, guess, meshes, stop_on_failure=False)
+    sols = solve_meshes(cmj.problem, method, guess, meshes[:-1], stop_on_failure=False)
+    sols.append(solve(cmj.problem, replace(method, intervals=int(meshes[-1]),
+                                           path_points=FINAL_PATH_POINTS),
+                      sols[-1] if sols else guess))
     stages = []
     for N, sol in zip(meshes, sols, strict=True):
         stages.append({"stage": f"radau-{N}", "intervals": N, "success": bool(sol.success),
@@ -150,9 +161,10 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
     """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
-    the nodes, its states at the segment boundaries). ``max_iter`` 600: at 300 the jump's run
-    stopped with continuity defects of 4.4e-4 and failed its lift-off fore-aft check; at 600
-    (267 s) 4.6e-5, 39.56 cm, audited. Returns (solution, interval
+    the nodes, its states at the segment boundaries), SLSQP on :data:`MS_OBJECTIVE_SCALE` J,
+    stopped after ``stall`` iterations without a feasible gain (``max_iter`` a backstop: it
+    stops in 11-59 iterations from the seeds measured); ``smoothing``: the model's smoothed
+    twin instead of the exact model. Returns (solution, interval
     verification on ~10 sub-intervals per segment, the problem's CMJ). ``paper``: the
     phase-end problem to solve (default: :func:`.problem.build_paper_problem` of the jump,
     t_f in (0.3, HORIZON) s)."""
