@@ -429,10 +429,13 @@ class SegmentedShooting(Transcription):
         stall = self.method.stall_iterations
         best: dict[str, Any] = {"J": np.inf, "w": None, "iteration": 0, "since": 0}
 
-        def callback(wh):
+        def point(wh):  # J and the largest violation (continuity in state scales)
             J, ce, ci = self.functions(wh * D)
-            viol = max(float(np.max(np.abs(ce * ceq_scale), initial=0)),
-                       float(np.max(ci, initial=0)))
+            return J, max(float(np.max(np.abs(ce * ceq_scale), initial=0)),
+                          float(np.max(ci, initial=0)))
+
+        def callback(wh):
+            J, viol = point(wh)
             history.append({"iteration": len(history) + 1, "J": J, "max_violation": viol,
                             "elapsed": time.perf_counter() - t0})
             if po.verbose and (len(history) % 10 == 0 or len(history) < 3):
@@ -462,9 +465,7 @@ class SegmentedShooting(Transcription):
                       f"iteration {best['iteration']}, is returned)")
         nit = len(history)
         if best["w"] is not None and wh is not best["w"]:
-            J, ce, ci = self.functions(wh * D)
-            viol = max(float(np.max(np.abs(ce * ceq_scale), initial=0)),
-                       float(np.max(ci, initial=0)))
+            J, viol = point(wh)
             if viol > feasible or J > best["J"]:
                 status = (f"{status}; the last iterate (violation {viol:.2e}, J = {J:.8g}) is "
                           f"replaced by the best feasible one, iteration {best['iteration']}")

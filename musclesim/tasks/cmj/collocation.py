@@ -52,9 +52,9 @@ DEGREE = 3
 #: spends its iterations regularising an indefinite Hessian (inertia corrections at 950 of
 #: 990 iterations from standing still, N = 40) and creeping along the flat balancing
 #: direction. Measured from standing still (u = 0.5, t_f 1 s), N = 40 -> 100 (session 15):
-#: 1448 iterations unscaled, 731 at 10, 827 at 100; at 100 all five generic starts of
-#: examples/cmj_collocation.py reach 39.649-39.650 cm (745-1815 iterations), where unscaled
-#: one of them stopped 1.2 cm lower.
+#: 1448 iterations unscaled, 731 at 10, 827 at 100; at 100 (with FINAL_PATH_POINTS) all five
+#: generic starts of examples/cmj_collocation.py reach 39.639-39.652 cm (698-1034
+#: iterations), where unscaled one of them stopped 1.2 cm lower.
 OBJECTIVE_SCALE = 100.0
 #: Multiple shooting stops after this many SLSQP iterations without a feasible improvement of
 #: the jump height by more than 1e-5 of J (about 14 um): see MultipleShooting.stall_iterations.
@@ -156,15 +156,13 @@ def solve_collocation(model: Model, guess: Trajectory | Solution | None, *,
 def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes: int = 21,
                                  segments: int = 12, steps: int | None = None,
                                  max_iter: int = 600, verbose: bool = False,
-                                 paper: CMJ | None = None, stall: int | None = STALL,
-                                 smoothing: float | None = None):
+                                 paper: CMJ | None = None, stall: int | None = STALL):
     """The second transcription: the paper's parameterisation (``nodes`` nodal excitations,
     free t_f, F_v(t_f) = 0, the exact model, Rosenbrock-W steps) by multiple shooting in
     ``segments`` segments, seeded from the collocation optimum (its excitations sampled at
     the nodes, its states at the segment boundaries), SLSQP on :data:`MS_OBJECTIVE_SCALE` J,
     stopped after ``stall`` iterations without a feasible gain (``max_iter`` a backstop: it
-    stops in 11-59 iterations from the seeds measured); ``smoothing``: the model's smoothed
-    twin instead of the exact model. Returns (solution, interval
+    stops in 11-59 iterations from the seeds measured). Returns (solution, interval
     verification on ~10 sub-intervals per segment, the problem's CMJ). ``paper``: the
     phase-end problem to solve (default: :func:`.problem.build_paper_problem` of the jump,
     t_f in (0.3, HORIZON) s)."""
@@ -173,7 +171,7 @@ def confirm_by_multiple_shooting(model: Model, col: CollocationResult, *, nodes:
 
     sol_c = col.solution
     cmj = paper or build_paper_problem(model, tf_bounds=(0.3, HORIZON),
-                                       tf_guess=float(sol_c.tf), smoothing=smoothing)
+                                       tf_guess=float(sol_c.tf))
     po = method(model, nodes=nodes, steps=steps or DEFAULT_STEPS, max_iter=max_iter,
                 verbose=verbose, tol=1e-7)
     ms = SegmentedShooting(cmj.problem, MultipleShooting(

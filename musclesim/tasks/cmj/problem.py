@@ -189,21 +189,18 @@ def method(model: Model, *, nodes: int = 21, steps: int = DEFAULT_STEPS, gradien
 def build_paper_problem(model: Model | None = None, *, tf_bounds: tuple[float, float] = (0.3, 2.0),
                         tf_guess: float = 1.0, path_scale: float = PATH_SCALE,
                         x0: np.ndarray | None = None,
-                        extra_path: Callable[[Any], Any] | None = None,
-                        smoothing: float | None = None) -> CMJ:
+                        extra_path: Callable[[Any], Any] | None = None) -> CMJ:
     """The literal formulation: free t_f (Eq. 24), F_v(t_f) = 0 (Eq. 35), F_v ≥ 0, the joint
     ranges, friction and fibre lengths during contact as integral path constraints, and
     |F_h(t_f)| ≤ LIFTOFF_FH_BW: the lift-off as an explicit phase end, the form multiple
     shooting solves (:mod:`musclesim.ocp.multiple_shooting`). ``x0``: another static start
     (Eq. 2); ``extra_path(x)``: more state path rows (<= 0, already scaled), e.g. a squat
-    jump's no-sinking row; ``smoothing``: None for the exact model, a factor for the smoothed
-    twin (as in :func:`build_problem`)."""
+    jump's no-sinking row."""
     import casadi as ca
 
-    base = build_problem(model, path_scale=path_scale, x0=x0, smoothing=smoothing)
+    base = build_problem(model, path_scale=path_scale, x0=x0)
     model = base.model
-    S = model.symbolic if smoothing is None else model.smoothed(smoothing)
-    bw = model.body_weight
+    S, bw = model.symbolic, model.body_weight
 
     def path(t, x):
         grf = S.grf(x)
